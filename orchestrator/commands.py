@@ -1,0 +1,1 @@
+"""Further ``mdof`` commands register themselves on import (run, design, study, ...)."""

@@ -1,0 +1,61 @@
+"""Resolve FMU names to files and read them safely."""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path, PurePosixPath
+
+from fmpy import read_model_description
+
+from . import paths
+from .errors import MdofError
+
+
+def resolve_fmu(ref: str, base: Path | None = None) -> Path:
+    """A built FMU name (``Frame``) in the fmus folder, or a path (relative to ``base``)."""
+    p = Path(ref)
+    if p.suffix.lower() != ".fmu" and "/" not in ref:
+        built = paths.fmu_dir() / f"{ref}.fmu"
+        if built.is_file():
+            return built
+        from .build import all_cores  # build on demand: the sources are here
+
+        if ref in {c.MODEL for c in all_cores()}:
+            from .build import build_all
+
+            build_all(only=[ref])
+            return built
+        raise MdofError(f"unknown FMU {ref!r}: not built in {paths.fmu_dir()} and not a "
+                        "known model (run 'mdof build' or give a path to a .fmu)")
+    if not p.is_absolute() and base is not None and not p.is_file():
+        p = base / p
+    if not p.is_file():
+        raise MdofError(f"FMU file not found: {ref}")
+    return p
+
+
+def check_archive(path: Path) -> None:
+    """Refuse a corrupt or non-FMU zip, or one holding a path that escapes its folder."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = z.namelist()
+            bad = z.testzip()
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise MdofError(f"{path}: not a valid FMU (zip) archive: {exc}") from None
+    if bad is not None:
+        raise MdofError(f"{path}: corrupt archive member {bad!r}")
+    for n in names:
+        pp = PurePosixPath(n.replace("\\", "/"))
+        if pp.is_absolute() or ".." in pp.parts or (len(n) > 1 and n[1] == ":"):
+            raise MdofError(f"{path}: refused: archive member {n!r} escapes the FMU folder")
+    if "modelDescription.xml" not in names:
+        raise MdofError(f"{path}: not an FMU: no modelDescription.xml")
+
+
+def model_description(path: Path):
+    """fmpy's model description of a checked FMU archive."""
+    check_archive(path)
+    try:
+        return read_model_description(str(path), validate=False)
+    except Exception as exc:  # fmpy raises various types for bad XML
+        raise MdofError(f"{path}: invalid modelDescription.xml: {exc}") from None

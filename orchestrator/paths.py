@@ -1,0 +1,20 @@
+"""Where built FMUs, shipped scenarios and results live."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parent
+SCENARIOS = PACKAGE / "scenarios"
+
+
+def fmu_dir() -> Path:
+    """``$MDOF_FMU_DIR``, else the source checkout's ``fmus/``, else ``./fmus``."""
+    env = os.environ.get("MDOF_FMU_DIR")
+    if env:
+        return Path(env)
+    repo = PACKAGE.parent / "fmus"
+    if (PACKAGE.parent / "pyproject.toml").is_file():
+        return repo
+    return Path.cwd() / "fmus"

@@ -1,0 +1,210 @@
+"""Ground motion: PEER .AT2 and CSV records, the built-in El Centro 1940 NS, banded white noise.
+
+The report (Section 5.2) drives the table with the El Centro NS record scaled to 25 % and with
+banded white noise. Records are in g; the FMU output is m/s^2 (g0 = 9.80665 m/s^2).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .ports import Core, Port
+from .units import G0
+
+BUILTIN = {"elcentro": "elcentro_1940_ns.csv"}
+WHITE_NOISE = "whitenoise"
+
+
+class RecordError(ValueError):
+    """A record file that cannot be read; the message names the file and the line."""
+
+
+@dataclass(frozen=True)
+class Record:
+    """A ground-acceleration record, uniformly or non-uniformly sampled."""
+
+    name: str
+    t: np.ndarray  # s
+    ag: np.ndarray  # g
+
+    @property
+    def dt(self) -> float:
+        return float(np.median(np.diff(self.t)))
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+
+_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eEdD][-+]?\d+)?"
+_OLD_HDR = re.compile(rf"NPTS\s*=\s*(\d+)\s*,\s*DT\s*=\s*({_NUM})", re.I)
+_NEW_HDR = re.compile(rf"^\s*(\d+)\s+({_NUM})\s+NPTS\s*,\s*DT", re.I)
+
+
+def _number(text: str, where: str) -> float:
+    try:
+        v = float(text.replace("D", "E").replace("d", "e"))
+    except ValueError:
+        raise RecordError(f"{where}: not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise RecordError(f"{where}: non-finite value {text!r}")
+    return v
+
+
+def read_at2(path: str | Path) -> Record:
+    """Read a PEER .AT2 file (old ``NPTS= n, DT= dt SEC`` or NGA-West2 ``n dt NPTS, DT``).
+
+    Raises
+    ------
+    RecordError
+        Missing header, a count that differs from NPTS, a non-numeric or non-finite value.
+    """
+    path = Path(path)
+    lines = path.read_text(errors="replace").splitlines()  # LF or CRLF
+    for i, line in enumerate(lines[:6]):
+        m = _OLD_HDR.search(line) or _NEW_HDR.search(line)
+        if m:
+            npts, dt = int(m.group(1)), _number(m.group(2), f"{path}:{i + 1}")
+            break
+    else:
+        raise RecordError(f"{path}:1: no 'NPTS=.., DT=..' or 'n dt NPTS, DT' header "
+                          "in the first 6 lines")
+    if dt <= 0:
+        raise RecordError(f"{path}:{i + 1}: DT must be positive, got {dt}")
+    values: list[float] = []
+    for j, line in enumerate(lines[i + 1:], start=i + 2):
+        values.extend(_number(tok, f"{path}:{j}") for tok in line.split())
+    if len(values) != npts:
+        raise RecordError(f"{path}:{i + 1}: header says NPTS={npts} but the file holds "
+                          f"{len(values)} values")
+    return Record(path.name, dt * np.arange(npts), np.array(values))
+
+
+def read_csv(path: str | Path) -> Record:
+    """Read a two-column CSV record: time (s), acceleration (g); an optional header line."""
+    path = Path(path)
+    t: list[float] = []
+    a: list[float] = []
+    for j, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
+        if not line.strip() or line.lstrip().startswith("#"):
+            continue
+        cols = [c.strip() for c in line.split(",")]
+        if j == 1 and not re.fullmatch(_NUM, cols[0]):
+            continue  # header
+        if len(cols) < 2:
+            raise RecordError(f"{path}:{j}: expected 2 columns (time s, acceleration g)")
+        t.append(_number(cols[0], f"{path}:{j}"))
+        a.append(_number(cols[1], f"{path}:{j}"))
+        if len(t) > 1 and t[-1] <= t[-2]:
+            raise RecordError(f"{path}:{j}: time {t[-1]} does not increase")
+    if len(t) < 2:
+        raise RecordError(f"{path}:1: fewer than 2 samples")
+    return Record(path.name, np.array(t), np.array(a))
+
+
+def _read_builtin(name: str) -> Record:
+    ref = resources.files("structure_fmu") / "data" / BUILTIN[name]
+    with resources.as_file(ref) as p:
+        rec = read_csv(p)
+    return Record(name, rec.t, rec.ag)
+
+
+# Read at import: an FMU's extracted resources folder (where this module may have been imported
+# from) can be deleted by the host while the module stays loaded.
+_BUILTIN_RECORDS = {name: _read_builtin(name) for name in BUILTIN}
+
+
+def load_record(name_or_path: str) -> Record:
+    """A built-in record by name (``elcentro``) or a .AT2 / .csv file path."""
+    if name_or_path in _BUILTIN_RECORDS:
+        return _BUILTIN_RECORDS[name_or_path]
+    path = Path(name_or_path)
+    if not path.is_file():
+        raise RecordError(f"{name_or_path}: no such record file (built-in names: "
+                          f"{', '.join([*BUILTIN, WHITE_NOISE])})")
+    if path.suffix.lower() == ".at2":
+        return read_at2(path)
+    return read_csv(path)
+
+
+def banded_white_noise(f_low: float, f_high: float, rms: float, duration: float, seed: int,
+                       dt: float = 0.001) -> np.ndarray:
+    """Gaussian noise band-limited to [f_low, f_high] Hz by an FFT mask, scaled to ``rms``.
+
+    Bit-for-bit reproducible from ``seed`` (numpy's PCG64 default generator).
+    """
+    if not 0 <= f_low < f_high:
+        raise ValueError(f"white noise band must satisfy 0 <= f_low < f_high, got "
+                         f"{f_low}, {f_high}")
+    if f_high > 0.5 / dt:
+        raise ValueError(f"white noise f_high={f_high} Hz is above the Nyquist frequency "
+                         f"{0.5 / dt} Hz of dt={dt}")
+    n = int(round(duration / dt)) + 1
+    x = np.random.default_rng(seed).standard_normal(n)
+    spec = np.fft.rfft(x)
+    f = np.fft.rfftfreq(n, dt)
+    spec[(f < f_low) | (f > f_high)] = 0.0
+    y = np.fft.irfft(spec, n)
+    return y * (rms / np.sqrt(np.mean(y**2)))
+
+
+class GroundMotionCore(Core):
+    """Ground acceleration from a record or from banded white noise."""
+
+    MODEL = "GroundMotion"
+    DESCRIPTION = "Ground acceleration: El Centro 1940 NS, PEER .AT2 / CSV file, or white noise"
+    DEFAULT_EXPERIMENT = (0.0, 31.18, 0.001)
+
+    @classmethod
+    def ports(cls) -> list[Port]:
+        return [
+            Port("record", "parameter", "", "Built-in record name (elcentro), 'whitenoise', or "
+                 "the path of a PEER .AT2 or two-column CSV file (time s, acceleration g)",
+                 "elcentro", type="String"),
+            Port("scale", "parameter", "1", "Amplitude scale factor (0.25 in the report)", 1.0),
+            Port("time_scale", "parameter", "1", "Time scale factor of the record's time axis", 1.0),
+            Port("wn_f_low", "parameter", "Hz", "White noise: lower band edge", 0.5),
+            Port("wn_f_high", "parameter", "Hz", "White noise: upper band edge", 20.0),
+            Port("wn_rms", "parameter", "m/s2", "White noise: rms acceleration (before scale)",
+                 0.5),
+            Port("wn_duration", "parameter", "s", "White noise: duration", 60.0),
+            Port("wn_seed", "parameter", "", "White noise: random seed", 1, type="Integer"),
+            Port("wn_dt", "parameter", "s", "White noise: sample interval", 0.001),
+            Port("ag", "output", "m/s2", "Ground acceleration"),
+            Port("duration", "calculatedParameter", "s", "Duration of the excitation", 0.0),
+        ]
+
+    def setup(self) -> None:
+        p = self.params
+        ts = float(p["time_scale"])
+        if ts <= 0:
+            raise ValueError(f"time_scale must be positive, got {ts}")
+        if p["record"] == WHITE_NOISE:
+            acc = banded_white_noise(float(p["wn_f_low"]), float(p["wn_f_high"]),
+                                     float(p["wn_rms"]), float(p["wn_duration"]),
+                                     int(p["wn_seed"]), float(p["wn_dt"]))
+            t = float(p["wn_dt"]) * np.arange(acc.size)
+        else:
+            rec = load_record(str(p["record"]))
+            t, acc = rec.t, rec.ag * G0
+        self._t = t * ts
+        self._a = acc * float(p["scale"])
+
+    def value(self, t: float) -> float:
+        """Ground acceleration (m/s^2) at time ``t``, linear between samples, 0 outside."""
+        return float(np.interp(t, self._t, self._a, left=0.0, right=0.0))
+
+    def outputs(self, u: np.ndarray) -> np.ndarray:
+        return np.array([self.value(self.t)])
+
+    def advance(self, t: float, h: float, u: np.ndarray) -> None:
+        pass
+
+    def calculated(self) -> dict[str, float]:
+        return {"duration": float(self._t[-1])}

@@ -1,0 +1,87 @@
+"""Strain-gauge drift sensors, the analog differentiator and accelerometers (Section 5.1).
+
+Drift: d = E x (strain-gauge bridges below each slab). Drift velocity: the report passes a
+second bridge through an analog differentiator. A differentiator of finite bandwidth f_d is
+H(s) = s / (1 + s / w_d); applied to the drift it equals the first-order low-pass
+1 / (1 + s / w_d) applied to the true drift velocity E v, which is how it is computed here
+(exact ZOH pole exp(-w_d h)); ideal when f_d = 0. Accelerometers give the absolute floor
+accelerations. Optional Gaussian noise (one sample per step, held) and a subset of floors:
+an unmeasured floor's channels read 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .frame import N_FLOORS, drift_matrix
+from .lti import lag_coefficient
+from .ports import Core, Port, vector_ports
+
+
+class SensorsCore(Core):
+    """Floor motions -> measured drifts, drift velocities and absolute accelerations."""
+
+    MODEL = "Sensors"
+    DESCRIPTION = "Drift sensors, analog differentiator and accelerometers with optional noise"
+
+    @classmethod
+    def ports(cls) -> list[Port]:
+        n = N_FLOORS
+        idx = range(1, n + 1)
+        xs, vs, accs = (tuple(f"{b}[{i}]" for i in idx) for b in ("x", "v", "a"))
+        return (
+            [Port("differentiator_bandwidth", "parameter", "Hz",
+                  "Bandwidth of the analog differentiator (0: ideal)", 0.0),
+             Port("noise_drift", "parameter", "m", "Rms noise on each drift channel", 0.0),
+             Port("noise_velocity", "parameter", "m/s", "Rms noise on each drift velocity", 0.0),
+             Port("noise_acceleration", "parameter", "m/s2", "Rms noise on each accelerometer",
+                  0.0),
+             Port("seed", "parameter", "", "Noise random seed", 0, type="Integer")]
+            + vector_ports("measured", n, "parameter", "", "Floor {i} is instrumented", True,
+                           type="Boolean")
+            + vector_ports("x", n, "input", "m", "Displacement of floor {i}")
+            + vector_ports("v", n, "input", "m/s", "Velocity of floor {i}")
+            + vector_ports("a", n, "input", "m/s2", "Absolute acceleration of floor {i}")
+            + vector_ports("drift", n, "output", "m", "Measured drift of story {i}", depends=xs)
+            + vector_ports("drift_velocity", n, "output", "m/s",
+                           "Measured drift velocity of story {i}", depends=vs)
+            + vector_ports("acceleration", n, "output", "m/s2",
+                           "Measured absolute acceleration of floor {i}", depends=accs)
+        )
+
+    def setup(self) -> None:
+        p = self.params
+        n = N_FLOORS
+        self.n = n
+        self.e = drift_matrix(n)
+        self.bandwidth = float(p["differentiator_bandwidth"])
+        if self.bandwidth < 0:
+            raise ValueError(f"differentiator_bandwidth must be >= 0, got {self.bandwidth}")
+        mask = np.array([bool(p[f"measured[{i}]"]) for i in range(1, n + 1)], dtype=float)
+        self.mask = np.tile(mask, 3)
+        self.sigma = np.repeat([float(p["noise_drift"]), float(p["noise_velocity"]),
+                                float(p["noise_acceleration"])], n)
+        if (self.sigma < 0).any():
+            raise ValueError("noise rms values must be >= 0")
+        self.rng = np.random.default_rng(int(p["seed"]))
+        self.noise = self._draw()
+        self.zv = np.zeros(n)  # differentiator state (filtered drift velocity)
+        self._h = None
+
+    def _draw(self) -> np.ndarray:
+        if not self.sigma.any():
+            return np.zeros(3 * self.n)
+        return self.sigma * self.rng.standard_normal(3 * self.n)
+
+    def outputs(self, u: np.ndarray) -> np.ndarray:
+        n = self.n
+        drift = self.e @ u[:n]
+        dv = self.e @ u[n:2 * n] if self.bandwidth == 0 else self.zv
+        return (np.concatenate([drift, dv, u[2 * n:]]) + self.noise) * self.mask
+
+    def advance(self, t: float, h: float, u: np.ndarray) -> None:
+        if self.bandwidth > 0:
+            if h != self._h:
+                self._c, self._h = lag_coefficient(self.bandwidth, h), h
+            self.zv = self._c * self.zv + (1.0 - self._c) * (self.e @ u[self.n:2 * self.n])
+        self.noise = self._draw()

@@ -1,0 +1,61 @@
+"""Servo-hydraulic actuator and active tendons (report Section 5.1, Table 5-I).
+
+The actuator stroke u pulls four tendons of stiffness kc inclined at alpha; the horizontal
+force on floor 1 is 4 kc cos(alpha) u. The servo loop is a first-order lag of bandwidth
+``servo_bandwidth`` (ideal, i.e. stroke = command, when 0), discretized exactly:
+s_(k+1) = c s_k + (1 - c) cmd_k with c = exp(-2 pi f h).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .frame import tendon_ports
+from .lti import lag_coefficient
+from .ports import Core, Port
+
+
+class ActiveTendonCore(Core):
+    """Commanded stroke -> tendon force on floor 1."""
+
+    MODEL = "ActiveTendon"
+    DESCRIPTION = "Servo-hydraulic actuator and active tendons: stroke command to floor-1 force"
+
+    @classmethod
+    def ports(cls) -> list[Port]:
+        return tendon_ports() + [
+            Port("servo_bandwidth", "parameter", "Hz",
+                 "Servo bandwidth of the first-order lag (0: ideal, stroke = command)", 0.0),
+            Port("stroke_limit", "parameter", "m", "Stroke limit |stroke| (0: none)", 0.0),
+            Port("force_limit", "parameter", "N", "Force limit |F| (0: none)", 0.0),
+            Port("stroke_cmd", "input", "m", "Commanded actuator stroke"),
+            Port("F", "output", "N", "Horizontal tendon force on floor 1",
+                 depends=("stroke_cmd",)),
+            Port("stroke", "output", "m", "Actual actuator stroke", depends=("stroke_cmd",)),
+        ]
+
+    def setup(self) -> None:
+        p = self.params
+        self.gain = 4.0 * float(p["kc"]) * np.cos(float(p["alpha"]))
+        self.bandwidth = float(p["servo_bandwidth"])
+        if self.bandwidth < 0:
+            raise ValueError(f"servo_bandwidth must be >= 0, got {self.bandwidth}")
+        self.stroke_limit = float(p["stroke_limit"]) or np.inf
+        self.force_limit = float(p["force_limit"]) or np.inf
+        self.s = 0.0
+        self._h = None
+
+    def outputs(self, u: np.ndarray) -> np.ndarray:
+        s = float(np.clip(u[0] if self.bandwidth == 0 else self.s,
+                          -self.stroke_limit, self.stroke_limit))
+        f = float(np.clip(self.gain * s, -self.force_limit, self.force_limit))
+        return np.array([f, s])
+
+    def advance(self, t: float, h: float, u: np.ndarray) -> None:
+        cmd = float(np.clip(u[0], -self.stroke_limit, self.stroke_limit))
+        if self.bandwidth == 0:
+            self.s = cmd
+            return
+        if h != self._h:
+            self._c, self._h = lag_coefficient(self.bandwidth, h), h
+        self.s = self._c * self.s + (1.0 - self._c) * cmd
