@@ -70,8 +70,15 @@ def _info(p: argparse.ArgumentParser):
 
 
 def _load_commands() -> None:
-    """Import the modules that register further commands."""
-    from . import commands  # noqa: F401
+    """Import the modules that register further commands: commands.py and cmd_*.py."""
+    import importlib
+    import pkgutil
+    from pathlib import Path
+
+    importlib.import_module(f"{__package__}.commands")
+    for m in sorted(pkgutil.iter_modules([str(Path(__file__).parent)]), key=lambda m: m.name):
+        if m.name.startswith("cmd_"):
+            importlib.import_module(f"{__package__}.{m.name}")
 
 
 def main(argv: list[str] | None = None) -> int:
