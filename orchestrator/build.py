@@ -145,8 +145,8 @@ def _binaries(model: str) -> Iterable[tuple[str, Path]]:
             yield f"binaries/{platform}/{model}{ext}", f
 
 
-def build_fmu(core: type[Core], dest: Path) -> Path:
-    """Build one FMU into folder ``dest``; returns the .fmu path."""
+def fmu_contents(core: type[Core]) -> tuple[str, dict[str, bytes]]:
+    """(GUID, archive members) of the FMU of ``core``; the GUID hashes every member."""
     module = slave_module(core)
     files: dict[str, bytes] = {
         "resources/slavemodule.txt": module.encode(),
@@ -160,6 +160,12 @@ def build_fmu(core: type[Core], dest: Path) -> Path:
         digest.update(arc.encode() + b"\0" + files[arc])
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, digest.hexdigest())) + "}"
     files["modelDescription.xml"] = model_description(core, guid)
+    return guid, files
+
+
+def build_fmu(core: type[Core], dest: Path) -> Path:
+    """Build one FMU into folder ``dest``; returns the .fmu path."""
+    _, files = fmu_contents(core)
     dest.mkdir(parents=True, exist_ok=True)
     out = dest / f"{core.MODEL}.fmu"
     tmp = out.with_suffix(".fmu.tmp")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import zipfile
 from pathlib import Path, PurePosixPath
 
@@ -15,15 +16,18 @@ def resolve_fmu(ref: str, base: Path | None = None) -> Path:
     """A built FMU name (``Frame``) in the fmus folder, or a path (relative to ``base``)."""
     p = Path(ref)
     if p.suffix.lower() != ".fmu" and "/" not in ref:
+        from .build import all_cores, build_fmu, fmu_contents
+
         built = paths.fmu_dir() / f"{ref}.fmu"
-        if built.is_file():
+        core = {c.MODEL: c for c in all_cores()}.get(ref)
+        if core is not None:  # a model of this source tree: (re)build when missing or stale
+            if ref not in _FRESH:
+                guid, _ = fmu_contents(core)
+                if not built.is_file() or _guid(built) != guid:
+                    build_fmu(core, built.parent)
+                _FRESH.add(ref)
             return built
-        from .build import all_cores  # build on demand: the sources are here
-
-        if ref in {c.MODEL for c in all_cores()}:
-            from .build import build_all
-
-            build_all(only=[ref])
+        if built.is_file():
             return built
         raise MdofError(f"unknown FMU {ref!r}: not built in {paths.fmu_dir()} and not a "
                         "known model (run 'mdof build' or give a path to a .fmu)")
@@ -32,6 +36,19 @@ def resolve_fmu(ref: str, base: Path | None = None) -> Path:
     if not p.is_file():
         raise MdofError(f"FMU file not found: {ref}")
     return p
+
+
+_FRESH: set[str] = set()
+
+
+def _guid(path: Path) -> str | None:
+    try:
+        with zipfile.ZipFile(path) as z:
+            text = z.read("modelDescription.xml").decode()
+    except (OSError, KeyError, zipfile.BadZipFile):
+        return None
+    m = re.search(r'guid="([^"]+)"', text)
+    return m.group(1) if m else None
 
 
 def check_archive(path: Path) -> None:

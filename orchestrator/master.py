@@ -41,6 +41,9 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
+import controller_fmu  # noqa: F401  (in-process FMUs run the installed cores, see docs)
+import structure_fmu  # noqa: F401
+
 from . import scenario as sc
 from .errors import MdofError
 from .fmu_files import model_description, resolve_fmu
@@ -397,7 +400,7 @@ def _plan(s: sc.Scenario, insts: dict[str, Instance]) -> Plan:
     d_n = np.array([sc.multiple_of(c.delay, h) for c in delayed], dtype=int)
     d_init = np.array([float(insts[c.dst].vars[c.dst_var].start or 0.0) for c in delayed])
 
-    for n, inst in insts.items():
+    for inst in insts.values():
         inst.call("setupExperiment", lambda i=inst: i.fmu.setupExperiment(startTime=s.start))
         inst.call("enterInitializationMode", inst.fmu.enterInitializationMode)
         inst.call("exitInitializationMode", inst.fmu.exitInitializationMode)
@@ -450,9 +453,10 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
             out = vals[:n_out]
             if not (np.abs(out) <= bounds).all():
                 bad = int(np.flatnonzero(~(np.abs(out) <= bounds))[0])
-                error = (f"diverged: {plan.out_names[bad]} = {out[bad]:.6g} "
-                         f"{'is not finite' if not np.isfinite(out[bad]) else 'exceeds the bound ' + format(bounds[bad], 'g')}"
-                         f" at t = {t0 + k * h:.6g} s")
+                why = ("is not finite" if not np.isfinite(out[bad])
+                       else f"exceeds the bound {bounds[bad]:g}")
+                error = (f"diverged: {plan.out_names[bad]} = {out[bad]:.6g} {why} "
+                         f"at t = {t0 + k * h:.6g} s")
                 diverged = True
                 times[j] = t0 + k * h
                 data[j] = vals[rec_idx]
