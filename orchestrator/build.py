@@ -134,7 +134,7 @@ def _package_files() -> Iterable[tuple[str, Path]]:
         for f in sorted(root.rglob("*")):
             rel = f.relative_to(root)
             if f.is_file() and "__pycache__" not in rel.parts and "tests" not in rel.parts \
-                    and f.suffix in (".py", ".csv", ".txt", ".json", ".toml"):
+                    and f.suffix in (".py", ".csv", ".AT2", ".txt", ".json", ".toml"):
                 yield f"resources/{root.name}/{rel.as_posix()}", f
 
 

@@ -114,7 +114,7 @@ class Instance:
         except Exception:  # pragma: no cover - older fmpy
             pass
         res = str(Path(self.dir, "resources"))
-        self.call("instantiate", lambda: self.fmu.instantiate(callbacks=self._callbacks))
+        self.call("instantiate", lambda: self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True))
         while res in sys.path:  # pythonfmu prepends the resources folder per instance
             sys.path.remove(res)
         f = self.fmu._functions
@@ -136,7 +136,9 @@ class Instance:
                             f"{self.last_message() or exc}") from None
 
     def last_message(self) -> str:
-        msgs = [m for m in self.messages if not m.startswith("[ok]")] or self.messages
+        """The FMU's most telling log line: its last error, else its last message."""
+        msgs = ([m for m in self.messages if m.startswith("[error]")]
+                or [m for m in self.messages if not m.startswith("[ok]")] or self.messages)
         return msgs[-1].replace("\n", " ").strip() if msgs else ""
 
     def var(self, name: str, where: str) -> Var:

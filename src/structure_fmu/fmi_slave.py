@@ -68,7 +68,11 @@ class CoreSlave(_PythonFmuSlave):
         vals = self._vals
         u = np.array([vals[i] for i in self._inputs], dtype=float)
         core = self._core
-        core.step(current_time, step_size, u)
+        try:
+            core.step(current_time, step_size, u)
+        except Exception as exc:  # reported as a failed step (fmi2Discard), instance kept
+            self.log(f"{self.CORE.MODEL}: {exc}", Fmi2Status.error)
+            return False
         for i, y in zip(self._outputs, core.outputs(u).tolist(), strict=True):
             vals[i] = y
         self._dirty = False

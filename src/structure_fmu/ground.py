@@ -17,7 +17,7 @@ import numpy as np
 from .ports import Core, Port
 from .units import G0
 
-BUILTIN = {"elcentro": "elcentro_1940_ns.csv"}
+BUILTIN = {"elcentro": "elcentro_1940_ns.csv", "elcentro-nga": "RSN6_IMPVALL_I-ELC180.AT2"}
 WHITE_NOISE = "whitenoise"
 
 
@@ -111,7 +111,7 @@ def read_csv(path: str | Path) -> Record:
 def _read_builtin(name: str) -> Record:
     ref = resources.files("structure_fmu") / "data" / BUILTIN[name]
     with resources.as_file(ref) as p:
-        rec = read_csv(p)
+        rec = read_at2(p) if p.suffix == ".AT2" else read_csv(p)
     return Record(name, rec.t, rec.ag)
 
 

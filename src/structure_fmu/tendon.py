@@ -28,6 +28,9 @@ class ActiveTendonCore(Core):
                  "Servo bandwidth of the first-order lag (0: ideal, stroke = command)", 0.0),
             Port("stroke_limit", "parameter", "m", "Stroke limit |stroke| (0: none)", 0.0),
             Port("force_limit", "parameter", "N", "Force limit |F| (0: none)", 0.0),
+            Port("trip_on_limit", "parameter", "",
+                 "A command beyond the stroke limit fails the step (the servo interlock trips) "
+                 "instead of being clipped", False, type="Boolean"),
             Port("stroke_cmd", "input", "m", "Commanded actuator stroke"),
             Port("F", "output", "N", "Horizontal tendon force on floor 1",
                  depends=("stroke_cmd",)),
@@ -42,6 +45,7 @@ class ActiveTendonCore(Core):
             raise ValueError(f"servo_bandwidth must be >= 0, got {self.bandwidth}")
         self.stroke_limit = float(p["stroke_limit"]) or np.inf
         self.force_limit = float(p["force_limit"]) or np.inf
+        self.trip = bool(p["trip_on_limit"])
         self.s = 0.0
         self._h = None
 
@@ -52,6 +56,9 @@ class ActiveTendonCore(Core):
         return np.array([f, s])
 
     def advance(self, t: float, h: float, u: np.ndarray) -> None:
+        if self.trip and abs(u[0]) > self.stroke_limit:
+            raise RuntimeError(f"stroke command {u[0]:.6g} m exceeds the stroke limit "
+                               f"{self.stroke_limit:g} m at t = {t:.6g} s: interlock tripped")
         cmd = float(np.clip(u[0], -self.stroke_limit, self.stroke_limit))
         if self.bandwidth == 0:
             self.s = cmd

@@ -1,0 +1,40 @@
+"""Direct drift-velocity feedback: the simplest active damper, u = -sum_i g_i d'_i.
+
+Not an algorithm of the report; a reference controller for tests and a baseline for users
+(a viscous damper of coefficient c on story 1 is g_1 = c / (4 kc cos alpha) with u the stroke).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from structure_fmu.frame import N_FLOORS
+from structure_fmu.ports import Core, Port, vector_from, vector_ports
+
+
+class VelocityFeedbackCore(Core):
+    """Static feedback of the measured drift velocities to the actuator stroke command."""
+
+    MODEL = "VelocityFeedback"
+    DESCRIPTION = "Direct drift-velocity feedback u = -sum g_i drift_velocity_i (stroke command)"
+
+    @classmethod
+    def ports(cls) -> list[Port]:
+        n = N_FLOORS
+        dv = tuple(f"drift_velocity[{i}]" for i in range(1, n + 1))
+        return (vector_ports("g", n, "parameter", "s", "Gain on the drift velocity of story {i}")
+                + vector_ports("drift_velocity", n, "input", "m/s",
+                               "Measured drift velocity of story {i}")
+                + [Port("u", "output", "m", "Actuator stroke command", depends=dv)])
+
+    def setup(self) -> None:
+        self.g = vector_from(self.params, "g", N_FLOORS)
+
+    def outputs(self, u: np.ndarray) -> np.ndarray:
+        return np.array([-self.g @ u])
+
+    def advance(self, t: float, h: float, u: np.ndarray) -> None:
+        pass
+
+
+CORES = [VelocityFeedbackCore]
