@@ -107,12 +107,8 @@ class Instance:
         self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(ctypes.byref(self._callbacks))
-        except Exception:  # pragma: no cover - older fmpy
-            pass
+        # No fmpy logger proxy: it keeps one global target, so with several instances the
+        # messages of one would reach another's log. pythonfmu passes plain messages.
         res = str(Path(self.dir, "resources"))
         self.call("instantiate", lambda: self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True))
         while res in sys.path:  # pythonfmu prepends the resources folder per instance
