@@ -156,6 +156,14 @@ class Instance:
             raise MdofError(f"{where}: {self.name}.{name} is {v.type}, got {value!r}") from None
         self.call(f"setting {name}", lambda: setter([v.vr], [value]))
 
+    def reset(self) -> None:
+        """fmi2Reset: back to the state after fmi2Instantiate (parameters at their starts)."""
+        self.messages.clear()
+        self.call("reset", self.fmu.reset)
+        res = str(Path(self.dir, "resources"))
+        while res in sys.path:
+            sys.path.remove(res)
+
     def free(self) -> None:
         if not self.failed:  # after a fatal error pythonfmu's instance is gone: leave it
             try:
@@ -248,6 +256,34 @@ def build_plan(s: sc.Scenario) -> Plan:
     try:
         for name, comp in s.components.items():
             insts[name] = Instance(comp, None, s.base_dir)
+        return _plan(s, insts)
+    except BaseException:
+        for i in insts.values():
+            i.free()
+        raise
+
+
+def fmu_set(s: sc.Scenario) -> tuple[tuple[str, str], ...]:
+    """(component, FMU sha256) of every component of ``s``, in order: what a plan reuses."""
+    return tuple((name, hashlib.sha256(resolve_fmu(c.fmu, s.base_dir).read_bytes()).hexdigest())
+                 for name, c in s.components.items())
+
+
+def reset_plan(s: sc.Scenario, plan: Plan) -> Plan:
+    """Reuse the FMU instances of ``plan`` for ``s``: fmi2Reset each, then plan as build_plan.
+
+    ``s`` must name the same components, in the same order, with the same FMU files (by
+    content) as the plan was built for (:func:`fmu_set`). Parameters, connections, delays,
+    records and the experiment may all differ. On any error the instances are freed.
+    """
+    insts = plan.instances
+    try:
+        have = tuple((n, i.sha256) for n, i in insts.items())
+        if fmu_set(s) != have:
+            raise MdofError(f"{s.name}: cannot reuse the instances of another FMU set "
+                            f"({', '.join(f'{n}={h[:8]}' for n, h in have)})")
+        for inst in insts.values():
+            inst.reset()
         return _plan(s, insts)
     except BaseException:
         for i in insts.values():
