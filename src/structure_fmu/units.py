@@ -13,6 +13,7 @@ G0 = 9.80665  # m/s^2, standard gravity (records are in g)
 LB_PER_IN = LBF / INCH  # N/m per lb/in
 LB_S_PER_IN = LBF / INCH  # N s/m per lb s/in
 LB_S2_PER_IN = LBF / INCH  # kg per lb s^2/in
+LB2_S2_PER_IN2 = (LBF / INCH) ** 2  # N^2 s^2/m^2 per lb^2 s^2/in^2 (IOC weight ratio Q/R)
 
 #: Unit name -> SI base-unit exponents, for the modelDescription's UnitDefinitions.
 UNITS: dict[str, dict[str, int]] = {
@@ -26,5 +27,6 @@ UNITS: dict[str, dict[str, int]] = {
     "N/m": {"kg": 1, "s": -2},
     "N.s/m": {"kg": 1, "s": -1},
     "kg": {"kg": 1},
+    "N2.s2/m2": {"kg": 2, "s": -2},
     "1": {},
 }
