@@ -10,6 +10,8 @@ zip entries are sorted with fixed timestamps, so the same sources give the same 
 from __future__ import annotations
 
 import hashlib
+import os
+import tempfile
 import uuid
 import zipfile
 from collections.abc import Iterable
@@ -127,9 +129,9 @@ def model_description(core: type[Core], guid: str) -> bytes:
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8") + b"\n"
 
 
-def _package_files() -> Iterable[tuple[str, Path]]:
-    """(archive name, file) for our packages and pythonfmu's Python files."""
-    for pkg in (*PACKAGES, pythonfmu):
+def _package_files(extra: object = pythonfmu) -> Iterable[tuple[str, Path]]:
+    """(archive name, file) for our packages and the ``extra`` package's (pythonfmu's) files."""
+    for pkg in (*PACKAGES, extra):
         root = Path(pkg.__file__).parent
         for f in sorted(root.rglob("*")):
             rel = f.relative_to(root)
@@ -168,7 +170,9 @@ def build_fmu(core: type[Core], dest: Path) -> Path:
     _, files = fmu_contents(core)
     dest.mkdir(parents=True, exist_ok=True)
     out = dest / f"{core.MODEL}.fmu"
-    tmp = out.with_suffix(".fmu.tmp")
+    fd, tmp_name = tempfile.mkstemp(dir=dest, prefix=f".{core.MODEL}.", suffix=".tmp")
+    os.close(fd)
+    tmp = Path(tmp_name)  # unique: concurrent builds each replace the file atomically
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
         for arc in sorted(files):
             info = zipfile.ZipInfo(arc, ZIP_DATE)

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import atexit
 import ctypes
-import fnmatch
 import hashlib
+import re
 import shutil
 import sys
 import tempfile
@@ -426,7 +426,8 @@ def _plan(s: sc.Scenario, insts: dict[str, Instance]) -> Plan:
         rec_idx.append(slots[r] if r in slots else source_slot[(comp, var)])
     bounds = np.full(n_out, s.bound)
     for pattern, b in s.bounds.items():
-        hit = [i for name, i in slots.items() if fnmatch.fnmatchcase(name, pattern)]
+        rx = re.compile(re.escape(pattern).replace(r"\*", ".*").replace(r"\?", ".") + "$")
+        hit = [i for name, i in slots.items() if rx.match(name)]
         if not hit:
             raise MdofError(f"{s.name}: guard.bounds: {pattern!r} matches no recorded variable")
         bounds[hit] = b
