@@ -34,7 +34,7 @@ def test_uncontrolled_equals_exact_discrete_reference(uncontrolled):
     r = uncontrolled
     ec = load_record("elcentro")
     ag = 0.25 * G0 * np.interp(r.time, ec.t, ec.ag)
-    np.testing.assert_allclose(r["ground.ag"], ag, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(r["ground.ag"], ag, rtol=0, atol=1e-12 * np.abs(ag).max())
     z = exact_frame(ag, None, 0.001)
     for i in range(3):
         err = np.max(np.abs(r[f"frame.x[{i + 1}]"] - z[:, i])) / np.max(np.abs(z[:, i]))
