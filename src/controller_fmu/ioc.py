@@ -1,0 +1,280 @@
+"""Instantaneous optimal control (Yang et al. 1987; report Section 2.2, eqs. 2-9 to 2-15, 5-1).
+
+Derivation: ``docs/instantaneous.md`` (the report's OCR garbled eqs. 2-10 to 2-15). In short,
+with z = [x, x'] the floor state, y = E z the drift state (eq. 2-2), c the actuator stroke
+(tendon force = 4 kc cos(alpha) c) and B_c = B b the state input of one unit of stroke, the
+performance index J(t) = y'Qy + F'RF (eq. 2-9, F the tendon force) is minimized at each
+instant subject to Yang's trapezoidal recursion over the sample period h:
+
+    z(t) = p(t - h) + (h/2) (B_c c(t) + w ag(t)),          p = T d (the report's d, eq. 2-11)
+    p(t) = e^{A h} (p(t - h) + h (B_c c(t) + w ag(t)))                           (2-11a)
+    p(t) = e^{A h} (z_measured(t) + (h/2) (B_c c(t) + w ag(t)))                  (2-11b)
+
+which gives the closed-loop law c = -G z, G = (dt/2) (Q/R) (E B_F)' Q_hat E / g_t, with B_F the
+state input of one newton on floor 1, Q_hat = diag(1, beta, beta, 1, beta, beta) (eq. 5-1) and
+g_t = 4 kc cos(alpha). The three algorithms are the same law applied to three estimates z_hat
+of the current state, each affine in the command:
+
+* closed loop (eq. 2-12):      z_hat = z_measured
+* open loop (eq. 2-10):        z_hat = p(t-h) + (h/2)(w ag + B_c c)
+* open-closed loop (2-13/14):  z_hat = (z_measured + p(t-h) + (h/2)(w ag + B_c c)) / 2
+
+and c = -G z_hat solved for c. On a plant that is itself the trapezoidal recursion the three
+estimates coincide, so the three algorithms give the same command (eq. 2-15). ``dt`` (the Δt
+of the gain) is a design parameter; the recursion runs at the sample period h. With dt = h
+the formulas are Yang's exactly.
+
+Delay compensation (Section 4, eq. 4-2): the command sent is c_out = -G' z_hat, with G' the
+gain G phase-shifted per mode (modal reconstruction from all floors); the recursion is driven
+by the ideal command -G z_hat, the force the compensated, delayed loop is designed to apply.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from structure_fmu.frame import N_FLOORS, Structure, drift_matrix, structure_ports, tendon_ports
+from structure_fmu.ports import Core, Port, vector_from, vector_ports
+from structure_fmu.units import LB2_S2_PER_IN2
+
+from .modal import (
+    compensate_modes,
+    continuous_modes,
+    drift_gain_to_state,
+    input_vector,
+    modal_law,
+    modal_model,
+    reconstruction_matrix,
+)
+
+#: The report's experimental weight ratio, Q/R = 5e4 lb^2 s^2/in^2 (Section 5.3), in SI.
+Q_OVER_R_REPORT = 5e4
+Q_OVER_R_SI = Q_OVER_R_REPORT * LB2_S2_PER_IN2
+#: The Δt of the gain that reproduces Table 5-III (docs/instantaneous.md, README).
+DT_GAIN = 0.02
+
+
+def weight_matrix(beta: float, n: int = N_FLOORS) -> np.ndarray:
+    """Q / Q_1 of eq. 5-1: diag(1, beta, .., beta) on the drifts and again on their velocities."""
+    q = np.full(n, float(beta))
+    q[0] = 1.0
+    return np.diag(np.concatenate([q, q]))
+
+
+def ioc_gain(s: Structure, q_over_r: float, beta: float, dt: float) -> np.ndarray:
+    """Closed-loop gain G (1 x 2n) of eq. 2-12 on z = [x, v], command = actuator stroke.
+
+    F = -(dt/2) R^-1 (E B_F)' Q E z with B_F = [0; M^-1 e_1] the state input of the tendon force
+    (eq. 2-12 with y = E z) and Q = Q_1 diag(1, beta, beta, 1, beta, beta) (eq. 5-1); the stroke
+    is F / (4 kc cos alpha).
+
+    Parameters
+    ----------
+    s : Structure
+        The controller's model of the frame.
+    q_over_r : float
+        Q_1 / R in N^2 s^2/m^2 (lb^2 s^2/in^2 in the report's units, see the docs).
+    beta : float
+        Weight of stories 2..n relative to story 1 (eq. 5-1).
+    dt : float
+        The Δt of the gain (s).
+    """
+    n = s.n
+    _, b_floor, _ = s.state_space
+    e2 = np.kron(np.eye(2), drift_matrix(n))
+    b_y = e2 @ b_floor[:, 0]  # drift-state input of 1 N on floor 1
+    g_y = 0.5 * dt * q_over_r * (b_y @ weight_matrix(beta, n))  # force per unit of y
+    return drift_gain_to_state(g_y / s.tendon_gain, n)
+
+
+def compensated_gain(s: Structure, gain: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Phase-shift compensation of a state gain, mode by mode (eq. 4-2).
+
+    The modal gains g1 = G_x Phi, g2 = G_v Phi (all floors reconstruct every mode exactly,
+    eq. 3-6) are shifted by the delays ``tau`` (one per mode) and mapped back to z.
+    """
+    n = s.n
+    mm = modal_model(s)
+    g = np.atleast_2d(gain)[0]
+    g1, g2 = g[:n] @ mm.phi, g[n:] @ mm.phi
+    g1c, g2c = compensate_modes(g1, g2, mm.omega, tau)
+    recon = reconstruction_matrix(mm.phi, np.arange(n), np.ones(n, dtype=bool))
+    return modal_law(g1c, g2c, recon, np.eye(n))
+
+
+class IocCore(Core):
+    """Shared core of the three instantaneous optimal algorithms (not an FMU itself).
+
+    Subclasses choose the state estimate: :attr:`W_MEASURED` and :attr:`W_PREDICTED` are the
+    weights of the measured state and of the trapezoidal prediction in z_hat (they sum to 1).
+    """
+
+    W_MEASURED: ClassVar[float] = 1.0
+    W_PREDICTED: ClassVar[float] = 0.0
+    #: expose ``measured_update`` (eq. 2-11b) with the uncorrected eq. 2-11a as the option
+    RECURSION_OPTION: ClassVar[bool] = False
+
+    @classmethod
+    def ports(cls) -> list[Port]:
+        n = N_FLOORS
+        d_in = tuple(f"drift[{i}]" for i in range(1, n + 1))
+        v_in = tuple(f"drift_velocity[{i}]" for i in range(1, n + 1))
+        depends = ((d_in + v_in) if cls.W_MEASURED else ()) + (("ag",) if cls.W_PREDICTED else ())
+        option = ([Port("measured_update", "parameter", "",
+                        "d(t) from the measured state, eq. 2-11b (false: uncorrected eq. 2-11a)",
+                        True, type="Boolean")] if cls.RECURSION_OPTION else [])
+        return (
+            structure_ports() + tendon_ports()
+            + [Port("Q_over_R", "parameter", "N2.s2/m2",
+                    "Weight ratio Q/R of story 1 (5e4 lb^2 s^2/in^2 = 1.53e9 N^2 s^2/m^2)",
+                    Q_OVER_R_SI),
+               Port("beta", "parameter", "1", "Weight of stories 2 and 3 relative to story 1 "
+                    "(eq. 5-1)", 0.0),
+               Port("dt", "parameter", "s", "The time step Δt in the gain (dt/2) R^-1 B'E'QE",
+                    DT_GAIN),
+               Port("sample_period", "parameter", "s",
+                    "Controller sample period h (a multiple of the step it is given); the "
+                    "recursion step", 0.001)]
+            + option
+            + vector_ports("tau", n, "parameter", "s", "Delay compensated by phase shift in "
+                           "mode {i} (eq. 4-2)", 0.0)
+            + vector_ports("drift", n, "input", "m", "Measured drift of story {i}")
+            + vector_ports("drift_velocity", n, "input", "m/s",
+                           "Measured drift velocity of story {i}")
+            + [Port("ag", "input", "m/s2", "Ground acceleration"
+                    + ("" if cls.W_PREDICTED else " (not used by the closed-loop law)")),
+               Port("u", "output", "m", "Actuator stroke command (tendon force / (4 kc cos "
+                    "alpha))", depends=depends)]
+            + vector_ports("G_d", n, "calculatedParameter", "1",
+                           "Designed gain on the drift of story {i} (stroke per m)")
+            + vector_ports("G_v", n, "calculatedParameter", "s",
+                           "Designed gain on the drift velocity of story {i} (stroke per m/s)")
+            + vector_ports("Gc_d", n, "calculatedParameter", "1",
+                           "Compensated gain on the drift of story {i}")
+            + vector_ports("Gc_v", n, "calculatedParameter", "s",
+                           "Compensated gain on the drift velocity of story {i}")
+            + vector_ports("zeta", n, "calculatedParameter", "1",
+                           "Designed closed-loop damping of mode {i} (continuous, no delay)")
+        )
+
+    def setup(self) -> None:
+        p = self.params
+        n = N_FLOORS
+        s = self.structure = Structure.from_params(p)
+        self.q_over_r, self.beta, self.dt = (float(p["Q_over_R"]), float(p["beta"]),
+                                             float(p["dt"]))
+        self.period = float(p["sample_period"])
+        if self.q_over_r < 0 or self.beta < 0:
+            raise ValueError("Q_over_R and beta must be >= 0")
+        if self.dt <= 0 or self.period <= 0:
+            raise ValueError("dt and sample_period must be > 0")
+        self.tau = vector_from(p, "tau", n)
+        self.measured_update = bool(p.get("measured_update", True))
+        self.gain = ioc_gain(s, self.q_over_r, self.beta, self.dt)[0]
+        self.gain_out = compensated_gain(s, self.gain, self.tau)[0]
+        a, b_floor, w = s.state_space
+        h = self.period
+        self.b_c = b_floor @ input_vector(s)  # state input of one unit of stroke
+        self.phi_h = s.discrete(h)[0]  # e^{A h} = T exp(theta h) T^-1
+        self.w = w
+        self.e_inv = np.linalg.inv(drift_matrix(n))
+        # z_hat = a + k c, with k fixed: k = W_PRED (h/2) B_c
+        self.k = self.W_PREDICTED * 0.5 * h * self.b_c
+        self.gk = float(self.gain @ self.k)
+        self.p = np.zeros(2 * n)  # T d(t - h), eq. 2-11
+        self.held = 0.0
+        self.t0 = self.t
+        self.j = 0  # index of the next sample instant t0 + j h
+
+    # -- the law --------------------------------------------------------------------------
+    def state(self, inp: np.ndarray) -> np.ndarray:
+        """Measured floor state z = E^-1 y from the inputs (drifts, drift velocities, ag)."""
+        n = N_FLOORS
+        return np.concatenate([self.e_inv @ inp[:n], self.e_inv @ inp[n:2 * n]])
+
+    def law(self, inp: np.ndarray) -> tuple[float, float, np.ndarray]:
+        """(ideal command, command sent, z_hat) at a sample instant."""
+        ag = inp[-1]
+        a = self.W_PREDICTED * (self.p + 0.5 * self.period * self.w * ag)
+        if self.W_MEASURED:
+            a = a + self.W_MEASURED * self.state(inp)
+        c = -float(self.gain @ a) / (1.0 + self.gk)
+        z_hat = a + self.k * c
+        return c, -float(self.gain_out @ z_hat), z_hat
+
+    def recursion(self, inp: np.ndarray, c: float) -> np.ndarray:
+        """p(t) = T d(t): eq. 2-11b from the measured state, or 2-11a from the model's own."""
+        h, ag = self.period, inp[-1]
+        forcing = self.b_c * c + self.w * ag
+        if self.measured_update:
+            return self.phi_h @ (self.state(inp) + 0.5 * h * forcing)
+        return self.phi_h @ (self.p + h * forcing)
+
+    # -- co-simulation ----------------------------------------------------------------------
+    def _at_sample(self, t: float) -> bool:
+        ts = self.t0 + self.j * self.period
+        tol = 1e-9 * max(self.period, abs(ts))
+        if t > ts + tol:
+            raise ValueError(f"{self.MODEL}: sample_period {self.period:g} s is not a multiple "
+                             f"of the communication step (missed the sample at {ts:.9g} s, "
+                             f"now t = {t:.9g} s)")
+        return abs(t - ts) <= tol
+
+    def outputs(self, u: np.ndarray) -> np.ndarray:
+        if self._at_sample(self.t):
+            return np.array([self.law(u)[1]])
+        return np.array([self.held])
+
+    def advance(self, t: float, h: float, u: np.ndarray) -> None:
+        if not self._at_sample(t):
+            return
+        c, self.held, _ = self.law(u)
+        if self.W_PREDICTED:
+            self.p = self.recursion(u, c)
+        self.j += 1
+
+    def calculated(self) -> dict[str, Any]:
+        n = N_FLOORS
+        e2 = np.kron(np.eye(2), drift_matrix(n))
+        gy = self.gain @ np.linalg.inv(e2)  # the same law on y = E z
+        gyc = self.gain_out @ np.linalg.inv(e2)
+        zeta = continuous_modes(self.structure, self.gain[None, :]).damping
+        out: dict[str, Any] = {}
+        for i in range(n):
+            out[f"G_d[{i + 1}]"], out[f"G_v[{i + 1}]"] = float(gy[i]), float(gy[n + i])
+            out[f"Gc_d[{i + 1}]"], out[f"Gc_v[{i + 1}]"] = float(gyc[i]), float(gyc[n + i])
+            out[f"zeta[{i + 1}]"] = float(zeta[i])
+        return out
+
+
+class IocOpenLoopCore(IocCore):
+    """Eq. 2-10: the command from the ground acceleration and the recursion d(t - h)."""
+
+    MODEL = "IocOpenLoop"
+    DESCRIPTION = ("Instantaneous optimal open-loop control (Yang), d(t) corrected with the "
+                   "measured state (eq. 2-11b) or not (2-11a), phase-shift delay compensation")
+    W_MEASURED, W_PREDICTED = 0.0, 1.0
+    RECURSION_OPTION = True
+
+
+class IocClosedLoopCore(IocCore):
+    """Eq. 2-12: the command from the measured drift state."""
+
+    MODEL = "IocClosedLoop"
+    DESCRIPTION = ("Instantaneous optimal closed-loop control (Yang): drift-state feedback, "
+                   "phase-shift delay compensation")
+    W_MEASURED, W_PREDICTED = 1.0, 0.0
+
+
+class IocOpenClosedLoopCore(IocCore):
+    """Eqs. 2-13/2-14: the command from the measured state and the recursion together."""
+
+    MODEL = "IocOpenClosedLoop"
+    DESCRIPTION = ("Instantaneous optimal open-closed-loop control (Yang): measured state and "
+                   "ground acceleration, phase-shift delay compensation")
+    W_MEASURED, W_PREDICTED = 0.5, 0.5
+
+
+CORES = [IocOpenLoopCore, IocClosedLoopCore, IocOpenClosedLoopCore]
