@@ -1,0 +1,138 @@
+"""Bad input: one line naming the file, key or variable; exit code 2; no traceback."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from orchestrator.cli import main
+
+UNC = """
+name = "t"
+[experiment]
+stop = 0.1
+[components.ground]
+fmu = "GroundMotion"
+[components.frame]
+fmu = "Frame"
+[[connections]]
+from = "ground.ag"
+to = "frame.ag"
+"""
+
+
+def run_cli(capsys, *args: str) -> tuple[int, str]:
+    code = main(["run", *args, "--no-progress"])
+    err = capsys.readouterr().err
+    return code, err
+
+
+def scenario(tmp_path: Path, text: str) -> str:
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    return str(p)
+
+
+def expect_error(capsys, args, *fragments):
+    code, err = run_cli(capsys, *args)
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mdof: error:"), err
+    for f in fragments:
+        assert f in lines[0], (f, lines[0])
+
+
+def test_missing_scenario(capsys):
+    expect_error(capsys, ["no-such-scenario"], "unknown scenario 'no-such-scenario'")
+    expect_error(capsys, ["/tmp/does/not/exist.toml"], "not found", "exist.toml")
+
+
+def test_toml_syntax_error(capsys, tmp_path):
+    p = scenario(tmp_path, "name = \n[[broken")
+    expect_error(capsys, [p], p, "TOML syntax error")
+
+
+@pytest.mark.parametrize("edit, fragments", [
+    (lambda s: s.replace('to = "frame.ag"', 'to = "nope.ag"'), ["unknown component 'nope'"]),
+    (lambda s: s.replace('to = "frame.ag"', 'to = "frame.zz"'), ["frame", "no variable 'zz'"]),
+    (lambda s: s + '\n[components.frame.parameters]\n"Q[1,1]" = 1.0\n', ["no variable 'Q[1,1]'"]),
+    (lambda s: s.replace('fmu = "Frame"', 'fmu = "Framee"'), ["unknown FMU 'Framee'"]),
+    (lambda s: s.replace('to = "frame.ag"', 'to = "frame.x[1]"'),
+     ["frame.x[1] is a output", "output connected to an output"]),
+    (lambda s: s + '\n[[connections]]\nfrom = "ground.ag"\nto = "frame.ag"\n',
+     ["input frame.ag is fed twice"]),
+    (lambda s: s.replace("[components.ground]", '[components.ground]\nparameters = { wn_seed = 1.5 }'),
+     ["ground.wn_seed is Integer, got 1.5"]),
+    (lambda s: s.replace("[components.ground]", '[components.ground]\nparameters = { record = 3 }'),
+     ["ground.record is String, got 3"]),
+    (lambda s: s.replace("stop = 0.1", "stop = 0.1\nstep = 0.0"), ["experiment.step must be > 0"]),
+    (lambda s: s.replace("stop = 0.1", "stop = -1.0"), ["stop (-1.0) must be > start"]),
+    (lambda s: s.replace('to = "frame.ag"', 'to = "frame.ag"\ndelay = -0.01'), ["negative delay"]),
+    (lambda s: s.replace('to = "frame.ag"', 'to = "frame.ag"\ndelay = 0.0035'),
+     ["delay 0.0035 s is not a multiple of the step 0.001 s"]),
+    (lambda s: s.replace('fmu = "Frame"', 'fmu = "Frame"\nstep_multiple = 0'),
+     ["step_multiple must be an integer >= 1"]),
+    (lambda s: s.replace('fmu = "Frame"', 'fmu = "Frame"\nperiod = 0.0025'),
+     ["period 0.0025 s is not a multiple of the step"]),
+])
+def test_bad_scenarios(capsys, tmp_path, edit, fragments):
+    expect_error(capsys, [scenario(tmp_path, edit(UNC))], *fragments)
+
+
+def test_bad_set_override(capsys):
+    expect_error(capsys, ["uncontrolled", "--set", "nosuch.x=1"], "unknown component")
+    expect_error(capsys, ["uncontrolled", "--set", "frame.K[1,1]"], "expected KEY=VALUE")
+
+
+def _zip(path: Path, members: dict[str, bytes]) -> str:
+    with zipfile.ZipFile(path, "w") as z:
+        for n, data in members.items():
+            z.writestr(n, data)
+    return str(path)
+
+
+@pytest.mark.parametrize("kind, fragment", [
+    ("corrupt", "not a valid FMU (zip) archive"),
+    ("nofmu", "not an FMU: no modelDescription.xml"),
+    ("slip", "escapes the FMU folder"),
+])
+def test_bad_fmu_archives_are_refused(capsys, tmp_path, kind, fragment):
+    fmu = tmp_path / "bad.fmu"
+    if kind == "corrupt":
+        fmu.write_bytes(b"PK\x03\x04 this is not a zip")
+    elif kind == "nofmu":
+        _zip(fmu, {"hello.txt": b"hi"})
+    else:
+        _zip(fmu, {"modelDescription.xml": b"<x/>", "../../evil.sh": b"echo"})
+    p = scenario(tmp_path, UNC.replace('fmu = "Frame"', f'fmu = "{fmu}"'))
+    expect_error(capsys, [p], str(fmu), fragment)
+    assert not (tmp_path.parent / "evil.sh").exists()
+
+
+def test_failed_do_step_keeps_results_and_exits_2(tmp_path):
+    text = UNC.replace("stop = 0.1", "stop = 3.0") + """
+[components.ground.parameters]
+scale = 0.25
+[components.tendon]
+fmu = "ActiveTendon"
+parameters = { stroke_limit = 0.3, trip_on_limit = true }
+[[connections]]
+from = "ground.ag"
+to = "tendon.stroke_cmd"
+"""
+    p = scenario(tmp_path, text)
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "orchestrator", "run", p, "--out", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    line = r.stderr.strip().splitlines()[-1]
+    assert "tendon (ActiveTendon.fmu): fmi2DoStep at t = 1.318 s returned status discard" in line
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["error"] and summary["steps"] == 1318
+    rows = (out / "results.csv").read_text().splitlines()
+    assert len(rows) == 1 + 1319
