@@ -13,7 +13,14 @@ from .errors import MdofError
 
 
 def resolve_fmu(ref: str, base: Path | None = None) -> Path:
-    """A built FMU name (``Frame``) in the fmus folder, or a path (relative to ``base``)."""
+    """A built FMU name (``Frame``) in the fmus folder, or a path (relative to ``base``).
+
+    ``fmi3:Frame`` names the FMI 3.0 build (fmus/fmi3/Frame.fmu), rebuilt the same way.
+    """
+    if ref.startswith("fmi3:"):
+        from .build3 import resolve_fmu3
+
+        return resolve_fmu3(ref[5:])
     p = Path(ref)
     if p.suffix.lower() != ".fmu" and "/" not in ref:
         from .build import all_cores, build_fmu, fmu_contents

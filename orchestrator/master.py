@@ -62,9 +62,9 @@ def _load(path: Path) -> tuple[str, Any, str]:
         md = model_description(path)
         if md.coSimulation is None:
             raise MdofError(f"{path}: not a co-simulation FMU")
-        if md.fmiVersion != "2.0":
+        if md.fmiVersion not in ("2.0", "3.0"):
             raise MdofError(f"{path}: FMI {md.fmiVersion} is not supported by this master "
-                            "(FMI 2.0 only)")
+                            "(FMI 2.0 and 3.0 only)")
         d = extract(str(path), unzipdir=tempfile.mkdtemp(dir=_TMP))
         _EXTRACTED[digest] = (d, md)
     d, md = _EXTRACTED[digest]
@@ -250,12 +250,22 @@ def _file_params(value: Any, var: Var, base: Path | None) -> Any:
     return value
 
 
+def new_instance(comp: sc.Component, base: Path | None) -> Instance:
+    """An FMI 2 :class:`Instance`, or an FMI 3 one (``orchestrator.fmi3_instance``)."""
+    path = resolve_fmu(comp.fmu, base)
+    if _load(path)[1].fmiVersion == "3.0":
+        from .fmi3_instance import Instance3
+
+        return Instance3(comp, path, base)
+    return Instance(comp, path, base)
+
+
 def build_plan(s: sc.Scenario) -> Plan:
     """Load and initialize the FMUs and schedule the data flow; errors before the run."""
     insts: dict[str, Instance] = {}
     try:
         for name, comp in s.components.items():
-            insts[name] = Instance(comp, None, s.base_dir)
+            insts[name] = new_instance(comp, s.base_dir)
         return _plan(s, insts)
     except BaseException:
         for i in insts.values():
@@ -380,16 +390,25 @@ def _plan(s: sc.Scenario, insts: dict[str, Instance]) -> Plan:
         if c.delay == 0:
             edge(("out", c.src, c.src_var), ("in", c.dst, c.dst_var))
 
-    # Kahn's algorithm, batching ready nodes of the same (kind, component)
+    # Kahn's algorithm over (kind, component) groups: a group whose remaining nodes are all
+    # ready goes first (one call covers it); otherwise the largest ready part of a group.
     ready = [k for k, d in indeg.items() if d == 0]
+    left: dict[tuple[str, str], int] = {}
+    for k in indeg:
+        left[k[:2]] = left.get(k[:2], 0) + 1
+    comp_order = {n: i for i, n in enumerate(insts)}
     order: list[tuple[str, str, list[str]]] = []
     done = 0
     while ready:
-        ready.sort(key=lambda k: (k[0] != "out", list(insts).index(k[1])))
-        kind, comp = ready[0][0], ready[0][1]
-        batch = [k for k in ready if k[0] == kind and k[1] == comp]
-        ready = [k for k in ready if not (k[0] == kind and k[1] == comp)]
-        order.append((kind, comp, [k[2] for k in batch]))
+        count: dict[tuple[str, str], int] = {}
+        for k in ready:
+            count[k[:2]] = count.get(k[:2], 0) + 1
+        group = min(count, key=lambda g: (count[g] < left[g], -count[g] if count[g] < left[g]
+                                          else 0, g[0] != "out", comp_order[g[1]]))
+        batch = [k for k in ready if k[:2] == group]
+        ready = [k for k in ready if k[:2] != group]
+        left[group] -= len(batch)
+        order.append((group[0], group[1], [k[2] for k in batch]))
         done += len(batch)
         for k in batch:
             for b in succ[k]:

@@ -1,0 +1,212 @@
+"""FMI 3.0 co-simulation FMUs in the master: scalar element names over FMI 3 arrays.
+
+The master (:mod:`orchestrator.master`) plans and steps scalar variables by name
+(``frame.x[1]``). An FMI 3 FMU declares arrays (``x`` of shape (3,), ``K`` of (3, 3)), so
+:class:`Instance3` exposes every array element under its FMI 2 scalar name
+(:func:`structure_fmu.fmi3_vars.element_names`: ``x[2]``, ``K[1,3]``, row-major) and gives
+the master the same call signatures it uses for FMI 2 (``get_real(c, vrs, n, values)``,
+``set_real(...)``, ``do_step(c, t, h, flag)``), so the FMI 2 hot path is not touched.
+
+* ``get_real`` reads the whole arrays that hold the requested elements with one
+  ``fmi3GetFloat64`` and picks the elements;
+* ``set_real`` updates the requested elements in a shadow copy of the inputs (initially their
+  start values) and sends the whole arrays with one ``fmi3SetFloat64`` (FMI 3 sets an array as
+  a whole);
+* parameters are set the same way, through the shadow.
+
+An FMI 3 output's dependencies name whole input arrays, so element ``a[1]`` depends on every
+element of ``F``: conservative, never missing a feedthrough.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
+
+from structure_fmu.fmi3_vars import element_names
+
+from . import scenario as sc
+from .errors import MdofError
+from .master import Instance, Var, _coerce, _load
+
+#: FMI 3 type -> the master's (FMI 2) type name; other FMI 3 types are not supported.
+TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
+
+
+def _parse_start(text: Any, typ: str, n: int) -> list[Any]:
+    if text is None:
+        return [None] * n
+    if typ == "String":
+        return [str(text)] * n
+    parts = str(text).split()
+    conv = {"Real": float, "Integer": int, "Boolean": lambda s: s in ("true", "1")}[typ]
+    vals = [conv(p) for p in parts]
+    return vals * n if len(vals) == 1 and n > 1 else vals
+
+
+class _Fmu3:
+    """FMI 2-style lifecycle names over fmpy's FMU3Slave (what the master's plan calls)."""
+
+    def __init__(self, fmu: FMU3Slave) -> None:
+        self.fmu = fmu
+        self.start = 0.0
+
+    def setupExperiment(self, startTime: float = 0.0) -> None:  # noqa: N802, N803
+        self.start = float(startTime)
+
+    def enterInitializationMode(self) -> None:  # noqa: N802
+        self.fmu.enterInitializationMode(startTime=self.start)
+
+    def exitInitializationMode(self) -> None:  # noqa: N802
+        self.fmu.exitInitializationMode()
+
+    def terminate(self) -> None:
+        self.fmu.terminate()
+
+    def freeInstance(self) -> None:  # noqa: N802
+        self.fmu.freeInstance()
+
+    def reset(self) -> None:
+        self.fmu.reset()
+
+
+class Instance3(Instance):
+    """One FMI 3.0 FMU instance with the interface of :class:`orchestrator.master.Instance`."""
+
+    def __init__(self, comp: sc.Component, path: Path, base: Path | None) -> None:  # noqa: D107
+        self.name = comp.name
+        self.path = path
+        self.dir, self.md, self.sha256 = _load(path)
+        md = self.md
+        elems: list[tuple[Any, int, int]] = []  # element -> (variable, fmi3 vr, offset)
+        self.vars: dict[str, Var] = {}
+        self._var_elems: dict[int, list[int]] = {}  # fmi3 vr -> its element indices
+        self._var_type: dict[int, str] = {}
+        deps: dict[str, list[str] | None] = {}
+        for u in md.outputs:
+            deps[u.variable.name] = (None if u.dependencies is None
+                                     else [d.name for d in u.dependencies])
+        for v in md.modelVariables:
+            if v.causality == "independent":
+                continue
+            if v.type not in TYPES:
+                raise MdofError(f"{path}: variable {v.name}: FMI 3 type {v.type} is not supported")
+            if any(d.start is None for d in v.dimensions):
+                raise MdofError(f"{path}: variable {v.name}: structural-parameter dimensions are "
+                                "not supported")
+            typ = TYPES[v.type]
+            shape = tuple(int(d.start) for d in v.dimensions)
+            names = element_names(v.name, shape)
+            starts = _parse_start(v.start, typ, len(names))
+            self._var_type[v.valueReference] = typ
+            self._var_elems[v.valueReference] = []
+            for j, n in enumerate(names):
+                self._var_elems[v.valueReference].append(len(elems))
+                dep = deps.get(v.name)
+                self.vars[n] = Var(comp.name, n, len(elems), typ, v.causality, starts[j], dep)
+                elems.append((v, v.valueReference, j))
+        # an output's dependencies name input arrays: expand them to element names
+        arrays = {v.name: v for v in md.modelVariables}
+        for var in self.vars.values():
+            if var.depends is not None:
+                var.depends = [n for d in var.depends for n in
+                               element_names(d, tuple(int(x.start) for x in arrays[d].dimensions))]
+        self._elem_vr = [e[1] for e in elems]
+        self._starts = [self.vars[n].start for n in self.vars]
+        self._shadow_py: list[Any] = list(self._starts)
+        self._shadow = np.array([float(s) if isinstance(s, int | float) else 0.0
+                                 for s in self._starts])
+        self._plans: dict[int, tuple] = {}
+        self.messages: list[str] = []
+        self.failed = False
+        raw = FMU3Slave(guid=md.guid, unzipDirectory=self.dir,
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp.name)
+        self.fmu = _Fmu3(raw)
+        self._raw = raw
+        self.call("instantiate", lambda: raw.instantiate(
+            loggingOn=True, logMessage=lambda env, st, cat, msg: self._log(env, None, st, cat, msg)))
+        self._unpath()
+        f = raw._functions
+        self.c = raw.component
+        self._get, self._set, self._step = f["fmi3GetFloat64"], f["fmi3SetFloat64"], f["fmi3DoStep"]
+        self._flags = [fmi3Boolean(False) for _ in range(3)]
+        self._last = fmi3Float64(0.0)
+        self._step_refs = (*[ctypes.byref(b) for b in self._flags], ctypes.byref(self._last))
+
+    def _unpath(self) -> None:
+        """pythonfmu3 prepends the resources folder to sys.path per instance: remove it."""
+        res = str(Path(self.dir, "resources"))
+        for p in (res, res + "/", res + "\\"):
+            while p in sys.path:
+                sys.path.remove(p)
+
+    # -- the master's call signatures -----------------------------------------------------
+    def _variables_of(self, elements: list[int]) -> list[int]:
+        out: list[int] = []
+        for k in elements:
+            if self._elem_vr[k] not in out:
+                out.append(self._elem_vr[k])
+        return out
+
+    def _plan_for(self, vrs: Any, n: int, buf: Any) -> tuple:
+        elements = [int(vrs[i]) for i in range(n)]
+        fvrs = self._variables_of(elements)
+        whole = [k for vr in fvrs for k in self._var_elems[vr]]
+        arr = (ctypes.c_uint32 * len(fvrs))(*fvrs)
+        vbuf = (ctypes.c_double * len(whole))()
+        plan = (vrs, arr, len(fvrs), vbuf, len(whole), np.ctypeslib.as_array(vbuf),
+                np.ctypeslib.as_array(buf, (n,)) if n else np.zeros(0),
+                np.array([whole.index(k) for k in elements], dtype=int),
+                np.array(elements, dtype=int), np.array(whole, dtype=int))
+        self._plans[id(vrs)] = plan
+        return plan
+
+    def get_real(self, c: Any, vrs: Any, n: int, buf: Any) -> int:
+        """fmi2GetReal's signature over fmi3GetFloat64 (element indices as value references)."""
+        p = self._plans.get(id(vrs)) or self._plan_for(vrs, n, buf)
+        st = self._get(c, p[1], p[2], p[3], p[4])
+        p[6][:] = p[5][p[7]]
+        return st
+
+    def set_real(self, c: Any, vrs: Any, n: int, buf: Any) -> int:
+        """fmi2SetReal's signature over fmi3SetFloat64: whole arrays from the shadow."""
+        p = self._plans.get(id(vrs)) or self._plan_for(vrs, n, buf)
+        self._shadow[p[8]] = p[6]
+        p[5][:] = self._shadow[p[9]]
+        return self._set(c, p[1], p[2], p[3], p[4])
+
+    def do_step(self, c: Any, t: float, h: float, flag: int) -> int:
+        """fmi2DoStep's signature over fmi3DoStep."""
+        return self._step(c, t, h, flag, *self._step_refs)
+
+    # -- parameters and lifecycle ---------------------------------------------------------
+    def set_parameter(self, name: str, value: Any, where: str) -> None:
+        v = self.var(name, where)
+        if v.causality not in ("parameter", "input"):
+            raise MdofError(f"{where}: {self.name}.{name} is a {v.causality}, not a parameter")
+        try:
+            value = _coerce(value, v.type)
+        except (TypeError, ValueError):
+            raise MdofError(f"{where}: {self.name}.{name} is {v.type}, got {value!r}") from None
+        k = v.vr
+        self._shadow_py[k] = value
+        if v.type == "Real":
+            self._shadow[k] = value
+        fvr = self._elem_vr[k]
+        values = [self._shadow_py[j] for j in self._var_elems[fvr]]
+        setter = {"Real": self._raw.setFloat64, "Integer": self._raw.setInt32,
+                  "Boolean": self._raw.setBoolean, "String": self._raw.setString}[v.type]
+        self.call(f"setting {name}", lambda: setter([fvr], values))
+
+    def reset(self) -> None:
+        """fmi3Reset; the shadow values go back to the start values."""
+        self.messages.clear()
+        self.call("reset", self.fmu.reset)
+        self._shadow_py = list(self._starts)
+        self._shadow[:] = [float(s) if isinstance(s, int | float) else 0.0 for s in self._starts]
+        self._unpath()
