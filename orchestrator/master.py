@@ -478,8 +478,19 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
     bounds = plan.bounds
     rec_idx = plan.record_idx
     n_out = plan.n_out
-    actions = plan.actions
-    steppers = [(inst, s.components[name].step_multiple)
+    rec_all = np.array_equal(rec_idx, np.arange(n_out))  # record = value vector: slice copy
+    absbuf = np.empty(n_out)
+    okbuf = np.empty(n_out, dtype=bool)
+    # per action: (is_get, multiple, fmi function, component, vrs, n, buffer, view, slots)
+    acts = []
+    for a in plan.actions:
+        slots = a.idx
+        if a.kind == "get" and np.array_equal(slots, np.arange(slots[0], slots[0] + a.n)):
+            slots = slice(int(slots[0]), int(slots[0]) + a.n)
+        fn = a.inst.get_real if a.kind == "get" else a.inst.set_real
+        acts.append((a.kind == "get", a.multiple, fn, a.inst.c, a.vrs, a.n, a.buf, a.view,
+                     slots, a.inst))
+    steppers = [(inst.do_step, inst.c, s.components[name].step_multiple, inst)
                 for name, inst in plan.instances.items()]
     error = None
     diverged = False
@@ -487,47 +498,49 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
     wall0 = time.perf_counter()
     bar = _Progress(n_steps, progress)
     k = 0
+    take = np.take
     try:
         for k in range(n_steps + 1):
             if nd:
                 vals[n_out:] = ring[rows, (k - plan.delayed_n) % ring_len]
-            for a in actions:
-                if k % a.multiple:
+            for is_get, m, fn, c, vrs, n, buf, view, slots, inst in acts:
+                if m != 1 and k % m:
                     continue
-                if a.kind == "get":
-                    st = a.inst.get_real(a.inst.c, a.vrs, a.n, a.buf)
+                if is_get:
+                    st = fn(c, vrs, n, buf)
                     if st > 1:
-                        raise _StepError(a.inst, "fmi2GetReal", st, t0 + k * h)
-                    vals[a.idx] = a.view
+                        raise _StepError(inst, "fmi2GetReal", st, t0 + k * h)
+                    vals[slots] = view
                 else:
-                    a.view[:] = vals[a.idx]
-                    st = a.inst.set_real(a.inst.c, a.vrs, a.n, a.buf)
+                    take(vals, slots, out=view)
+                    st = fn(c, vrs, n, buf)
                     if st > 1:
-                        raise _StepError(a.inst, "fmi2SetReal", st, t0 + k * h)
+                        raise _StepError(inst, "fmi2SetReal", st, t0 + k * h)
             out = vals[:n_out]
-            if not (np.abs(out) <= bounds).all():
-                bad = int(np.flatnonzero(~(np.abs(out) <= bounds))[0])
+            np.abs(out, out=absbuf)
+            if not np.less_equal(absbuf, bounds, out=okbuf).all():
+                bad = int(np.flatnonzero(~okbuf)[0])
                 why = ("is not finite" if not np.isfinite(out[bad])
                        else f"exceeds the bound {bounds[bad]:g}")
                 error = (f"diverged: {plan.out_names[bad]} = {out[bad]:.6g} {why} "
                          f"at t = {t0 + k * h:.6g} s")
                 diverged = True
                 times[j] = t0 + k * h
-                data[j] = vals[rec_idx]
+                data[j] = out if rec_all else vals[rec_idx]
                 j += 1
                 break
             if k % rec_every == 0:
                 times[j] = t0 + k * h
-                data[j] = vals[rec_idx]
+                data[j] = out if rec_all else vals[rec_idx]
                 j += 1
             if nd:
                 ring[:, k % ring_len] = vals[plan.delayed_src]
             if k == n_steps:
                 break
             t = t0 + k * h
-            for inst, m in steppers:
-                if k % m == 0:
-                    st = inst.do_step(inst.c, t, m * h, 1)
+            for do_step, c, m, inst in steppers:
+                if m == 1 or k % m == 0:
+                    st = do_step(c, t, m * h, 1)
                     if st > 1:
                         raise _StepError(inst, "fmi2DoStep", st, t)
             bar.update(k)

@@ -27,6 +27,13 @@ from pythonfmu.enums import Fmi2Status
 from .ports import Core
 
 
+def _span(idx: list[int]) -> slice | list[int]:
+    """A slice when the indices are contiguous (the fast path), else the list."""
+    if idx and idx == list(range(idx[0], idx[0] + len(idx))):
+        return slice(idx[0], idx[0] + len(idx))
+    return idx
+
+
 class CoreSlave(_PythonFmuSlave):
     """pythonfmu slave that exposes a :class:`~structure_fmu.ports.Core` through FMI 2."""
 
@@ -42,9 +49,11 @@ class CoreSlave(_PythonFmuSlave):
         self._outputs = [i for i, p in enumerate(ports) if p.causality == "output"]
         self._calc = [i for i, p in enumerate(ports) if p.causality == "calculatedParameter"]
         self._is_input = [p.causality == "input" for p in ports]
-        self._feedthrough = self.CORE.feedthrough()
+        self._in = _span(self._inputs)
+        self._out = _span(self._outputs)
         self._core: Core | None = None
-        self._dirty = False
+        self._dirty = False  # outputs are stale: recompute on the next get
+        self._u: np.ndarray | None = None  # cached input vector
         self._t0 = 0.0
 
     # -- lifecycle ----------------------------------------------------------------------
@@ -65,24 +74,31 @@ class CoreSlave(_PythonFmuSlave):
         self._refresh()
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        vals = self._vals
-        u = np.array([vals[i] for i in self._inputs], dtype=float)
-        core = self._core
         try:
-            core.step(current_time, step_size, u)
+            core = self._core
+            core.advance(current_time, step_size, self._input_vector())
+            core.t = current_time + step_size
         except Exception as exc:  # reported as a failed step (fmi2Discard), instance kept
             self.log(f"{self.CORE.MODEL}: {exc}", Fmi2Status.error)
             return False
-        for i, y in zip(self._outputs, core.outputs(u).tolist(), strict=True):
-            vals[i] = y
-        self._dirty = False
+        self._dirty = True
         return True
 
+    def _input_vector(self) -> np.ndarray:
+        """The inputs as an array, rebuilt only after a set."""
+        if self._u is None:
+            vals = self._vals
+            self._u = np.array(vals[self._in] if isinstance(self._in, slice)
+                               else [vals[i] for i in self._in], dtype=float)
+        return self._u
+
     def _refresh(self) -> None:
-        vals = self._vals
-        u = np.array([vals[i] for i in self._inputs], dtype=float)
-        for i, y in zip(self._outputs, self._core.outputs(u).tolist(), strict=True):
-            vals[i] = y
+        y = self._core.outputs(self._input_vector()).tolist()
+        if isinstance(self._out, slice):
+            self._vals[self._out] = y
+        else:
+            for i, v in zip(self._out, y, strict=True):
+                self._vals[i] = v
         self._dirty = False
 
     # -- values -------------------------------------------------------------------------
@@ -94,14 +110,16 @@ class CoreSlave(_PythonFmuSlave):
 
     def _set(self, vrs: list[int], values: list[Any]) -> None:
         vals = self._vals
-        started = self._core is not None
-        for vr, v in zip(vrs, values, strict=True):
-            if started and not self._is_input[vr]:
-                raise ValueError(f"{self._names[vr]} is not an input: it cannot be set after "
-                                 "initialization")
-            vals[vr] = v
-        if started and self._feedthrough:
+        if self._core is not None:
+            is_input = self._is_input
+            for vr in vrs:
+                if not is_input[vr]:
+                    raise ValueError(f"{self._names[vr]} is not an input: it cannot be set "
+                                     "after initialization")
             self._dirty = True
+        self._u = None
+        for vr, v in zip(vrs, values, strict=True):
+            vals[vr] = v
 
     get_real = get_integer = get_boolean = get_string = _get
     set_real = set_integer = set_boolean = set_string = _set
@@ -112,6 +130,7 @@ class CoreSlave(_PythonFmuSlave):
 
     def _set_fmu_state(self, state: Any) -> None:
         self._vals, self._core, self._dirty, self._t0 = copy.deepcopy(state)
+        self._u = None
 
     @staticmethod
     def _fmu_state_to_bytes(state: Any) -> bytes:

@@ -195,10 +195,24 @@ class GroundMotionCore(Core):
             t, acc = rec.t, rec.ag * G0
         self._t = t * ts
         self._a = acc * float(p["scale"])
+        self._tl, self._al = self._t.tolist(), self._a.tolist()
+        self._i = 0  # segment of the last query (queries move forward in time)
 
     def value(self, t: float) -> float:
         """Ground acceleration (m/s^2) at time ``t``, linear between samples, 0 outside."""
-        return float(np.interp(t, self._t, self._a, left=0.0, right=0.0))
+        tl, al = self._tl, self._al
+        if not tl[0] <= t <= tl[-1]:
+            return 0.0
+        i = self._i
+        if not tl[i] <= t:
+            i = 0
+        while tl[i + 1] < t:
+            i += 1
+        self._i = i
+        if t == tl[i + 1]:
+            return al[i + 1]
+        w = (t - tl[i]) / (tl[i + 1] - tl[i])
+        return al[i] + w * (al[i + 1] - al[i])
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
         return np.array([self.value(self.t)])

@@ -63,6 +63,11 @@ class SensorsCore(Core):
                                 float(p["noise_acceleration"])], n)
         if (self.sigma < 0).any():
             raise ValueError("noise rms values must be >= 0")
+        zero = np.zeros((n, n))
+        # ideal measurement y = S u of u = [x, v, a] (drift velocity row replaced when filtered)
+        self._s = np.block([[self.e, zero, zero],
+                            [zero, self.e if self.bandwidth == 0 else zero, zero],
+                            [zero, zero, np.eye(n)]])
         self.rng = np.random.default_rng(int(p["seed"]))
         self.noise = self._draw()
         self.zv = np.zeros(n)  # differentiator state (filtered drift velocity)
@@ -70,14 +75,14 @@ class SensorsCore(Core):
 
     def _draw(self) -> np.ndarray:
         if not self.sigma.any():
-            return np.zeros(3 * self.n)
+            return self.noise if hasattr(self, "noise") else np.zeros(3 * self.n)
         return self.sigma * self.rng.standard_normal(3 * self.n)
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
-        n = self.n
-        drift = self.e @ u[:n]
-        dv = self.e @ u[n:2 * n] if self.bandwidth == 0 else self.zv
-        return (np.concatenate([drift, dv, u[2 * n:]]) + self.noise) * self.mask
+        y = self._s @ u + self.noise
+        if self.bandwidth > 0:
+            y[self.n:2 * self.n] += self.zv
+        return y * self.mask
 
     def advance(self, t: float, h: float, u: np.ndarray) -> None:
         if self.bandwidth > 0:

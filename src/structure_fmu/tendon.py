@@ -15,6 +15,11 @@ from .lti import lag_coefficient
 from .ports import Core, Port
 
 
+def _clip(v: float, limit: float) -> float:
+    """v limited to [-limit, limit] (plain floats: this is on the per-step path)."""
+    return -limit if v < -limit else limit if v > limit else v
+
+
 class ActiveTendonCore(Core):
     """Commanded stroke -> tendon force on floor 1."""
 
@@ -50,16 +55,14 @@ class ActiveTendonCore(Core):
         self._h = None
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
-        s = float(np.clip(u[0] if self.bandwidth == 0 else self.s,
-                          -self.stroke_limit, self.stroke_limit))
-        f = float(np.clip(self.gain * s, -self.force_limit, self.force_limit))
-        return np.array([f, s])
+        s = _clip(float(u[0]) if self.bandwidth == 0 else self.s, self.stroke_limit)
+        return np.array([_clip(self.gain * s, self.force_limit), s])
 
     def advance(self, t: float, h: float, u: np.ndarray) -> None:
         if self.trip and abs(u[0]) > self.stroke_limit:
             raise RuntimeError(f"stroke command {u[0]:.6g} m exceeds the stroke limit "
                                f"{self.stroke_limit:g} m at t = {t:.6g} s: interlock tripped")
-        cmd = float(np.clip(u[0], -self.stroke_limit, self.stroke_limit))
+        cmd = _clip(float(u[0]), self.stroke_limit)
         if self.bandwidth == 0:
             self.s = cmd
             return

@@ -1,0 +1,139 @@
+"""Master speed and memory: `uncontrolled` plus a delayed feedback loop, 6 FMUs, 31.18 s at 1 ms.
+
+Prints the master's wall time and per-step cost and, in the same run, a plain numpy loop of
+the same discrete system (same matrices, same order of operations), their ratio (target
+<= 8x) and the master's peak memory (target <= 300 MB, measured in a fresh subprocess).
+
+    python benchmarks/bench_master.py
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+SCENARIO = {
+    "name": "bench-feedback", "extends": "uncontrolled",
+    "components": {
+        "sensors": {"fmu": "Sensors"},
+        "controller": {"fmu": "VelocityFeedback", "parameters": {"g[1]": 0.004}},
+        "filter": {"fmu": "Butterworth"},
+        "tendon": {"fmu": "ActiveTendon"}},
+    "connections": (
+        [{"from": f"frame.{q}[{i}]", "to": f"sensors.{q}[{i}]"} for q in "xva" for i in (1, 2, 3)]
+        + [{"from": f"sensors.drift_velocity[{i}]", "to": f"controller.drift_velocity[{i}]"}
+           for i in (1, 2, 3)]
+        + [{"from": "controller.u", "to": "filter.u[1]", "delay": 0.035},
+           {"from": "filter.y[1]", "to": "tendon.stroke_cmd"},
+           {"from": "tendon.F", "to": "frame.F[1]"}]),
+}
+
+
+def master_run() -> tuple[float, int, dict]:
+    import orchestrator
+
+    orchestrator.run(SCENARIO, ["experiment.stop=0.5"])  # warm: build, extract, import
+    r = orchestrator.run(SCENARIO)
+    assert r.ok, r.message
+    return r.wall_time_s, r.steps, {"x3_peak": r.peak("frame.x[3]"), "n_fmus": len(r.fmus)}
+
+
+def numpy_loop() -> tuple[float, int, float]:
+    """The same discrete system as one plain loop: ZOH frame, sensors, gain, delay, filter."""
+    from structure_fmu.butterworth import analog_ss
+    from structure_fmu.frame import Structure, drift_matrix
+    from structure_fmu.ground import load_record
+    from structure_fmu.lti import zoh
+    from structure_fmu.units import G0
+
+    h, n = 0.001, 31180
+    s = Structure()
+    ad, bd = s.discrete(h)
+    e = drift_matrix()
+    fa, fb, fc, _ = analog_ss(3, 5.0)
+    fad, fbd = zoh(fa, fb, h)
+    rec = load_record("elcentro")
+    t = h * np.arange(n + 1)
+    ag = 0.25 * G0 * np.interp(t, rec.t, rec.ag)
+    g = np.array([0.004, 0.0, 0.0])
+    gain = s.tendon_gain
+    delay = 35
+    ring = np.zeros(delay + 1)
+    z = np.zeros(6)
+    xf = np.zeros((3, 1))
+    u = np.zeros(4)
+    x3 = np.empty(n + 1)
+    t0 = time.perf_counter()
+    for k in range(n + 1):
+        dv = e @ z[3:]  # sensors
+        cmd = -g @ dv  # controller
+        ring[k % (delay + 1)] = cmd
+        delayed = ring[(k - delay) % (delay + 1)] if k >= delay else 0.0
+        stroke = (fc @ xf)[0, 0]  # filter output at t_k
+        u[0] = ag[k]
+        u[1] = gain * stroke  # tendon
+        x3[k] = z[2]
+        if k == n:
+            break
+        z = ad @ z + bd @ u
+        xf = fad @ xf + fbd * delayed
+    wall = time.perf_counter() - t0
+    return wall, n, float(np.abs(x3).max())
+
+
+def fmi_call_floor() -> tuple[float, int]:
+    """Cost of one fmi2GetReal through pythonfmu's binary (1 variable, no model work) and the
+    number of FMI calls the master makes per step for SCENARIO."""
+    import orchestrator.master as m
+    import orchestrator.scenario as sc
+
+    plan = m.build_plan(sc.load(SCENARIO))
+    try:
+        a = plan.actions[0]
+        i = a.inst
+        n = 20000
+        t0 = time.perf_counter()
+        for _ in range(n):
+            i.get_real(i.c, a.vrs, a.n, a.buf)
+        per_call = (time.perf_counter() - t0) / n
+        return per_call, len(plan.actions) + len(plan.instances)
+    finally:
+        for inst in plan.instances.values():
+            inst.free()
+
+
+def peak_memory_mb() -> float:
+    code = ("import resource, bench_master as b; b.master_run(); "
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=__file__.rsplit("/", 1)[0], check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    wall_m, steps, info = master_run()
+    wall_n, _, x3 = numpy_loop()
+    mem = peak_memory_mb()
+    per_call, calls = fmi_call_floor()
+    ratio = wall_m / wall_n
+    print(f"master     : {wall_m:7.3f} s for {steps} steps of {info['n_fmus']} FMUs "
+          f"= {1e6 * wall_m / steps:6.1f} us/step (peak |x3| {info['x3_peak']:.6g} m)")
+    print(f"numpy loop : {wall_n:7.3f} s = {1e6 * wall_n / steps:6.1f} us/step "
+          f"(peak |x3| {x3:.6g} m)")
+    print(f"ratio      : {ratio:5.2f}x  (target <= 8x)")
+    print(f"FMI floor  : {calls} FMI calls/step x {1e6 * per_call:.2f} us per empty call through "
+          f"pythonfmu = {1e6 * calls * per_call:.1f} us/step "
+          f"({calls * per_call * steps / wall_n:.1f}x the numpy loop before any model work)")
+    print(f"peak memory: {mem:6.1f} MB (master process, target <= 300 MB)")
+    print(json.dumps({"master_s": wall_m, "numpy_s": wall_n, "ratio": ratio, "peak_mb": mem,
+                      "fmi_call_us": 1e6 * per_call, "fmi_calls_per_step": calls,
+                      "self_maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+
+
+if __name__ == "__main__":
+    main()
