@@ -31,6 +31,8 @@ by the ideal command -G z_hat, the force the compensated, delayed loop is design
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, ClassVar
 
 import numpy as np
@@ -39,7 +41,9 @@ from structure_fmu.frame import N_FLOORS, Structure, drift_matrix, structure_por
 from structure_fmu.ports import Core, Port, vector_from, vector_ports
 from structure_fmu.units import LB2_S2_PER_IN2
 
+from .lqr import compensation_delays
 from .modal import (
+    LoopModes,
     compensate_modes,
     continuous_modes,
     drift_gain_to_state,
@@ -54,6 +58,29 @@ Q_OVER_R_REPORT = 5e4
 Q_OVER_R_SI = Q_OVER_R_REPORT * LB2_S2_PER_IN2
 #: The Δt of the gain that reproduces Table 5-III (docs/instantaneous.md, README).
 DT_GAIN = 0.02
+
+#: Table 5-III (experimental), report units: per floor, peak relative displacement (in), story
+#: drift (in), absolute acceleration (g); the report's reductions (%), its efficiencies per
+#: response (%) and the peak control force (% of the 6250 lb weight).
+TABLE_5_III: dict[str, dict[str, Any]] = {
+    "uncontrolled": {"x": [0.2134, 0.4594, 0.6323], "drift": [0.2134, 0.2621, 0.1787],
+                     "a": [0.1576, 0.2210, 0.3223]},
+    "open": {"x": [0.1444, 0.3324, 0.4623], "drift": [0.1444, 0.1952, 0.1299],
+             "a": [0.1156, 0.1605, 0.2373],
+             "red": {"x": [33.3, 27.6, 26.9], "drift": [33.3, 25.5, 27.4],
+                     "a": [26.6, 27.4, 26.4]},
+             "eff": {"x": 29.3, "drift": 28.7, "a": 26.8}, "force_pct": 2.20},
+    "open-closed": {"x": [0.1370, 0.2898, 0.4060], "drift": [0.1370, 0.1694, 0.1162],
+                    "a": [0.1146, 0.1576, 0.2129],
+                    "red": {"x": [35.8, 36.9, 35.8], "drift": [35.8, 35.4, 35.0],
+                            "a": [27.3, 28.6, 33.9]},
+                    "eff": {"x": 36.2, "drift": 35.4, "a": 29.9}, "force_pct": 3.84},
+    "closed": {"x": [0.1255, 0.2978, 0.4189], "drift": [0.1255, 0.1777, 0.1216],
+               "a": [0.0990, 0.1468, 0.2256],
+               "red": {"x": [41.2, 35.2, 33.7], "drift": [41.2, 32.2, 32.0],
+                       "a": [37.2, 33.6, 30.0]},
+               "eff": {"x": 36.7, "drift": 35.1, "a": 33.6}, "force_pct": 2.88},
+}
 
 
 def weight_matrix(beta: float, n: int = N_FLOORS) -> np.ndarray:
@@ -89,19 +116,66 @@ def ioc_gain(s: Structure, q_over_r: float, beta: float, dt: float) -> np.ndarra
     return drift_gain_to_state(g_y / s.tendon_gain, n)
 
 
-def compensated_gain(s: Structure, gain: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    """Phase-shift compensation of a state gain, mode by mode (eq. 4-2).
+@dataclass(frozen=True)
+class IocDesign:
+    """The law an instantaneous optimal controller implements.
 
-    The modal gains g1 = G_x Phi, g2 = G_v Phi (all floors reconstruct every mode exactly,
-    eq. 3-6) are shifted by the delays ``tau`` (one per mode) and mapped back to z.
+    Attributes
+    ----------
+    gain, gain_comp : (1, 2n) arrays
+        Designed (eq. 2-12) and phase-shift compensated (eq. 4-2) gains on z = [x, v],
+        stroke = -G z.
+    closed_loop : modal.LoopModes
+        The frame under the designed law, continuous and undelayed (eq. 2-7).
+    tau : (n,) array
+        Delay compensated in each mode (s).
+    """
+
+    gain: np.ndarray
+    gain_comp: np.ndarray
+    closed_loop: LoopModes
+    tau: np.ndarray
+
+
+def design_ioc(s: Structure, q_over_r: float = Q_OVER_R_SI, beta: float = 0.0,
+               dt: float = DT_GAIN, tau: float | np.ndarray = 0.0, filter_order: int = 0,
+               filter_cutoff: float = 5.0) -> IocDesign:
+    """Gain of eq. 2-12 and its per-mode phase-shift compensation (eq. 4-2).
+
+    Every mode is reconstructed from all stories (eq. 3-6, exact), its gains g1 = G_x Phi,
+    g2 = G_v Phi are shifted for the delay ``tau`` (plus the phase delay of a Butterworth
+    filter of ``filter_order``, as :func:`controller_fmu.lqr.compensation_delays`) at the
+    mode's designed closed-loop frequency, and mapped back to z, as the LQR controller does.
+
+    Parameters
+    ----------
+    s : Structure
+        The controller's model of the frame.
+    q_over_r, beta, dt : float
+        As :func:`ioc_gain`.
+    tau : float or (n,) array
+        Delay(s) compensated (s), one for all modes or one per mode; 0: none.
+    filter_order, filter_cutoff : int, float
+        Also compensate that filter's phase delay per mode (0: no filter).
     """
     n = s.n
+    gain = ioc_gain(s, q_over_r, beta, dt)
+    loop = continuous_modes(s, gain)
+    omega = 2 * np.pi * loop.frequency_hz
+    delays = compensation_delays(tau, loop.frequency_hz, filter_order, filter_cutoff)
+    if (delays < 0).any():
+        raise ValueError(f"compensation delays must be >= 0, got {delays}")
     mm = modal_model(s)
-    g = np.atleast_2d(gain)[0]
-    g1, g2 = g[:n] @ mm.phi, g[n:] @ mm.phi
-    g1c, g2c = compensate_modes(g1, g2, mm.omega, tau)
+    g1, g2 = gain[0, :n] @ mm.phi, gain[0, n:] @ mm.phi
+    g1c, g2c = compensate_modes(g1, g2, omega, delays)
     recon = reconstruction_matrix(mm.phi, np.arange(n), np.ones(n, dtype=bool))
-    return modal_law(g1c, g2c, recon, np.eye(n))
+    return IocDesign(gain, modal_law(g1c, g2c, recon, np.eye(n)), loop, delays)
+
+
+@lru_cache(maxsize=1)
+def _reference_design() -> IocDesign:
+    """The defaults (Table 5-I, Q/R = 5e4 lb^2 s^2/in^2, beta = 0, dt = 0.02 s, no delay)."""
+    return design_ioc(Structure())
 
 
 class IocCore(Core):
@@ -122,9 +196,15 @@ class IocCore(Core):
         d_in = tuple(f"drift[{i}]" for i in range(1, n + 1))
         v_in = tuple(f"drift_velocity[{i}]" for i in range(1, n + 1))
         depends = ((d_in + v_in) if cls.W_MEASURED else ()) + (("ag",) if cls.W_PREDICTED else ())
+        ref = _reference_design()
+        z_unit = ["1"] * n + ["s"] * n
         option = ([Port("measured_update", "parameter", "",
                         "d(t) from the measured state, eq. 2-11b (false: uncorrected eq. 2-11a)",
-                        True, type="Boolean")] if cls.RECURSION_OPTION else [])
+                        True, type="Boolean"),
+                   Port("recursion_sent_command", "parameter", "",
+                        "Drive the d(t) recursion with the compensated command sent instead of "
+                        "the designed one (with 2-11a and a phase shift: an unstable recursion)",
+                        False, type="Boolean")] if cls.RECURSION_OPTION else [])
         return (
             structure_ports() + tendon_ports()
             + [Port("Q_over_R", "parameter", "N2.s2/m2",
@@ -135,11 +215,19 @@ class IocCore(Core):
                Port("dt", "parameter", "s", "The time step Δt in the gain (dt/2) R^-1 B'E'QE",
                     DT_GAIN),
                Port("sample_period", "parameter", "s",
-                    "Controller sample period h (a multiple of the step it is given); the "
-                    "recursion step", 0.001)]
+                    "Controller sample period h, the step of the recursion (> 0; a multiple of "
+                    "the communication step)", 0.001)]
             + option
-            + vector_ports("tau", n, "parameter", "s", "Delay compensated by phase shift in "
-                           "mode {i} (eq. 4-2)", 0.0)
+            + [Port("delay", "parameter", "s", "Delay compensated by phase shift (eq. 4-2) in "
+                    "every mode (0: none)", 0.0),
+               Port("filter_order", "parameter", "", "Also compensate the phase delay of a "
+                    "Butterworth filter of this order at each mode's frequency (0: none)", 0,
+                    type="Integer"),
+               Port("filter_cutoff", "parameter", "Hz", "Cutoff of that Butterworth filter", 5.0),
+               Port("delay_per_mode", "parameter", "", "Use delay_mode[i] instead of delay and "
+                    "the filter", False, type="Boolean")]
+            + vector_ports("delay_mode", n, "parameter", "s",
+                           "Delay compensated in mode {i} when delay_per_mode", 0.0)
             + vector_ports("drift", n, "input", "m", "Measured drift of story {i}")
             + vector_ports("drift_velocity", n, "input", "m/s",
                            "Measured drift velocity of story {i}")
@@ -147,16 +235,21 @@ class IocCore(Core):
                     + ("" if cls.W_PREDICTED else " (not used by the closed-loop law)")),
                Port("u", "output", "m", "Actuator stroke command (tendon force / (4 kc cos "
                     "alpha))", depends=depends)]
-            + vector_ports("G_d", n, "calculatedParameter", "1",
-                           "Designed gain on the drift of story {i} (stroke per m)")
-            + vector_ports("G_v", n, "calculatedParameter", "s",
-                           "Designed gain on the drift velocity of story {i} (stroke per m/s)")
-            + vector_ports("Gc_d", n, "calculatedParameter", "1",
-                           "Compensated gain on the drift of story {i}")
-            + vector_ports("Gc_v", n, "calculatedParameter", "s",
-                           "Compensated gain on the drift velocity of story {i}")
+            + [Port(f"G[{i + 1}]", "calculatedParameter", z_unit[i],
+                    f"Designed gain on {'xv'[i // n]}{i % n + 1} (floor displacement/velocity "
+                    "relative to the ground), u = -G z (eq. 2-12)", float(ref.gain[0, i]))
+               for i in range(2 * n)]
+            + [Port(f"Gc[{i + 1}]", "calculatedParameter", z_unit[i],
+                    f"Compensated gain on {'xv'[i // n]}{i % n + 1} (eq. 4-2)",
+                    float(ref.gain_comp[0, i])) for i in range(2 * n)]
+            + vector_ports("f", n, "calculatedParameter", "Hz",
+                           "Closed-loop frequency of mode {i}, designed law, no delay",
+                           ref.closed_loop.frequency_hz)
             + vector_ports("zeta", n, "calculatedParameter", "1",
-                           "Designed closed-loop damping of mode {i} (continuous, no delay)")
+                           "Closed-loop damping ratio of mode {i}, designed law, no delay",
+                           ref.closed_loop.damping)
+            + vector_ports("tau", n, "calculatedParameter", "s", "Delay compensated in mode {i}",
+                           0.0)
         )
 
     def setup(self) -> None:
@@ -170,17 +263,24 @@ class IocCore(Core):
             raise ValueError("Q_over_R and beta must be >= 0")
         if self.dt <= 0 or self.period <= 0:
             raise ValueError("dt and sample_period must be > 0")
-        self.tau = vector_from(p, "tau", n)
+        if p["delay_per_mode"]:
+            tau: Any = vector_from(p, "delay_mode", n)
+            order = 0
+        else:
+            tau, order = float(p["delay"]), int(p["filter_order"])
+        self.design = design_ioc(s, self.q_over_r, self.beta, self.dt, tau, order,
+                                 float(p["filter_cutoff"]))
         self.measured_update = bool(p.get("measured_update", True))
-        self.gain = ioc_gain(s, self.q_over_r, self.beta, self.dt)[0]
-        self.gain_out = compensated_gain(s, self.gain, self.tau)[0]
-        a, b_floor, w = s.state_space
+        self.sent_in_recursion = bool(p.get("recursion_sent_command", False))
+        self.gain = self.design.gain[0]
+        self.gain_out = self.design.gain_comp[0]
+        _, b_floor, w = s.state_space
         h = self.period
         self.b_c = b_floor @ input_vector(s)  # state input of one unit of stroke
         self.phi_h = s.discrete(h)[0]  # e^{A h} = T exp(theta h) T^-1
         self.w = w
         self.e_inv = np.linalg.inv(drift_matrix(n))
-        # z_hat = a + k c, with k fixed: k = W_PRED (h/2) B_c
+        # z_hat = a + k c, with k fixed: k = W_PREDICTED (h/2) B_c
         self.k = self.W_PREDICTED * 0.5 * h * self.b_c
         self.gk = float(self.gain @ self.k)
         self.p = np.zeros(2 * n)  # T d(t - h), eq. 2-11
@@ -232,20 +332,19 @@ class IocCore(Core):
             return
         c, self.held, _ = self.law(u)
         if self.W_PREDICTED:
-            self.p = self.recursion(u, c)
+            self.p = self.recursion(u, self.held if self.sent_in_recursion else c)
         self.j += 1
 
     def calculated(self) -> dict[str, Any]:
-        n = N_FLOORS
-        e2 = np.kron(np.eye(2), drift_matrix(n))
-        gy = self.gain @ np.linalg.inv(e2)  # the same law on y = E z
-        gyc = self.gain_out @ np.linalg.inv(e2)
-        zeta = continuous_modes(self.structure, self.gain[None, :]).damping
+        d = self.design
         out: dict[str, Any] = {}
-        for i in range(n):
-            out[f"G_d[{i + 1}]"], out[f"G_v[{i + 1}]"] = float(gy[i]), float(gy[n + i])
-            out[f"Gc_d[{i + 1}]"], out[f"Gc_v[{i + 1}]"] = float(gyc[i]), float(gyc[n + i])
-            out[f"zeta[{i + 1}]"] = float(zeta[i])
+        for i in range(2 * N_FLOORS):
+            out[f"G[{i + 1}]"] = float(d.gain[0, i])
+            out[f"Gc[{i + 1}]"] = float(d.gain_comp[0, i])
+        for i in range(N_FLOORS):
+            out[f"f[{i + 1}]"] = float(d.closed_loop.frequency_hz[i])
+            out[f"zeta[{i + 1}]"] = float(d.closed_loop.damping[i])
+            out[f"tau[{i + 1}]"] = float(d.tau[i])
         return out
 
 
