@@ -211,3 +211,28 @@ def test_core_parameters_and_errors():
         LqrControllerCore({"measured[2]": False})
     with pytest.raises(ValueError, match="no controlled mode"):
         LqrControllerCore({f"controlled[{i}]": False for i in (1, 2, 3)})
+
+
+def test_mdof_design_json_and_text(capsys):
+    import json
+
+    from orchestrator.cli import main
+
+    for modes in (1, 3):
+        assert main(["design", "lqr", "--modes", str(modes), "--json"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert set(out) == {"gain", "frequency_hz", "damping_pct"}
+        d = design_lqr(S, [0] if modes == 1 else [0, 1, 2])
+        np.testing.assert_allclose(out["gain"], d.gain[0], atol=1e-6)
+        np.testing.assert_allclose(out["damping_pct"], 100 * d.closed_loop.damping, atol=1e-3)
+        assert len(out["frequency_hz"]) == 3
+    assert main(["design", "lqr", "--delay", "0.035"]) == 0
+    text = capsys.readouterr().out
+    assert "Table 5-II" in text and "0.1857" in text and "lb/in" in text
+    assert "compensated loop stable; uncompensated UNSTABLE" in text
+    assert main(["design", "lqr", "--modes", "1", "--delay", "0.035", "--measured", "1",
+                 "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["stable"] is False  # observation spillover
+    assert main(["design", "lqr", "--measured", "1"]) == 2
+    assert "cannot reconstruct 3 modes" in capsys.readouterr().err
+    assert main(["design", "lqr", "--delay", "0.0351", "--step", "0.001"]) == 2
