@@ -174,3 +174,40 @@ def test_api_frame_and_summary(uncontrolled):
     assert v["peak"] == pytest.approx(np.abs(df["frame.x[3]"]).max())
     assert df["time"][np.abs(df["frame.x[3]"]).argmax()] == v["t_peak"]
     assert s["steps"] == 31180 and not s["diverged"] and s["realtime_factor"] > 0
+
+
+def test_loop_without_feedthrough_is_jacobi_and_exact():
+    """frame -> VelocityFeedback -> filter (no feedthrough) -> tendon -> frame.F[1], no delay:
+    the filter's input at t_k comes from the frame's output at t_k (Gauss-Seidel through the
+    feedthrough controller), its output at t_k is its state, and all step from t_k together."""
+    from structure_fmu.butterworth import analog_ss
+    from structure_fmu.lti import zoh
+
+    scenario = {"extends": "uncontrolled", "experiment": {"stop": 5.0},
+                "components": {"controller": {"fmu": "VelocityFeedback",
+                                              "parameters": {"g[1]": 0.004}},
+                               "filter": {"fmu": "Butterworth"},
+                               "tendon": {"fmu": "ActiveTendon"}},
+                "connections": [{"from": "frame.drift_velocity[1]",
+                                 "to": "controller.drift_velocity[1]"},
+                                {"from": "controller.u", "to": "filter.u[1]"},
+                                {"from": "filter.y[1]", "to": "tendon.stroke_cmd"},
+                                {"from": "tendon.F", "to": "frame.F[1]"}]}
+    r = orchestrator.run(scenario)
+    assert r.ok, r.message
+    gain = Structure().tendon_gain
+    fa, fb, fc, _ = analog_ss(3, 5.0)
+    fad, fbd = zoh(fa, fb, 0.001)
+    xf = np.zeros((3, 1))
+
+    def force(k, z):
+        nonlocal xf
+        f = gain * (fc @ xf)[0, 0]  # filter output at t_k (its state)
+        xf = fad @ xf + fbd * (-0.004 * z[k, 3])  # filter input at t_k: -g v1(t_k)
+        return np.array([f, 0.0, 0.0])
+
+    z = exact_frame(r["ground.ag"], force, 0.001)
+    for i in range(3):
+        err = np.max(np.abs(r[f"frame.x[{i + 1}]"] - z[:, i])) / np.max(np.abs(z[:, i]))
+        assert err < 1e-9, (i, err)
+    assert np.max(np.abs(r["tendon.F"])) > 100.0  # the loop acts (N)
