@@ -25,7 +25,7 @@ import structure_fmu
 from structure_fmu.ports import Core, Port
 from structure_fmu.units import UNITS
 
-from . import __version__, paths
+from . import __version__, cshim, paths
 
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 PACKAGES = (structure_fmu, controller_fmu)
@@ -141,10 +141,16 @@ def _package_files(extra: object = pythonfmu) -> Iterable[tuple[str, Path]]:
 
 
 def _binaries(model: str) -> Iterable[tuple[str, Path]]:
+    """pythonfmu's binaries; on linux64 behind the C shim of :mod:`orchestrator.cshim`."""
     src = Path(pythonfmu.__file__).parent / "resources" / "binaries"
+    shim, _ = cshim.shim_library()
     for platform, ext in (("linux64", ".so"), ("win64", ".dll")):
         for f in sorted((src / platform).glob(f"*{ext}")):
-            yield f"binaries/{platform}/{model}{ext}", f
+            if platform == "linux64" and shim is not None:
+                yield f"binaries/{platform}/{cshim.PYTHONFMU_LIB}", f
+                yield f"binaries/{platform}/{model}{ext}", shim
+            else:
+                yield f"binaries/{platform}/{model}{ext}", f
 
 
 def fmu_contents(core: type[Core]) -> tuple[str, dict[str, bytes]]:
@@ -156,6 +162,9 @@ def fmu_contents(core: type[Core]) -> tuple[str, dict[str, bytes]]:
     }
     for arc, f in (*_package_files(), *_binaries(core.MODEL)):
         files[arc] = f.read_bytes()
+    needs = cshim.python_needs()
+    if needs is not None and cshim.shim_library()[0] is not None:
+        files[cshim.CONFIG] = needs.text().encode()
     digest = hashlib.sha256()
     digest.update(model_description(core, "{guid}"))
     for arc in sorted(files):
