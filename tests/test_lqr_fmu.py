@@ -60,10 +60,12 @@ def test_fmu_designs_at_initialization_and_exposes_gains(fmu_dir):
     assert one["tau[1]"] == 0.0
 
 
-def _augmented_run(name: str, stop: float, filt: bool) -> tuple[np.ndarray, np.ndarray]:
+def _augmented_run(name: str, stop: float, filt: bool,
+                   hold: int) -> tuple[np.ndarray, np.ndarray]:
     """Free vibration from x0 through the master, and the exact discrete recursion."""
     x0 = np.array([2e-3, 4e-3, 5e-3])
-    sets = ["ground.scale=0", f"experiment.stop={stop}"] + [
+    sets = ["ground.scale=0", f"experiment.stop={stop}",
+            f"controller.sample_period={hold * 0.001 if hold > 1 else 0.0}"] + [
         f"frame.x0[{i + 1}]={x0[i]}" for i in range(3)]
     res = orchestrator.run(name, sets)
     assert res.ok, res.message
@@ -71,22 +73,25 @@ def _augmented_run(name: str, stop: float, filt: bool) -> tuple[np.ndarray, np.n
         gain = design_lqr(S, tau=0.035).gain_comp
     else:
         gain = design_lqr(S, [0], tau=0.088).gain_comp
-    mono = modal.discrete_loop(S, gain, 0.001, 35, 1, analog_ss(3, 5.0) if filt else None)
+    mono = modal.discrete_loop(S, gain, 0.001, 35, hold, analog_ss(3, 5.0) if filt else None)
     state = np.zeros(mono.shape[0])
     state[:3] = x0
-    ref = np.empty((len(res.time), 3))
-    for k in range(len(res.time)):
+    got = np.column_stack([res[v] for v in FLOORS])[::hold]  # at the sample instants
+    ref = np.empty_like(got)
+    for k in range(len(got)):
         ref[k] = state[:3]
         state = mono @ state
-    return np.column_stack([res[v] for v in FLOORS]), ref
+    return got, ref
 
 
-@pytest.mark.parametrize("name,filt", [("lqr-3modes-35ms", False),
-                                       ("lqr-1mode-filter-88ms", True)])
-def test_cosimulation_equals_the_exact_discrete_loop(name, filt):
-    """The FMU loop (sensors, controller, 35 ms delay, filter, tendon, frame) is the model the
-    stability analysis evaluates: same trajectory to rounding."""
-    got, ref = _augmented_run(name, 1.5, filt)
+@pytest.mark.parametrize("name,filt,hold", [("lqr-3modes-35ms", False, 1),
+                                            ("lqr-1mode-filter-88ms", True, 1),
+                                            ("lqr-3modes-35ms", False, 5)])
+def test_cosimulation_equals_the_exact_discrete_loop(name, filt, hold):
+    """The FMU loop (sensors, controller, 35 ms delay, filter, tendon, frame; the controller
+    sampling every step or every 5 ms) is the model the stability analysis evaluates: same
+    trajectory to rounding."""
+    got, ref = _augmented_run(name, 1.5, filt, hold)
     assert np.abs(ref).max() > 1e-3
     np.testing.assert_allclose(got, ref, atol=1e-12 * np.abs(ref).max() + 1e-15, rtol=1e-9)
 
