@@ -67,9 +67,16 @@ def python_needs() -> PythonNeeds | None:
         for folder in (Path(libdir), Path(libdir) / multiarch):
             if name and ".so" in name and (folder / name).is_file():
                 pkgs = tuple((p, importlib.metadata.version(p)) for p in PACKAGES)
-                return PythonNeeds(platform.python_version(), str(folder / name),
-                                   str(Path(sys.executable).absolute()), pkgs)
+                return PythonNeeds(platform.python_version(), str(folder / name), executable(), pkgs)
     return None
+
+
+def executable() -> str:
+    """The environment's ``bin/pythonX.Y`` (the same however the build was started: ``mdof``,
+    ``python``, ``python3``), else ``sys.executable``."""
+    v = sys.version_info
+    canonical = Path(sys.prefix) / "bin" / f"python{v.major}.{v.minor}"
+    return str(canonical if canonical.is_file() else Path(sys.executable).absolute())
 
 
 def _cache_dir() -> Path:
@@ -121,9 +128,9 @@ def shim_library() -> tuple[Path | None, str]:
 def describe() -> str:
     """One line for ``mdof build``: which hosts the FMUs run in, and on which Python."""
     needs = python_needs()
-    py = f"Python {sys.version_info.major}.{sys.version_info.minor} with numpy and scipy"
+    py = f"Python {sys.version_info.major}.{sys.version_info.minor} hosts with numpy and scipy"
     lib, why = shim_library()
     if lib is None or needs is None:
-        return f"they run in a {py} host only ({why})"
-    return (f"they run in a {py} host, and in hosts without Python through {needs.libpython} "
-            f"and {Path(needs.executable).parent.parent} ({CONFIG} in each FMU)")
+        return f"they run in {py} only ({why})"
+    return (f"they run in {py}, and in hosts without Python on {needs.libpython} started as "
+            f"{needs.executable} (see {CONFIG} in each FMU)")

@@ -119,7 +119,8 @@ def test_fmus_state_the_python_they_need(specs):
         text = (s.dir / cshim.CONFIG).read_text()
         keys = dict(re.findall(r"(?m)^(\w+) = (.*)$", text))
         assert keys["python"] == platform.python_version(), m
-        assert Path(keys["executable"]) == Path(sys.executable).absolute(), m
+        assert keys["executable"] == needs.executable, m
+        assert Path(keys["executable"]).parent == Path(sys.executable).absolute().parent, m
         assert Path(keys["libpython"]).is_file(), m
         assert (s.dir / "binaries" / "linux64" / cshim.PYTHONFMU_LIB).is_file(), m
 
