@@ -35,8 +35,9 @@ def _build(p: argparse.ArgumentParser):
         out = build_all(a.dest, a.models or None)
         for f in out:
             print(f"built {f}")
-        print(f"{len(out)} FMUs in {time.perf_counter() - t0:.1f} s; they run in a Python "
-              f"{sys.version_info.major}.{sys.version_info.minor} host with numpy and scipy")
+        from .cshim import describe
+
+        print(f"{len(out)} FMUs in {time.perf_counter() - t0:.1f} s; {describe()}")
         return 0
 
     return run
