@@ -70,17 +70,20 @@ def parse(stdout: str) -> dict[tuple[str, str], dict[int, float]]:
 
 
 def test_every_fmu_runs_in_a_c_host_without_python(host, specs):
-    """All FMUs in one C process (two instances each, instance b on its own thread)."""
-    proc = run_host(host, "threads", specs.values())
+    """All FMUs in one C process (two instances each, instance b on its own thread), then the
+    Frame once more after its library was dlclosed."""
+    again = dataclasses.replace(specs["Frame"], name="Frame-again")
+    proc = run_host(host, "threads", [*specs.values(), again])
     assert proc.returncode == 0, proc.stderr[-3000:]
     got = parse(proc.stdout)
-    assert {m for m, _ in got} == set(MODELS)
+    assert {m for m, _ in got} == {*MODELS, again.name}
     for m, s in specs.items():
         ref = python_host_run(s, STEPS, H)
         for inst in SCALES:
-            c_vals = [got[m, inst][vr] for vr in s.outputs]
-            np.testing.assert_allclose(c_vals, ref[inst], rtol=1e-15, atol=0,
-                                       err_msg=f"{m} instance {inst}")
+            for name in (m, again.name) if m == "Frame" else (m,):
+                c_vals = [got[name, inst][vr] for vr in s.outputs]
+                np.testing.assert_allclose(c_vals, ref[inst], rtol=1e-15, atol=0,
+                                           err_msg=f"{name} instance {inst}")
         assert any(v != 0.0 for inst in SCALES for v in ref[inst]), f"{m}: outputs all zero"
 
 
