@@ -286,25 +286,31 @@ def load(ref: str | Path, overrides: list[str] | None = None) -> Sweep:
             scen = values.get(SCENARIO_AXIS, base_ref)
             sets = fixed + [f"{a}={literal(v)}" for a, v in values.items() if a != SCENARIO_AXIS]
             points.append(Point(len(points), gname, scen, values, tuple(sets)))
-    ref_raw = data.get("reference", {})
-    if ref_raw is False:
-        reference = None
-    elif isinstance(ref_raw, dict) and not set(ref_raw) - {"scenario", "components"}:
-        comps = ref_raw.get("components", ["ground"])
-        if not isinstance(comps, list) or not all(isinstance(c, str) for c in comps):
-            raise MdofError(f"{name}: reference.components: expected a list of component names")
-        reference = Reference(_scenario_ref(ref_raw.get("scenario", "uncontrolled"), base,
-                                            f"{name}: reference.scenario"), tuple(comps))
-    else:
+    return Sweep(name, str(data.get("description", "")), points, axis_names,
+                 _reference(data.get("reference", {}), base, name), _reductions(data, name),
+                 base, data)
+
+
+def _reference(raw: Any, base: Path, name: str) -> Reference | None:
+    if raw is False:
+        return None
+    if not isinstance(raw, dict) or set(raw) - {"scenario", "components"}:
         raise MdofError(f"{name}: reference: expected false or a table with scenario, components")
+    comps = raw.get("components", ["ground"])
+    if not isinstance(comps, list) or not all(isinstance(c, str) for c in comps):
+        raise MdofError(f"{name}: reference.components: expected a list of component names")
+    return Reference(_scenario_ref(raw.get("scenario", "uncontrolled"), base,
+                                   f"{name}: reference.scenario"), tuple(comps))
+
+
+def _reductions(data: dict[str, Any], name: str) -> list[str]:
     metrics = data.get("metrics", {})
     if not isinstance(metrics, dict) or set(metrics) - {"reductions"}:
         raise MdofError(f"{name}: metrics: expected a table with 'reductions' (patterns)")
     reductions = metrics.get("reductions", REDUCTIONS)
     if not isinstance(reductions, list) or not all(isinstance(r, str) for r in reductions):
         raise MdofError(f"{name}: metrics.reductions: expected a list of variable patterns")
-    return Sweep(name, str(data.get("description", "")), points, axis_names, reference,
-                 list(reductions), base, data)
+    return list(reductions)
 
 
 # -- client side: resolve a run and collect the files it needs ------------------------------
@@ -317,21 +323,28 @@ class Task:
     kind: str  # "point" or "reference"
     data: dict[str, Any]
     files: list[tuple[str, str, str, str]]  # (component, "fmu" or parameter, sha256, file name)
-    paths: dict[str, Path]  # sha256 -> client-side file
+    blobs: dict[str, bytes]  # sha256 -> the file's bytes, read once (what is hashed is sent)
     ref: str | None = None  # the reference run's id (points)
     outputs: bool = False
 
+    @property
+    def file_key(self) -> list[str]:
+        """The sha256 of every file the run reads: a resumed run reruns when one changed."""
+        return sorted(self.blobs)
 
-_DIGESTS: dict[tuple[str, int, int], str] = {}
+
+_FILES: dict[tuple[str, int, int], tuple[str, bytes]] = {}
 
 
-def digest(path: Path) -> str:
-    """sha256 of a file, cached by (path, mtime, size)."""
+def read_file(path: Path) -> tuple[str, bytes]:
+    """(sha256, bytes) of a file, read once per (path, mtime, size): a snapshot that stays
+    consistent if the file is rebuilt while the sweep runs."""
     st = path.stat()
     key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
-    if key not in _DIGESTS:
-        _DIGESTS[key] = hashlib.sha256(path.read_bytes()).hexdigest()
-    return _DIGESTS[key]
+    if key not in _FILES:
+        blob = path.read_bytes()
+        _FILES[key] = (hashlib.sha256(blob).hexdigest(), blob)
+    return _FILES[key]
 
 
 def _file_param(value: Any, base: Path | None) -> Path | None:
@@ -355,20 +368,20 @@ def prepare(scenario: str | dict[str, Any], overrides: tuple[str, ...] | list[st
     s = sc.load(scenario, list(overrides))
     data = copy.deepcopy(s.source)
     data["name"] = s.name
-    files, where = [], {}
+    files, blobs = [], {}
     for name, comp in s.components.items():
         path = resolve_fmu(comp.fmu, s.base_dir).resolve()
-        sha = digest(path)
-        where[sha] = path
+        sha, blob = read_file(path)
+        blobs[sha] = blob
         files.append((name, "fmu", sha, path.name))
         for pname, value in comp.parameters.items():
             f = _file_param(value, s.base_dir)
             if f is not None:
-                sha = digest(f)
-                where[sha] = f
+                sha, blob = read_file(f)
+                blobs[sha] = blob
                 files.append((name, pname, sha, f.name))
     rid = id_ or run_id(str(scenario), overrides)
-    return Task(rid, kind, data, files, where), s
+    return Task(rid, kind, data, files, blobs), s
 
 
 def _absolute(comp: sc.Component, base: Path | None) -> dict[str, Any]:
@@ -416,6 +429,7 @@ def plan_tasks(sweep: Sweep, outputs: bool = False
     refs : dict
         point index -> reference run id.
     """
+    _FILES.clear()  # one snapshot of the files per sweep
     tasks: dict[str, Task] = {}
     failed: dict[str, str] = {}
     refs: dict[int, str] = {}
@@ -538,7 +552,8 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
     scheduler : str
         ``tcp://host:port`` of an existing Dask scheduler (``workers`` is then ignored).
     resume : bool
-        Skip the runs already recorded in ``out/points.jsonl`` (failed ones run again).
+        Skip the runs already recorded in ``out/points.jsonl``; failed ones, and those whose
+        FMU or record files changed since, run again.
     outputs : bool
         Also write every point's time series to ``out/points/<id>.parquet``.
     progress : bool or None
@@ -562,8 +577,8 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
         raise MdofError(f"{out} already holds a sweep: use --resume or another --out")
     tasks, unresolved, refs = plan_tasks(sweep, outputs)
     rows = _read_rows(log_path) if resume else {}
-    todo = [t for t in tasks.values()
-            if t.id not in rows or rows[t.id].get("status") == "failed"]
+    todo = [t for t in tasks.values() if t.id not in rows or rows[t.id].get("status") == "failed"
+            or rows[t.id].get("files") != t.file_key]
     out.mkdir(parents=True, exist_ok=True)
     if log_path.is_file() and not log_path.read_bytes().endswith(b"\n"):
         with open(log_path, "a") as log:  # a line cut by an interruption stays a line of its own
@@ -585,8 +600,7 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
                     "error": err})
         if todo and workers == 0 and not scheduler:
             for t in todo:
-                record(sweep_worker.run_task(_payload(t), {sha: p.read_bytes()
-                                                           for sha, p in t.paths.items()}))
+                record({**sweep_worker.run_task(_payload(t), t.blobs), "files": t.file_key})
                 bar.update()
         elif todo:
             with _client(workers, scheduler) as client:
@@ -601,13 +615,13 @@ def _submit_all(client: Any, todo: list[Task], record: Callable[[dict], None], b
     """Submit every task (files scattered once, by content) and record rows as they finish."""
     from dask.distributed import as_completed
 
-    paths_ = {sha: p for t in todo for sha, p in t.paths.items()}
-    blobs = client.scatter({f"mdof-file-{sha}": p.read_bytes() for sha, p in paths_.items()},
+    files = {sha: b for t in todo for sha, b in t.blobs.items()}
+    blobs = client.scatter({f"mdof-file-{sha}": b for sha, b in files.items()},
                            broadcast=True, hash=False)
     futures = {}
     for t in todo:
         fut = client.submit(sweep_worker.run_task, _payload(t),
-                            {sha: blobs[f"mdof-file-{sha}"] for sha in t.paths},
+                            {sha: blobs[f"mdof-file-{sha}"] for sha in t.blobs},
                             key=f"mdof-{t.kind}-{t.id}-{uuid.uuid4().hex[:8]}", pure=False,
                             priority=1 if t.kind == "reference" else 0)
         futures[fut] = t
@@ -619,7 +633,7 @@ def _submit_all(client: Any, todo: list[Task], record: Callable[[dict], None], b
             row = {"id": t.id, "kind": t.kind, "status": "failed", "diverged": False,
                    "error": f"{type(exc).__name__}: {exc}"}
         fut.release()
-        record(row)
+        record({**row, "files": t.file_key})
         bar.update()
 
 

@@ -119,7 +119,7 @@ def test_worker_runs_from_its_own_copies_of_the_files(tmp_path, record, fmu_dir)
     rec = tmp_path / "moved.csv"
     rec.write_bytes(record.read_bytes())
     task, _ = sw.prepare("uncontrolled", ["experiment.stop=1.0", f"ground.record={sw.literal(str(rec))}"])
-    blobs = {sha: p.read_bytes() for sha, p in task.paths.items()}
+    blobs = task.blobs
     rec.unlink()
     row = sweep_worker.run_task(sw._payload(task), blobs)
     rec.write_bytes(record.read_bytes())
@@ -139,6 +139,23 @@ set = ["experiment.stop=0.2"]
     assert list(res.table["status"]) == ["ok", "failed"]
     assert "FMU file not found: no/such/Frame.fmu" in res.table["error"][1]
     assert res.ran == 2  # the good point and its reference; the bad one never ran
+
+
+def test_resume_reruns_a_point_whose_file_changed(tmp_path, record, fmu_dir):
+    for n in ("a.csv", "b.csv"):
+        (tmp_path / n).write_bytes(record.read_bytes())
+    f = _sweep_file(tmp_path, """
+scenario = "uncontrolled"
+set = ["experiment.stop=0.3"]
+[axes]
+"ground.record" = ["a.csv", "b.csv"]
+""")
+    first = sw.run(f, out=tmp_path / "out", workers=0, progress=False)
+    assert first.ran == 4  # two points, two references (the same bytes, other file names)
+    (tmp_path / "b.csv").write_text(record.read_text() + "\n2.000,0.0\n")  # one more sample
+    again = sw.run(f, out=tmp_path / "out", workers=0, resume=True, progress=False)
+    assert again.ran == 2  # point b and its reference: their record changed
+    assert again.table["status"].tolist() == ["ok", "ok"]
 
 
 def test_cli_lists_and_refuses(capsys):
