@@ -1,8 +1,9 @@
-"""``mdof study ioc``: Fig. 5-11 of NCEER-88-0025 (IOC efficiency vs Q/R and beta), locally.
+"""``mdof study ioc``: Fig. 5-11 of NCEER-88-0025 (IOC efficiency vs Q/R and beta) as a sweep.
 
 The per-point computation is :func:`efficiency_metrics`, a plain function (a scenario and
 ``--set`` overrides -> peaks, reductions, efficiencies and peak force) that a sweep engine can
-call; :func:`run_study` maps it over the Fig. 5-11 grid on local processes and
+call; :func:`run_study` runs the Fig. 5-11 grid through the sweep engine (the shipped
+``ioc-fig5-11`` sweep holds the same points; :mod:`orchestrator.sweep`, Dask) and
 :func:`table_5_iii` runs the three ``ioc-*-35ms`` scenarios for the Table 5-III comparison.
 
 Definitions (Table 5-III's notes): reduction = 100 (1 - peak controlled / peak uncontrolled)
@@ -18,7 +19,6 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -129,10 +129,6 @@ def efficiency_metrics(scenario: str, overrides: Sequence[str] = (),
     return row
 
 
-def _point(args: tuple[str, tuple[str, ...], dict[str, float]]) -> dict[str, Any]:
-    return efficiency_metrics(*args)
-
-
 def study_points(qr: Sequence[float] = FIG_QR, beta: Sequence[float] = FIG_BETA,
                  algorithms: Sequence[str] = tuple(ALGORITHMS), sets: Sequence[str] = ()
                  ) -> list[dict[str, Any]]:
@@ -151,46 +147,43 @@ def study_points(qr: Sequence[float] = FIG_QR, beta: Sequence[float] = FIG_BETA,
     return pts
 
 
-def _prebuild(scenarios: Sequence[str]) -> None:
-    """Build stale FMUs once in this process, before worker processes use them."""
-    from .fmu_files import resolve_fmu
-    from .scenario import load
-
-    for name in scenarios:
-        s = load(name)
-        for c in s.components.values():
-            resolve_fmu(c.fmu, s.base_dir)
-
-
 def run_study(points: list[dict[str, Any]], jobs: int = 1, sets: Sequence[str] = (),
-              progress: Callable[[int, int], None] | None = None) -> Any:
-    """Run the points (:func:`study_points`); returns a pandas DataFrame, one row per point.
+              progress: bool | None = None, scheduler: str | None = None,
+              out: str | Path | None = None) -> Any:
+    """Run the points (:func:`study_points`) through the sweep engine (:mod:`orchestrator.sweep`).
 
-    Identical (scenario, overrides) are run once.
+    ``jobs`` worker processes of a Dask LocalCluster (1: in this process), or an existing
+    cluster at ``scheduler``; each point is measured against the uncontrolled run with its
+    experiment, ground and frame (the same reference as :func:`efficiency_metrics`). The
+    sweep's own files (``results.csv``/``.parquet``, ``points.jsonl``) go to ``out`` (default:
+    a temporary folder). Returns a pandas DataFrame, one row per point; identical (scenario,
+    overrides) are run once.
     """
+    import tempfile
+
     import pandas as pd
 
-    base = baseline_peaks("uncontrolled", baseline_overrides([*sets]))
-    _prebuild(sorted({p["scenario"] for p in points}))
-    keys = list(dict.fromkeys((p["scenario"], tuple(p["overrides"])) for p in points))
-    tasks = [(s, o, base) for s, o in keys]
-    results: dict[tuple[str, tuple[str, ...]], dict[str, Any]] = {}
-    if jobs > 1:
-        with ProcessPoolExecutor(max_workers=jobs) as ex:
-            for k, r in zip(keys, ex.map(_point, tasks), strict=True):
-                results[k] = r
-                if progress:
-                    progress(len(results), len(keys))
-    else:
-        for k, t in zip(keys, tasks, strict=True):
-            results[k] = _point(t)
-            if progress:
-                progress(len(results), len(keys))
+    from . import sweep as sw
+
+    sweep = sw.Sweep("study-ioc", "Fig. 5-11", [
+        sw.Point(i, p["panel"], p["scenario"], {}, tuple(p["overrides"]))
+        for i, p in enumerate(points)], [], sw.Reference("uncontrolled", ("ground", "frame")))
+    res = sw.run(sweep, out=out or tempfile.mkdtemp(prefix="mdof_study_"),
+                 workers=0 if jobs <= 1 and not scheduler else jobs, scheduler=scheduler,
+                 progress=progress)
     rows = []
-    for p in points:
+    for p, (_, r) in zip(points, res.table.iterrows(), strict=True):
         row = {k: v for k, v in p.items() if k != "overrides"}
         row["Q_over_R_SI"] = q_over_r_si(p["Q_over_R_report"])
-        row.update(results[(p["scenario"], tuple(p["overrides"]))])
+        row["status"] = r["status"]
+        row["message"] = r["error"] if isinstance(r["error"], str) else ""
+        for q in RESPONSES:
+            for i in FLOORS:
+                row[f"peak:frame.{q}[{i}]"] = r.get(f"peak:frame.{q}[{i}]", math.nan)
+                row[f"red_pct:{q}[{i}]"] = r.get(f"red_pct:frame.{q}[{i}]", math.nan)
+            row[f"eff_pct:{q}"] = r.get(f"eff_pct:frame.{q}", math.nan)
+        row["efficiency_pct"] = r["efficiency_pct"]
+        row["force_pct"] = 100.0 * r.get("peak:tendon.F", math.nan) / weight_n()
         rows.append(row)
     return pd.DataFrame.from_records(rows)
 
@@ -216,8 +209,9 @@ def plot_study(df: Any, path: Path) -> None:
                               label=alg)
             bad = da[da.status != "ok"]
             if len(bad):
-                axes[0, col].plot(bad[xname], np.zeros(len(bad)), "x", color="red",
-                                  label=f"{alg}: unstable" if col == 0 else None)
+                first = not any(h.get_label() == "diverged" for h in axes[0, col].lines)
+                axes[0, col].plot(bad[xname], np.zeros(len(bad)), "x", color="red", ms=9,
+                                  label="diverged" if first else None)
         axes[1, col].set_xlabel(xlabel)
         if panel == "a":
             for ax in axes[:, col]:
@@ -303,7 +297,7 @@ def _floats(text: str) -> list[float]:
 
 def _ioc(a: argparse.Namespace) -> int:
     import os
-    import sys
+    import shutil
 
     from .commands import default_out
 
@@ -329,15 +323,8 @@ def _ioc(a: argparse.Namespace) -> int:
     pts = study_points(_floats(a.qr) if a.qr else FIG_QR,
                        _floats(a.beta) if a.beta else FIG_BETA, algs, sets)
     jobs = a.jobs or min(2, os.cpu_count() or 1)
-
-    def bar(k: int, n: int) -> None:
-        if sys.stderr.isatty():
-            sys.stderr.write(f"\r{k}/{n} runs")
-            sys.stderr.flush()
-
-    df = run_study(pts, jobs, sets, bar)
-    if sys.stderr.isatty():
-        sys.stderr.write("\n")
+    shutil.rmtree(out / "sweep", ignore_errors=True)  # the sweep's files of an earlier study
+    df = run_study(pts, jobs, sets, scheduler=a.scheduler, out=out / "sweep")
     df.to_csv(out / "fig5_11.csv", index=False)
     plot_study(df, out / "fig5_11.png")
     cols = ["panel", "algorithm", "Q_over_R_report", "beta", "status", "efficiency_pct",
@@ -363,6 +350,8 @@ def _study(p: argparse.ArgumentParser):
     p.add_argument("--dt", type=float, help="the Δt in the gain (s; default: the scenarios' 0.02)")
     p.add_argument("--stop", type=float, help="stop time (s; default: the whole record)")
     p.add_argument("--jobs", type=int, default=0, help="local worker processes (default: 2)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run the points on an existing Dask cluster (see mdof sweep)")
     p.add_argument("--table", action="store_true",
                    help="instead: the Table 5-III comparison of the three ioc-*-35ms scenarios")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",

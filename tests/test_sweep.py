@@ -158,6 +158,32 @@ set = ["experiment.stop=0.3"]
     assert again.table["status"].tolist() == ["ok", "ok"]
 
 
+def test_shipped_ioc_sweep_is_the_study_grid():
+    from orchestrator.cmd_study import study_points
+
+    study = {(p["scenario"], tuple(p["overrides"])) for p in study_points()}
+    assert study == {(p.scenario, p.overrides) for p in sw.load("ioc-fig5-11").points}
+
+
+def test_study_ioc_runs_through_the_sweep_engine(tmp_path, fmu_dir):
+    """run_study (the sweep engine) against efficiency_metrics (plain master runs)."""
+    from orchestrator.cmd_study import efficiency_metrics, run_study, study_points
+
+    sets = ["experiment.stop=2.0"]
+    pts = study_points(qr=[5e4], beta=[0.5], algorithms=["closed"], sets=sets)
+    df = run_study(pts, jobs=1, sets=sets, out=tmp_path / "sweep")
+    assert (tmp_path / "sweep" / "points.jsonl").is_file()
+    assert list(df["status"]) == ["ok", "ok"]
+    for p, (_, row) in zip(pts, df.iterrows(), strict=True):
+        direct = efficiency_metrics(p["scenario"], p["overrides"])
+        for k, v in direct.items():
+            if k.startswith("peak:"):
+                assert row[k] == v, k
+            elif k != "status" and k != "message":
+                assert row[k] == pytest.approx(v, rel=1e-12, abs=1e-12), k
+    assert df["efficiency_pct"].iloc[0] != df["efficiency_pct"].iloc[1]
+
+
 def test_cli_lists_and_refuses(capsys):
     assert main(["sweep"]) == 0
     assert "smoke" in capsys.readouterr().out
