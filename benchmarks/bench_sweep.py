@@ -73,6 +73,7 @@ def main() -> None:
     assert r0.counts == {"ok": 40}, r0.counts
 
     times: dict[int, list[float]] = {1: [], 2: []}
+    busy: dict[int, tuple[float, float]] = {}  # (sum of task wall time, sum of task CPU time)
     startup: dict[int, float] = {}
     for rep in range(a.repeat):
         for n in (1, 2):
@@ -82,6 +83,8 @@ def main() -> None:
                 r = sw.run(s, out=tmp / f"w{n}-{rep}", scheduler=cluster.scheduler_address,
                            progress=False)
                 times[n].append(time.perf_counter() - t0)
+                if times[n][-1] == min(times[n]):
+                    busy[n] = (float(r.table["wall_time_s"].sum()), float(r.table["cpu_time_s"].sum()))
                 assert r.counts == {"ok": 40}, r.counts
                 assert r.table["peak:frame.x[3]"].tolist() == r0.table["peak:frame.x[3]"].tolist()
             finally:
@@ -102,6 +105,10 @@ def main() -> None:
     print(f"  speedup 2 workers / 1 worker           {t1 / t2:7.2f} x   (target >= 1.8)")
     print(f"  cluster overhead per point vs loop     {(t1 - t_loop) / 40 * 1e3:7.1f} ms"
           f"   (vs the in-process engine {(t1 - t_engine) / 40 * 1e3:.1f} ms)")
+    for n in (1, 2):
+        wall, cpu = busy[n]
+        print(f"  {n} worker(s): busy workers on average {wall / min(times[n]):.2f}; CPU share of "
+              f"the tasks {cpu / wall:.2f} (1.00 = a core each; less: other processes took it)")
     if a.repeat > 1:
         print(f"  (best of {a.repeat}: 1 worker {', '.join(f'{x:.2f}' for x in times[1])} s; "
               f"2 workers {', '.join(f'{x:.2f}' for x in times[2])} s)")

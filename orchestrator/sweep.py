@@ -668,8 +668,8 @@ def results_table(sweep: Sweep, rows: dict[str, dict[str, Any]], refs: dict[int,
             if a != SCENARIO_AXIS:
                 rec[a] = p.values.get(a)
         rec["id"] = p.id
-        for k in ("status", "diverged", "error", "wall_time_s", "run_time_s", "steps", "worker",
-                  "reused"):
+        for k in ("status", "diverged", "error", "wall_time_s", "cpu_time_s", "run_time_s", "steps",
+                  "worker", "reused"):
             rec[k] = r.get(k)
         peaks = {k: v for k, v in r.items() if k.startswith("peak:")}
         rec.update(peaks)

@@ -84,7 +84,7 @@ def execute(s: sc.Scenario) -> tuple[Any, bool]:
 
 def run_task(task: dict[str, Any], blobs: dict[str, bytes]) -> dict[str, Any]:
     """Run one sweep task (see :class:`orchestrator.sweep.Task`); returns its result row."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     row: dict[str, Any] = {"id": task["id"], "kind": task["kind"], "status": "failed",
                            "diverged": False, "error": None, "reused": False,
                            "worker": f"{socket.gethostname()}:{os.getpid()}"}
@@ -111,4 +111,5 @@ def run_task(task: dict[str, Any], blobs: dict[str, bytes]) -> dict[str, Any]:
     except Exception as exc:  # never let one point stop the others
         row["error"] = f"{type(exc).__name__}: {exc}"
     row["wall_time_s"] = time.perf_counter() - t0
+    row["cpu_time_s"] = time.process_time() - c0  # < wall time: the core was shared
     return row
