@@ -168,7 +168,7 @@ def design_lqr(s: Structure, modes: list[int] | np.ndarray = (0, 1, 2),
         Also compensate the phase delay of this Butterworth filter at each mode's designed
         frequency (0: no filter).
     """
-    modes = np.asarray(modes, dtype=int)
+    modes = np.sort(np.asarray(modes, dtype=int))  # the poles come sorted by frequency
     if modes.size == 0:
         raise ValueError("no controlled mode: set at least one controlled[i] true")
     if modes.min() < 0 or modes.max() >= s.n or len(set(modes.tolist())) != modes.size:
