@@ -195,7 +195,7 @@ def _assign(candidates: np.ndarray, refs: np.ndarray) -> np.ndarray:
     """The candidate pole nearest (relative distance) to each reference pole, one each."""
     cost = np.abs(candidates[None, :] - refs[:, None]) / np.abs(refs)[:, None]
     rows, cols = linear_sum_assignment(cost)
-    out = np.empty(len(refs), dtype=complex)
+    out = np.full(len(refs), np.nan, dtype=complex)  # a mode left without a pole (overdamped)
     out[rows] = candidates[cols]
     return out
 
