@@ -222,3 +222,14 @@ def test_units_of_q_over_r():
     assert Q_OVER_R_SI == pytest.approx(5e4 * (LBF / INCH) ** 2, rel=1e-15)
     c_si = 0.01 * Q_OVER_R_SI / S.M[0, 0]  # N s/m
     assert c_si / LB_S_PER_IN == pytest.approx(0.01 * 5e4 / 5.6, rel=1e-12)
+
+
+def test_an_overdamped_mode_gets_no_garbage_pole_and_a_finite_compensation():
+    """At 10x the report's Q/R (dt = 0.02 s) the law overdamps mode 2: no pole, not a random one."""
+    d = design_ioc(S, 10 * Q_OVER_R_SI, 0.0, 0.02, tau=0.035)
+    m = continuous_modes(S, d.gain)
+    assert m.stable and np.isnan(m.damping[1]) and np.isnan(m.frequency_hz[1])
+    assert (m.damping[[0, 2]] > 0).all()
+    assert np.isfinite(d.gain_comp).all() and np.isfinite(d.tau).all()
+    again = design_ioc(S, 10 * Q_OVER_R_SI, 0.0, 0.02, tau=0.035)
+    np.testing.assert_array_equal(again.gain_comp, d.gain_comp)

@@ -145,7 +145,8 @@ def design_ioc(s: Structure, q_over_r: float = Q_OVER_R_SI, beta: float = 0.0,
     Every mode is reconstructed from all stories (eq. 3-6, exact), its gains g1 = G_x Phi,
     g2 = G_v Phi are shifted for the delay ``tau`` (plus the phase delay of a Butterworth
     filter of ``filter_order``, as :func:`controller_fmu.lqr.compensation_delays`) at the
-    mode's designed closed-loop frequency, and mapped back to z, as the LQR controller does.
+    mode's designed closed-loop frequency (its undamped one if the law overdamps it), and
+    mapped back to z, as the LQR controller does.
 
     Parameters
     ----------
@@ -161,11 +162,13 @@ def design_ioc(s: Structure, q_over_r: float = Q_OVER_R_SI, beta: float = 0.0,
     n = s.n
     gain = ioc_gain(s, q_over_r, beta, dt)
     loop = continuous_modes(s, gain)
-    omega = 2 * np.pi * loop.frequency_hz
-    delays = compensation_delays(tau, loop.frequency_hz, filter_order, filter_cutoff)
+    mm = modal_model(s)
+    # a mode the law overdamps has no closed-loop frequency: shift it at its undamped one
+    f_hz = np.where(np.isfinite(loop.frequency_hz), loop.frequency_hz, mm.omega / (2 * np.pi))
+    omega = 2 * np.pi * f_hz
+    delays = compensation_delays(tau, f_hz, filter_order, filter_cutoff)
     if (delays < 0).any():
         raise ValueError(f"compensation delays must be >= 0, got {delays}")
-    mm = modal_model(s)
     g1, g2 = gain[0, :n] @ mm.phi, gain[0, n:] @ mm.phi
     g1c, g2c = compensate_modes(g1, g2, omega, delays)
     recon = reconstruction_matrix(mm.phi, np.arange(n), np.ones(n, dtype=bool))
