@@ -146,3 +146,15 @@ def test_uncorrected_2_11a_vs_corrected_2_11b(fmu_dir, table):
           f"recursion has an eigenvalue with Re = {sigma:.3f} 1/s (damping "
           f"{np.round(100 * internal.damping, 2)} %)")
     assert not internal.stable and rate == pytest.approx(sigma, rel=0.1)
+
+
+def test_which_dt_reproduces_the_band(table):
+    """Of dt = 1, 10, 20, 40 ms only 20 ms lands in 27-41 %; 1 ms gives almost no control."""
+    base = baseline_peaks("uncontrolled", tuple(STOP))
+    eff = {dt: efficiency_metrics("ioc-closed-35ms", STOP + [f"controller.dt={dt}"],
+                                  base)["efficiency_pct"] for dt in (0.001, 0.01, 0.04)}
+    eff[0.02] = table["closed"]["efficiency_pct"]
+    print("\nclosed loop, efficiency % by dt (s):",
+          ", ".join(f"{dt}: {e:.1f}" for dt, e in sorted(eff.items())))
+    assert eff[0.001] < 5.0
+    assert [dt for dt, e in eff.items() if 27.0 <= e <= 41.0] == [0.02]
