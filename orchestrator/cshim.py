@@ -30,8 +30,7 @@ import fmpy
 SOURCE = Path(__file__).resolve().parent / "shim" / "fmi2_shim.c"
 PYTHONFMU_LIB = "libpythonfmu-export.so"
 CONFIG = "resources/mdof_python.txt"
-FLAGS = ("-O2", "-std=gnu11", "-Wall", "-fPIC", "-shared", "-fvisibility=hidden",
-         "-Wl,-z,nodelete", "-s")
+FLAGS = ("-O2", "-std=gnu11", "-Wall", "-fPIC", "-shared", "-fvisibility=hidden", "-s")
 LIBS = ("-ldl", "-lpthread")
 PACKAGES = ("numpy", "scipy")
 

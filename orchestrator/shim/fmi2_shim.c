@@ -10,16 +10,20 @@
  *    named in resources/mdof_python.txt with RTLD_GLOBAL and, if no interpreter runs, initialize one
  *    with an isolated PyConfig whose program name is the build environment's python (so sys.prefix
  *    and site-packages are the venv's; the host's PYTHON* variables, signals and locale are left
- *    alone). Then dlopen pythonfmu's library (RTLD_LOCAL | RTLD_NODELETE) and forward every fmi2
- *    function to it, with the component pointers unchanged.
+ *    alone). Then dlopen pythonfmu's library (RTLD_LOCAL) and forward every fmi2 function to it,
+ *    with the component pointers unchanged.
  *  - Threads: pythonfmu takes the GIL with PyGILState_Ensure/Release around every call. When the
  *    shim owns the interpreter it keeps one thread state per host thread alive (created on the
  *    thread's first call, released when the thread exits), so those calls never create and
  *    destroy a thread state each time.
- *  - Exit: an atexit handler, registered after pythonfmu's library has been loaded (so it runs
- *    before that library's static destructors), calls pythonfmu's finalizePythonInterpreter(),
- *    which drops the static shared_ptr; pythonfmu's destructors then find it empty and the double
- *    free cannot happen. An interpreter that the shim started is deliberately never finalized:
+ *  - Exit and unload: an atexit handler, registered after pythonfmu's library has been loaded (so
+ *    it runs before that library's static destructors, at exit() or when the host dlcloses this
+ *    shim), calls pythonfmu's finalizePythonInterpreter(), which drops the static shared_ptr;
+ *    pythonfmu's destructors then find it empty and the double free cannot happen. In a Python
+ *    host the handler then dlcloses pythonfmu's library, so a host that loads and unloads FMUs
+ *    repeatedly does not accumulate them. A shim that started Python pins itself and pythonfmu's
+ *    library (RTLD_NODELETE): its thread-exit hook must stay valid. That interpreter is
+ *    deliberately never finalized:
  *    several FMUs share it, FMI allows calls from any thread, numpy cannot be re-initialized after
  *    Py_Finalize, and the operating system reclaims it at exit (docs/hosts.md).
  */
@@ -120,6 +124,7 @@ static struct {
 } Py;
 
 static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
+static void *pythonfmu;   /* pythonfmu's library */
 static int loaded;        /* pythonfmu's library is loaded and P is complete */
 static int owned;         /* this shim initialized the interpreter */
 static pthread_key_t thread_key;
@@ -152,8 +157,20 @@ static void ensure_thread(void) {
     pthread_setspecific(thread_key, s);
 }
 
-static void at_exit(void) {
+static void at_exit(void) { /* at exit(), or when the host dlcloses this shim */
     if (P.finalizePythonInterpreter) P.finalizePythonInterpreter();
+    if (pythonfmu && !owned) {
+        dlclose(pythonfmu);
+        pythonfmu = NULL;
+        memset(&P, 0, sizeof P);
+        loaded = 0;
+    }
+}
+
+/* This shim's own file name (dladdr on a static function: no interposition). */
+static const char *own_path(void) {
+    Dl_info info;
+    return dladdr((void *)&own_path, &info) ? info.dli_fname : NULL;
 }
 
 /* ---------------------------------------------------------------------------------------- */
@@ -280,21 +297,26 @@ static int start_python(const Config *cfg, char *err, size_t en) {
     pthread_setspecific(thread_key, &init_thread_slot);
     Py.SaveThread(); /* the init thread keeps its thread state; the GIL is free */
     owned = 1;
+    const char *self = own_path(); /* pin: thread_exit must outlive any dlclose of the host */
+    if (!self || !dlopen(self, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE)) {
+        snprintf(err, en, "cannot pin the FMU binary: %s", dlerror());
+        return -1;
+    }
     return 0;
 }
 
 static int load_pythonfmu(char *err, size_t en) {
-    Dl_info info;
     char path[PATH_MAX];
-    if (!dladdr((void *)&load_pythonfmu, &info) || !info.dli_fname) {
+    const char *self = own_path();
+    if (!self) {
         snprintf(err, en, "dladdr cannot locate the FMU binary");
         return -1;
     }
-    snprintf(path, sizeof path, "%s", info.dli_fname);
+    snprintf(path, sizeof path, "%s", self);
     char *slash = strrchr(path, '/');
     snprintf(slash ? slash + 1 : path, sizeof path - (size_t)(slash ? slash + 1 - path : 0), "%s",
              PYTHONFMU_LIB);
-    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL | RTLD_NODELETE);
+    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL | (owned ? RTLD_NODELETE : 0));
     if (!lib) {
         snprintf(err, en, "cannot load pythonfmu's library: %s", dlerror());
         return -1;
@@ -309,7 +331,8 @@ static int load_pythonfmu(char *err, size_t en) {
     LOAD(fmi2FreeInstance, , )
 #undef LOAD
     *(void **)&P.finalizePythonInterpreter = dlsym(lib, "finalizePythonInterpreter");
-    atexit(at_exit); /* runs before the static destructors registered while loading lib */
+    pythonfmu = lib;
+    atexit(at_exit); /* runs before lib's static destructors (loading succeeds once per shim) */
     return 0;
 }
 
