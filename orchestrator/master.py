@@ -57,15 +57,22 @@ atexit.register(shutil.rmtree, _TMP, True)
 
 def _load(path: Path) -> tuple[str, Any, str]:
     """Extract an FMU once per process (by content hash); returns (dir, md, sha256)."""
-    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    data = path.read_bytes()
+    digest = hashlib.sha256(data).hexdigest()
     if digest not in _EXTRACTED:
-        md = model_description(path)
+        # work on a private copy of the bytes hashed: the file may be rebuilt meanwhile
+        snap = Path(tempfile.mkdtemp(dir=_TMP)) / path.name
+        snap.write_bytes(data)
+        try:
+            md = model_description(snap)
+        except MdofError as exc:
+            raise MdofError(str(exc).replace(str(snap), str(path))) from None
         if md.coSimulation is None:
             raise MdofError(f"{path}: not a co-simulation FMU")
         if md.fmiVersion not in ("2.0", "3.0"):
             raise MdofError(f"{path}: FMI {md.fmiVersion} is not supported by this master "
                             "(FMI 2.0 and 3.0 only)")
-        d = extract(str(path), unzipdir=tempfile.mkdtemp(dir=_TMP))
+        d = extract(str(snap), unzipdir=tempfile.mkdtemp(dir=_TMP))
         _EXTRACTED[digest] = (d, md)
     d, md = _EXTRACTED[digest]
     return d, md, digest
