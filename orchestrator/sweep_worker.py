@@ -62,9 +62,12 @@ def _free(plan: master.Plan) -> None:
         inst.free()
 
 
-def execute(s: sc.Scenario) -> tuple[Any, bool]:
-    """Run ``s``, reusing kept instances of the same FMU set; returns (Result, reused)."""
-    key = master.fmu_set(s)
+def execute(s: sc.Scenario, key: tuple | None = None) -> tuple[Any, bool]:
+    """Run ``s``, reusing kept instances of the same FMU set; returns (Result, reused).
+
+    ``key`` is :func:`orchestrator.master.fmu_set` of ``s`` when the caller knows it.
+    """
+    key = key or master.fmu_set(s)
     plan = _PLANS.pop(key, None)
     reused = plan is not None
     plan = master.reset_plan(s, plan) if reused else master.build_plan(s)  # both free on error
@@ -98,7 +101,8 @@ def run_task(task: dict[str, Any], blobs: dict[str, bytes]) -> dict[str, Any]:
             else:
                 c.setdefault("parameters", {})[key] = path
         s = sc.load(data)
-        res, row["reused"] = execute(s)
+        key = tuple((comp, sha) for comp, what, sha, _ in task["files"] if what == "fmu")
+        res, row["reused"] = execute(s, key)
         row["status"] = "diverged" if res.diverged else ("failed" if res.error else "ok")
         row.update(diverged=res.diverged, error=res.message, steps=res.steps,
                    run_time_s=res.wall_time_s)
