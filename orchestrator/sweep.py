@@ -502,8 +502,11 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
         return
     n = workers or os.cpu_count() or 1
     # one worker process per core, one thread each: pythonfmu FMUs share one interpreter
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=None, silence_logs=logging.ERROR)
+    try:
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR)
+    except Exception as exc:
+        raise MdofError(f"could not start a LocalCluster of {n} workers: {exc}") from None
     try:
         with Client(cluster) as client:
             yield client
@@ -578,7 +581,8 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
     tasks, unresolved, refs = plan_tasks(sweep, outputs)
     rows = _read_rows(log_path) if resume else {}
     todo = [t for t in tasks.values() if t.id not in rows or rows[t.id].get("status") == "failed"
-            or rows[t.id].get("files") != t.file_key]
+            or rows[t.id].get("files") != t.file_key
+            or (outputs and t.kind == "point" and not (out / "points" / f"{t.id}.parquet").is_file())]
     out.mkdir(parents=True, exist_ok=True)
     if log_path.is_file() and not log_path.read_bytes().endswith(b"\n"):
         with open(log_path, "a") as log:  # a line cut by an interruption stays a line of its own
@@ -595,9 +599,10 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
             log.write(json.dumps(row, default=str) + "\n")
             log.flush()
 
+        ref_ids = set(refs.values())
         for rid, err in unresolved.items():
-            record({"id": rid, "kind": "point", "status": "failed", "diverged": False,
-                    "error": err})
+            record({"id": rid, "kind": "reference" if rid in ref_ids else "point",
+                    "status": "failed", "diverged": False, "error": err})
         if todo and workers == 0 and not scheduler:
             for t in todo:
                 record({**sweep_worker.run_task(_payload(t), t.blobs), "files": t.file_key})
