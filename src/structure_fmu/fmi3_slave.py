@@ -19,7 +19,10 @@ used: the modelDescription is written by the builder from the same port list).
 from __future__ import annotations
 
 import copy
+import ctypes
 import pickle
+import sys
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -29,6 +32,39 @@ from pythonfmu3.enums import Fmi3Status
 from .fmi3_vars import FMI3_TYPE, fmi3_variables
 from .ports import Core
 
+_REGISTERED: set[str] = set()
+
+
+def _finalize_early(resources: str | None, model: str) -> None:
+    """Work around pythonfmu3 0.3's exit-time crash in hosts without Python.
+
+    In a host without Python, pythonfmu3 starts the interpreter itself (program name
+    ``./PythonFMU``) and finalizes it from a C++ static destructor at process exit. That runs
+    after exit handlers registered later (numpy's and scipy's libraries) have torn their state
+    down, and ``Py_Finalize`` then crashes in about one exit in five (SIGSEGV in free()). Calling
+    pythonfmu3's own ``finalizePythonInterpreter()`` from an exit handler registered now, after
+    numpy and scipy are loaded, finalizes while they are intact (it does nothing while an
+    instance is still alive, or when the host started Python). The library is opened once more
+    with ctypes so that it can never be unloaded before that handler runs.
+    """
+    if (sys.platform != "linux" or sys.orig_argv or Path(sys.executable).name != "PythonFMU"
+            or not resources or model in _REGISTERED):
+        return
+    lib = Path(resources).parent / "binaries" / "x86_64-linux" / f"{model}.so"
+    try:
+        fmu = ctypes.CDLL(str(lib))
+        libc = ctypes.CDLL(None)
+        libc.__cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        fn = ctypes.cast(fmu.finalizePythonInterpreter, ctypes.c_void_p)
+        libc.__cxa_atexit(fn, None, None)
+        _REGISTERED.add(model)
+        _KEEP.append(fmu)
+    except (OSError, AttributeError):
+        pass
+
+
+_KEEP: list[Any] = []
+
 
 class CoreSlave3(_PythonFmu3Slave):
     """pythonfmu3 slave that exposes a :class:`~structure_fmu.ports.Core` through FMI 3."""
@@ -37,6 +73,7 @@ class CoreSlave3(_PythonFmu3Slave):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
+        _finalize_early(self.resources, self.CORE.MODEL)
         ports = self.CORE.ports()
         variables = fmi3_variables(ports)
         self._names = [p.name for p in ports]

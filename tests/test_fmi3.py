@@ -1,0 +1,202 @@
+"""FMI 3.0 builds of every core: validation, arrays and units, fmpy, a C FMI 3 host, the master.
+
+References: the cores themselves (the FMU must give exactly what the core computes), the FMI 2
+build run by the same master (bit-identical results), and the port declarations.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import sysconfig
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+
+from orchestrator import scenario as sc
+from orchestrator.build import all_cores
+from orchestrator.build3 import as_fmi3, build_all3, build_fmu3, slave_module3
+from orchestrator.master import run
+from structure_fmu.fmi3_vars import element_names, fmi3_variables
+from structure_fmu.frame import K_SI
+
+CORES = all_cores()
+MODELS = [c.MODEL for c in CORES]
+HOST_SRC = Path(__file__).parent / "c_host3" / "fmi3_host.c"
+STEPS, H = 1000, 0.001
+
+
+@pytest.fixture(scope="module")
+def fmu3_dir(tmp_path_factory) -> Path:
+    """Every FMI 3 FMU, built once for this module."""
+    d = tmp_path_factory.mktemp("fmi3")
+    build_all3(d)
+    return d
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmi3_fmu_validates(fmu3_dir, model):
+    path = fmu3_dir / f"{model}.fmu"
+    assert read_model_description(str(path)).fmiVersion == "3.0"
+    assert validate_fmu(str(path)) == []
+
+
+def test_validation_is_not_vacuous(fmu3_dir, tmp_path):
+    """fmpy's validator rejects an FMI 3 modelDescription with an undefined unit."""
+    src = fmu3_dir / "Frame.fmu"
+    bad = tmp_path / "Frame.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'unit="N/m"', b'unit="furlong"')
+            zout.writestr(item, data)
+    assert validate_fmu(str(bad)) != []
+
+
+def test_arrays_units_and_dependencies_come_from_the_ports(fmu3_dir):
+    with zipfile.ZipFile(fmu3_dir / "Frame.fmu") as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+        names = z.namelist()
+    mv = {v.get("name"): v for v in root.find("ModelVariables")}
+    assert mv["time"].get("causality") == "independent" and mv["time"].get("valueReference") == "0"
+    dims = {n: [int(d.get("start")) for d in v.findall("Dimension")] for n, v in mv.items()}
+    assert dims["x"] == [3] and dims["F"] == [3] and dims["K"] == [3, 3] and dims["ag"] == []
+    k = np.array([float(s) for s in mv["K"].get("start").split()])
+    assert np.array_equal(k, K_SI.ravel())  # row-major, exact
+    assert mv["K"].get("unit") == "N/m" and mv["x"].get("unit") == "m"
+    assert mv["K"].get("description") == "Stiffness matrix, entry (i,j)"
+    units = {u.get("name") for u in root.iter("Unit")}
+    assert {v.get("unit") for v in mv.values() if v.get("unit")} <= units
+    deps = {o.get("valueReference"): o.get("dependencies") for o in root.find("ModelStructure")
+            if o.tag == "Output"}
+    assert deps[mv["a"].get("valueReference")] == mv["F"].get("valueReference")  # a = M^-1 (F - ...)
+    assert deps[mv["x"].get("valueReference")] == ""
+    assert f"resources/{slave_module3(CORES[1])}.py" in names
+    assert "binaries/x86_64-linux/Frame.so" in names and "binaries/x86_64-windows/Frame.dll" in names
+    # the same scalar names as the FMI 2 build, element by element
+    for core in CORES:
+        flat = [n for v in fmi3_variables(core.ports()) for n in element_names(v.name, v.shape)]
+        assert flat == [p.name for p in core.ports()], core.MODEL
+
+
+def test_build3_is_deterministic(tmp_path):
+    core = CORES[1]
+    a = build_fmu3(core, tmp_path / "a").read_bytes()
+    b = build_fmu3(core, tmp_path / "b").read_bytes()
+    assert a == b
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmpy_simulate_fmu_runs_fmi3(fmu3_dir, model):
+    res = simulate_fmu(str(fmu3_dir / f"{model}.fmu"), stop_time=0.2, step_size=0.001)
+    assert len(res) == 201 and all(np.isfinite(res[n]).all() for n in res.dtype.names)
+
+
+def _amplitude(unit: str) -> float:
+    return {"m": 1e-3, "m/s": 1e-2, "m/s2": 1.0, "N": 100.0}.get(unit, 1e-3)
+
+
+def _reference(core_cls, amps: np.ndarray, scale: float) -> np.ndarray:
+    """The core alone, stepped exactly as the C host steps the FMU."""
+    core = core_cls()
+    i = np.arange(1, len(amps) + 1)
+    y = np.zeros(len(core.output_names))
+    for k in range(STEPS):
+        u = scale * amps * np.sin(0.05 * (k + 1) * i)
+        core.step(k * H, H, u)
+        y = core.outputs(u)
+    return y
+
+
+@pytest.fixture(scope="module")
+def c_host3(tmp_path_factory) -> Path:
+    """tests/c_host3/fmi3_host.c compiled with gcc (FMI 3 headers from fmpy)."""
+    exe = tmp_path_factory.mktemp("host3") / "fmi3_host"
+    inc = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run(["gcc", "-O1", "-std=gnu11", "-Wall", "-Werror", "-I", str(inc), "-o", str(exe),
+                    str(HOST_SRC), "-ldl", "-lm"], check=True)
+    return exe
+
+
+def _python_env() -> dict[str, str]:
+    """A clean environment in which libpython is loaded before the FMU (see docs/fmi3.md)."""
+    libdir = sysconfig.get_config_var("LIBDIR")
+    lib = Path(libdir) / sysconfig.get_config_var("INSTSONAME")
+    return {"PATH": "/usr/bin:/bin", "LD_PRELOAD": str(lib), "PYTHONHOME": sys.base_prefix,
+            "PYTHONPATH": sysconfig.get_paths()["purelib"]}
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_c_fmi3_host_runs_two_instances_and_restores_state(fmu3_dir, c_host3, tmp_path, model):
+    core = next(c for c in CORES if c.MODEL == model)
+    path = fmu3_dir / f"{model}.fmu"
+    md = read_model_description(str(path))
+    unzip = extract(str(path), unzipdir=str(tmp_path / "fmu"))
+    ports = {p.name: p for p in core.ports()}
+    in_vrs, amps, out_vrs, n_out = [], [], [], 0
+    for v in fmi3_variables(core.ports()):
+        if v.first.causality == "input" and v.first.type == "Real":
+            in_vrs += [v.vr] * v.size
+            amps += [_amplitude(ports[n].unit) for n in element_names(v.name, v.shape)]
+        elif v.first.causality == "output" and v.first.type == "Real":
+            out_vrs.append(v.vr)
+            n_out += v.size
+    lst = lambda xs: ",".join(map(str, xs)) or "-"  # noqa: E731
+    proc = subprocess.run(
+        [str(c_host3), str(Path(unzip, "binaries", "x86_64-linux", f"{model}.so")),
+         str(Path(unzip, "resources")), md.guid, str(STEPS), repr(H), lst(in_vrs), lst(amps),
+         lst(out_vrs), str(n_out)],
+        env=_python_env(), capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    lines = dict(line.split(" ", 1) for line in proc.stdout.strip().splitlines())
+    for inst, scale in (("a", 1.0), ("b", -0.5)):
+        got = np.array(lines[inst].split(), dtype=float)
+        ref = _reference(core, np.array(amps), scale)
+        assert got.shape == ref.shape
+        assert np.allclose(got, ref, rtol=1e-12, atol=1e-300), (inst, got, ref)
+
+
+def test_fmi3_fmus_free_and_exit_cleanly_in_python(fmu3_dir):
+    """pythonfmu3 in a Python process: many instances, free, exit 0 (no exit-time crash)."""
+    code = (
+        "import sys\n"
+        "from fmpy import extract, read_model_description\n"
+        "from fmpy.fmi3 import FMU3Slave\n"
+        "p = sys.argv[1]\n"
+        "md = read_model_description(p); d = extract(p)\n"
+        "for i in range(6):\n"
+        "    s = FMU3Slave(guid=md.guid, unzipDirectory=d, modelIdentifier='Frame', "
+        "instanceName=f'i{i}')\n"
+        "    s.instantiate(); s.enterInitializationMode(); s.exitInitializationMode()\n"
+        "    s.setFloat64([6], [1.0]); s.doStep(0.0, 0.001)\n"
+        "    assert s.getFloat64([8], 3)[0] != 0.0\n"
+        "    s.terminate(); s.freeInstance()\n"
+        "print('done')\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(fmu3_dir / "Frame.fmu")],
+                          capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "PYTHONFAULTHANDLER": "1"})
+    assert proc.returncode == 0 and proc.stdout.strip() == "done", proc.stderr[-2000:]
+
+
+@pytest.mark.parametrize("name, stop", [("uncontrolled", 10.0), ("lqr-3modes-35ms", 3.0)])
+def test_master_gives_the_same_results_with_fmi3(name, stop):
+    """Our master on FMI 3 FMUs = on FMI 2 FMUs, bit for bit (arrays mapped to elements)."""
+    s2 = sc.load(name, [f"experiment.stop={stop}"])
+    s3 = as_fmi3(s2)
+    assert all(c.fmu.startswith("fmi3:") for c in s3.components.values())
+    r2, r3 = run(s2), run(s3)
+    assert r2.message is None and r3.message is None
+    d2, d3 = r2.frame(), r3.frame()
+    assert list(d2.columns) == list(d3.columns) and len(d2) == round(stop / 0.001) + 1
+    assert np.array_equal(d2.values, d3.values)
+    assert r3.peak("frame.x[3]") > 1e-3  # the frame moves: the comparison is not vacuous
+    guids = {n: f["guid"] for n, f in r3.fmus.items()}
+    assert guids != {n: f["guid"] for n, f in r2.fmus.items()}
