@@ -5,13 +5,14 @@ Each core declares its ports once (:mod:`structure_fmu.ports`); the FMU adapter
 """
 
 from .butterworth import Butterworth6Core, ButterworthCore
+from .delay import DelayCore
 from .frame import FrameCore, Structure
 from .ground import GroundMotionCore
 from .sensors import SensorsCore
 from .tendon import ActiveTendonCore
 
 PLANT_CORES = [GroundMotionCore, FrameCore, ActiveTendonCore, SensorsCore, ButterworthCore,
-               Butterworth6Core]
+               Butterworth6Core, DelayCore]
 
-__all__ = ["PLANT_CORES", "ActiveTendonCore", "Butterworth6Core", "ButterworthCore",
+__all__ = ["PLANT_CORES", "ActiveTendonCore", "Butterworth6Core", "ButterworthCore", "DelayCore",
            "FrameCore", "GroundMotionCore", "SensorsCore", "Structure"]

@@ -1,0 +1,224 @@
+"""SSP 1.0 export: archive contents, and the exported scenario run by fmpy and by libcosim.
+
+The reference is our master running the very FMU files of the archive. fmpy's
+``simulate_ssp`` and libcosim step Jacobi-wise; docs/ssp.md derives what that means for a
+connection whose source output has no direct feedthrough (every connection of ``uncontrolled``):
+the input over the step from t_k is the source's output at t_k, as in our master, and fmpy
+labels the row holding the values at t_(k+1) with t_k. The tests show that this accounting is
+exact (to 1e-6 of each signal's peak; in fact ~1e-12) and that the other candidate, a one-step
+delay on the connection, is not.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy.ssp.simulation import simulate_ssp
+from fmpy.ssp.ssd import read_ssd, read_ssv
+
+from orchestrator import scenario as sc
+from orchestrator.build3 import as_fmi3
+from orchestrator.errors import MdofError
+from orchestrator.master import run
+from orchestrator.ssp import export_ssp, fmpy_parameter_set, plan_export
+from structure_fmu.ground import GroundMotionCore
+
+H = 0.001
+TOL = 1e-6
+FRAME_OUT = [f"frame.{b}[{i}]" for b in ("x", "v", "a", "drift", "drift_velocity")
+             for i in (1, 2, 3)]
+
+
+def _rel(a: np.ndarray, b: np.ndarray) -> float:
+    """max |a - b| relative to the peak of b."""
+    return float(np.abs(a - b).max() / np.abs(b).max())
+
+
+def _extract(ssp: Path, dest: Path) -> Path:
+    with zipfile.ZipFile(ssp) as z:
+        z.extractall(dest)
+    return dest
+
+
+def _master_on_archive(s: sc.Scenario, ex, unzipped: Path) -> dict[str, np.ndarray]:
+    """Our master on the FMU files inside the archive (not whatever fmus/ holds now)."""
+    sources = {c.name: c.source for c in ex.components}
+    for comp in s.components.values():
+        comp.fmu = str(unzipped / sources[comp.name])
+    res = run(s)
+    assert res.message is None
+    df = res.frame()
+    return {c: df[c].to_numpy() for c in df.columns}
+
+
+def _libcosim(ssp: Path, variables: list[str], stop: float) -> dict[str, np.ndarray]:
+    """libcosim's from_ssp_file: time series of ``variables`` (sample k is at t_k)."""
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    ex = CosimExecution.from_ssp_file(str(ssp))
+    n = round(stop / H) + 10
+    obs = CosimObserver.create_time_series(buffer_size=n)  # the default keeps the last 10000
+    ex.add_observer(obs)
+    refs = {}
+    for name in variables:
+        comp, var = name.split(".", 1)
+        idx = ex.slave_index_from_instance_name(comp)
+        vr = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}[var]
+        refs[name] = (idx, vr)
+        assert obs.start_time_series(idx, vr, CosimVariableType.REAL)
+    assert ex.simulate_until(round(stop * 1e9))
+    out = {}
+    for name, (idx, vr) in refs.items():
+        times, steps, vals = obs.time_series_real_samples(idx, vr, 0, n)
+        assert list(steps) == list(range(len(steps)))
+        assert times == [k * round(H * 1e9) for k in range(len(steps))]  # integer ns: exact grid
+        out[name] = np.array(vals)
+    return out
+
+
+@pytest.fixture(scope="module")
+def uncontrolled(tmp_path_factory):
+    """The exported ``uncontrolled`` (full record), unzipped, and our master's run of it."""
+    d = tmp_path_factory.mktemp("ssp")
+    ex = export_ssp("uncontrolled", d / "uncontrolled.ssp")
+    unzipped = _extract(ex.path, d / "unzipped")
+    ref = _master_on_archive(sc.load("uncontrolled"), ex, unzipped)
+    return ex, unzipped, ref
+
+
+def test_archive_holds_ssd_fmus_and_parameter_values(uncontrolled):
+    ex, unzipped, _ = uncontrolled
+    with zipfile.ZipFile(ex.path) as z:
+        names = set(z.namelist())
+    assert names == {"SystemStructure.ssd", "resources/GroundMotion.fmu", "resources/Frame.fmu",
+                     "resources/ground.ssv"}
+    ssd = read_ssd(str(ex.path))  # validates against the SSP 1.0 schema
+    assert ssd.version == "1.0" and ssd.name == "uncontrolled"
+    comps = {e.name: e for e in ssd.system.elements}
+    assert comps["frame"].source == "resources/Frame.fmu"
+    kinds = {c.name: c.kind for c in comps["frame"].connectors}
+    assert kinds["ag"] == "input" and kinds["x[3]"] == "output" and "F[1]" not in kinds
+    pset = read_ssv(str(ex.path), resource="resources/ground.ssv")  # validated too
+    assert [(p.name, p.type, float(p.value)) for p in pset.parameters] == [("scale", "Real", 0.25)]
+    assert {u.name for u in ssd.units} >= {"m", "m/s", "m/s2"}
+    text = (unzipped / "SystemStructure.ssd").read_text()
+    assert 'stopTime="31.18"' in text and 'baseStepSize="0.001"' in text
+    assert ex.delays == [] and ex.feedthrough == [] and ex.warnings == []
+
+
+def test_fmpy_simulate_ssp_matches_the_master_shifted_by_one_row(uncontrolled):
+    ex, _, ref = uncontrolled
+    stop = 31.18
+    res = simulate_ssp(str(ex.path), stop_time=stop, step_size=H,
+                       parameter_set=fmpy_parameter_set(ex.path))
+    n = len(res)
+    assert n >= round(stop / H)  # float-accumulated time: one row more or less is possible
+    # fmpy's row labelled t_k holds the outputs after the step from t_k, i.e. at t_(k+1)
+    assert np.abs(res["time"] - H * np.arange(n)).max() < 1e-9
+    m = min(n, len(ref["time"]) - 1)
+    errs = {v: _rel(res[v][:m], ref[v][1:m + 1]) for v in ["ground.ag", *FRAME_OUT]}
+    assert max(errs.values()) < TOL, errs
+    assert res["frame.ag"][0] == ref["ground.ag"][1]  # the input connector carries ag(t_1)
+    # the other readings are wrong: no shift, or an extra one-step delay on the connection
+    assert _rel(res["frame.x[1]"][:m], ref["frame.x[1]"][:m]) > 1e-3
+    delayed = _master_on_archive(sc.load("uncontrolled", [f"delay.frame.ag={H}",
+                                                          "experiment.stop=5"]),
+                                 ex, uncontrolled[1])
+    k = len(delayed["time"]) - 1
+    assert _rel(res["frame.x[1]"][:k], delayed["frame.x[1]"][1:k + 1]) > 1e-3
+    # the exactness needs ag(t_0) = 0: fmpy's connectors start at 0, not at the source's output
+    assert GroundMotionCore({"scale": 0.25}).value(0.0) == 0.0
+
+
+def test_libcosim_from_ssp_file_matches_the_master(uncontrolled):
+    ex, _, ref = uncontrolled
+    stop = 31.18
+    got = _libcosim(ex.path, ["ground.ag", *FRAME_OUT], stop)
+    m = len(got["frame.x[1]"])
+    assert m >= round(stop / H)
+    errs = {v: _rel(got[v], ref[v][:m]) for v in got}
+    assert max(errs.values()) < TOL, errs
+    assert _rel(got["frame.x[1]"][1:], ref["frame.x[1]"][:m - 1]) > 1e-3  # not shifted
+    # the peaks are the master's (Table 5-III's uncontrolled row is checked in test_master)
+    assert abs(np.abs(got["frame.x[3]"]).max() / np.abs(ref["frame.x[3]"]).max() - 1) < TOL
+
+
+def test_a_delayed_connection_is_realised_by_a_delay_fmu(tmp_path):
+    overrides = ["delay.frame.ag=0.035", "experiment.stop=3"]
+    ex = export_ssp("uncontrolled", tmp_path / "d.ssp", overrides)
+    assert ex.delays == ["delay_frame_ag"]
+    assert ("ground", "ag", "delay_frame_ag", "u") in ex.connections
+    assert ("delay_frame_ag", "y", "frame", "ag") in ex.connections
+    pset = read_ssv(str(ex.path), resource="resources/delay_frame_ag.ssv")
+    assert {p.name: float(p.value) for p in pset.parameters} == {"delay": 0.035, "y0": 0.0}
+    unzipped = _extract(ex.path, tmp_path / "u")
+    ref = _master_on_archive(sc.load("uncontrolled", overrides), ex, unzipped)  # master's own delay
+    # our master running the SSP's structure (the Delay FMU, no connection delay): bit for bit
+    s = sc.load({"name": "delay-fmu", "extends": "uncontrolled",
+                 "experiment": {"stop": 3.0},
+                 "components": {"delay_frame_ag": {"fmu": "Delay",
+                                                   "parameters": {"delay": 0.035}}},
+                 "connections": [{"from": "ground.ag", "to": "delay_frame_ag.u"},
+                                 {"from": "delay_frame_ag.y", "to": "frame.ag"}]})
+    via_fmu = run(s).frame()
+    for v in FRAME_OUT:
+        assert np.array_equal(via_fmu[v].to_numpy(), ref[v]), v
+    # fmpy and libcosim: exact to 1e-6 with the accounting of the undelayed case
+    res = simulate_ssp(str(ex.path), stop_time=3.0, step_size=H,
+                       parameter_set=fmpy_parameter_set(ex.path))
+    m = min(len(res), len(ref["time"]) - 1)
+    assert max(_rel(res[v][:m], ref[v][1:m + 1]) for v in FRAME_OUT) < TOL
+    got = _libcosim(ex.path, FRAME_OUT, 3.0)
+    assert max(_rel(got[v], ref[v][:len(got[v])]) for v in FRAME_OUT) < TOL
+    # and the delay is really there: 35 ms later than the undelayed response
+    first = np.flatnonzero(np.abs(ref["frame.x[1]"]) > 0)[0]
+    assert first == 35 + 2  # ag(t_1) first moves the frame at t_2; 35 steps later here
+
+
+def test_controlled_scenarios_flag_their_feedthrough_connections():
+    comps, conns, delays, feedthrough, warnings = plan_export(sc.load("lqr-3modes-35ms"))
+    assert delays  # the 35 ms command delay became a Delay component
+    assert any(f.startswith("tendon.F") for f in feedthrough)  # F = 4 kc cos(alpha) stroke
+    assert any("Jacobi" in w for w in warnings)
+    assert not any(f.startswith("frame.x") for f in feedthrough)
+
+
+def test_fmi3_fmus_are_refused_with_a_clear_message(tmp_path):
+    with pytest.raises(MdofError, match="FMI 3.0.*FMI 2.0"):
+        export_ssp(as_fmi3(sc.load("uncontrolled")), tmp_path / "x.ssp")
+
+
+def test_cli_export_ssp(tmp_path):
+    out = tmp_path / "cli.ssp"
+    p = subprocess.run([sys.executable, "-m", "orchestrator", "export-ssp", "uncontrolled",
+                        "-o", str(out), "--set", "ground.scale=0.5"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "2 components (ground, frame), 1 connections" in p.stdout
+    assert read_ssv(str(out), resource="resources/ground.ssv").parameters[0].value == "0.5"
+    bad = subprocess.run([sys.executable, "-m", "orchestrator", "export-ssp", "no-such",
+                          "-o", str(tmp_path / "y.ssp")], capture_output=True, text=True,
+                         timeout=120)
+    assert bad.returncode == 2 and "unknown scenario" in bad.stderr
+    assert "Traceback" not in bad.stderr
+
+
+def test_delay_core_needs_a_fixed_step_that_divides_the_delay():
+    from structure_fmu.delay import DelayCore
+
+    core = DelayCore({"delay": 0.003, "y0": -1.0})
+    y = core.simulate(np.arange(6.0)[:, None], H)[:, 0]
+    assert list(y) == [-1.0, -1.0, -1.0, 0.0, 1.0, 2.0, 3.0]  # y(t_k) = u(t_(k-3))
+    with pytest.raises(ValueError, match="step size changed"):
+        core.step(core.t, 2 * H, np.zeros(1))
+    with pytest.raises(ValueError, match="not a positive multiple"):
+        DelayCore({"delay": 0.0025}).step(0.0, H, np.zeros(1))
