@@ -188,6 +188,10 @@ def run_study(points: list[dict[str, Any]], jobs: int = 1, sets: Sequence[str] =
     return pd.DataFrame.from_records(rows)
 
 
+EFF_LIM = (-60.0, 80.0)  # % : the plot's efficiency range; values beyond are clipped, labelled
+FORCE_MAX = 20.0  # % of the weight
+
+
 def plot_study(df: Any, path: Path) -> None:
     """Fig. 5-11: efficiency (and peak force) against Q/R at beta = 0 and against beta."""
     import matplotlib
@@ -204,9 +208,15 @@ def plot_study(df: Any, path: Path) -> None:
             da = d[d.algorithm == alg].sort_values(xname)
             if da.empty:
                 continue
-            axes[0, col].plot(da[xname], da["efficiency_pct"], "o-", label=alg)
-            axes[1, col].plot(da[xname], da["force_pct"].where(da.status == "ok"), "o-",
-                              label=alg)
+            axes[0, col].plot(da[xname], da["efficiency_pct"].clip(*EFF_LIM), "o-", label=alg)
+            axes[1, col].plot(da[xname], da["force_pct"].where(da.status == "ok")
+                              .clip(upper=FORCE_MAX), "o-", label=alg)
+            for ax, ycol, top in ((axes[0, col], "efficiency_pct", EFF_LIM),
+                                  (axes[1, col], "force_pct", (0.0, FORCE_MAX))):
+                off = da[(da[ycol] < top[0]) | (da[ycol] > top[1])]
+                for _, row in off.iterrows():  # off-scale points: clipped, value written
+                    ax.annotate(f"{row[ycol]:.0f}", (row[xname], float(np.clip(row[ycol], *top))),
+                                textcoords="offset points", xytext=(4, -10), fontsize=7)
             bad = da[da.status != "ok"]
             if len(bad):
                 first = not any(h.get_label() == "diverged" for h in axes[0, col].lines)

@@ -1,0 +1,54 @@
+"""The report job's machinery on shortened runs: files, figure captions, report.json shape."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import pytest
+
+from orchestrator.report import DEMOS, EL_CENTRO, build_report
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    data = build_report(out, workers=2, progress=False, stop=3.0)
+    return out, data
+
+
+def test_report_json_has_exactly_the_documented_shape(report):
+    out, data = report
+    j = json.loads((out / "report.json").read_text())
+    assert j == json.loads(json.dumps(data))
+    assert set(j) == {"modal", "lqr", "runs"}
+    assert set(j["modal"]) == {"frequency_hz", "damping_pct"}
+    assert all(len(v) == 3 for v in j["modal"].values())
+    assert set(j["lqr"]) == {"3", "1"}
+    for d in j["lqr"].values():
+        assert set(d) == {"gain", "frequency_hz", "damping_pct"} and len(d["gain"]) == 6
+    names = {n for n, _ in EL_CENTRO} | {d[0] for d in DEMOS}
+    assert set(j["runs"]) == names
+    for r in j["runs"].values():
+        assert set(r) == {"peak_displacement_m", "peak_drift_m", "peak_abs_acceleration_mps2",
+                          "peak_force_n", "diverged"}
+        assert all(len(r[k]) == 3 for k in ("peak_displacement_m", "peak_drift_m",
+                                             "peak_abs_acceleration_mps2"))
+        assert isinstance(r["diverged"], bool) and isinstance(r["peak_force_n"], float)
+    assert j["runs"]["uncontrolled"]["peak_force_n"] == 0.0
+    assert j["modal"]["frequency_hz"][0] == pytest.approx(2.237, abs=1e-3)
+    assert j["lqr"]["3"]["gain"][0] == pytest.approx(0.1857, rel=0.01)
+
+
+def test_report_md_and_html_carry_every_figure(report):
+    out, _ = report
+    md = (out / "report.md").read_text()
+    for fig in ["5-5", "5-8", "5-11", "5-12", "5-15", "5-18", "5-19", "5-22"]:
+        assert f"Fig. {fig}" in md or f"Figs. {fig}" in md, fig
+    for table in ("Table 5-I", "Table 5-II", "Table 5-III"):
+        assert table in md
+    images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
+    assert len(images) >= 11 and all((out / i).is_file() for i in images)
+    html = (out / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == len(images)
+    assert "<table>" in html and "Table 5-III" in html
