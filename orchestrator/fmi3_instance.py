@@ -52,11 +52,17 @@ def _parse_start(text: Any, typ: str, n: int) -> list[Any]:
 class _Fmu3:
     """FMI 2-style lifecycle names over fmpy's FMU3Slave (what the master's plan calls)."""
 
-    def __init__(self, fmu: FMU3Slave) -> None:
+    def __init__(self, fmu: FMU3Slave, pythonfmu3: bool) -> None:
         self.fmu = fmu
         self.start = 0.0
+        self.pythonfmu3 = pythonfmu3
 
     def setupExperiment(self, startTime: float = 0.0) -> None:  # noqa: N802, N803
+        if startTime != 0.0 and self.pythonfmu3:
+            # pythonfmu3 0.3 drops fmi3EnterInitializationMode's startTime: a time-dependent
+            # core would give its t = 0 outputs at the start instant (docs/fmi3.md)
+            raise MdofError(f"experiment.start must be 0 with FMUs built by pythonfmu3 (it does "
+                            f"not pass the start time to the model), got {startTime}")
         self.start = float(startTime)
 
     def enterInitializationMode(self) -> None:  # noqa: N802
@@ -126,7 +132,7 @@ class Instance3(Instance):
         self.failed = False
         raw = FMU3Slave(guid=md.guid, unzipDirectory=self.dir,
                         modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp.name)
-        self.fmu = _Fmu3(raw)
+        self.fmu = _Fmu3(raw, "pythonfmu3" in (md.generationTool or "").lower())
         self._raw = raw
         self.call("instantiate", lambda: raw.instantiate(
             loggingOn=True, logMessage=lambda env, st, cat, msg: self._log(env, None, st, cat, msg)))

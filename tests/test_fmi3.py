@@ -23,6 +23,7 @@ from fmpy.validation import validate_fmu
 from orchestrator import scenario as sc
 from orchestrator.build import all_cores
 from orchestrator.build3 import as_fmi3, build_all3, build_fmu3, slave_module3
+from orchestrator.errors import MdofError
 from orchestrator.master import run
 from structure_fmu.fmi3_vars import element_names, fmi3_variables
 from structure_fmu.frame import K_SI
@@ -200,3 +201,10 @@ def test_master_gives_the_same_results_with_fmi3(name, stop):
     assert r3.peak("frame.x[3]") > 1e-3  # the frame moves: the comparison is not vacuous
     guids = {n: f["guid"] for n, f in r3.fmus.items()}
     assert guids != {n: f["guid"] for n, f in r2.fmus.items()}
+
+
+def test_master_refuses_a_nonzero_start_with_pythonfmu3_fmus():
+    """pythonfmu3 drops fmi3EnterInitializationMode's startTime: said, not silently wrong."""
+    s = as_fmi3(sc.load("uncontrolled", ["experiment.start=1", "experiment.stop=1.01"]))
+    with pytest.raises(MdofError, match="experiment.start must be 0 .*pythonfmu3"):
+        run(s)
