@@ -231,6 +231,9 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
         comps[cname] = Component(cname, str(c["fmu"]), {}, m)
     # parameter sets first, then each component's own parameters (which win)
     for sname, s in data.get("parameter_sets", {}).items():
+        if sname in comps or sname in RESERVED:
+            raise MdofError(f"{where}: parameter set {sname!r} has the name of a component or "
+                            "a reserved word: --set would be ambiguous; rename the set")
         targets = s.get("apply_to", [])
         for t in targets:
             if t not in comps:

@@ -136,3 +136,8 @@ to = "tendon.stroke_cmd"
     assert summary["error"] and summary["steps"] == 1318
     rows = (out / "results.csv").read_text().splitlines()
     assert len(rows) == 1 + 1319
+
+
+def test_parameter_set_named_like_a_component_is_refused(capsys, tmp_path):
+    text = UNC + '\n[parameter_sets.frame]\napply_to = ["frame"]\nvalues = {}\n'
+    expect_error(capsys, [scenario(tmp_path, text)], "parameter set 'frame'", "ambiguous")
