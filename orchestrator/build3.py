@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import os
 import re
+import tempfile
 import uuid
 import zipfile
 from collections.abc import Iterable
@@ -159,7 +161,9 @@ def build_fmu3(core: type[Core], dest: Path) -> Path:
     _, files = fmu3_contents(core)
     dest.mkdir(parents=True, exist_ok=True)
     out = dest / f"{core.MODEL}.fmu"
-    tmp = out.with_suffix(".fmu.tmp")
+    fd, tmp_name = tempfile.mkstemp(dir=dest, prefix=f".{core.MODEL}.", suffix=".tmp")
+    os.close(fd)
+    tmp = Path(tmp_name)  # unique: concurrent builds each replace the file atomically
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
         for arc in sorted(files):
             info = zipfile.ZipInfo(arc, ZIP_DATE)

@@ -21,7 +21,9 @@ at h). Semantics in hosts that step Jacobi-wise (fmpy, libcosim): see docs/ssp.m
 
 from __future__ import annotations
 
+import os
 import re
+import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -283,7 +285,9 @@ def export_ssp(scenario: str | Path | sc.Scenario, out: str | Path,
             files[_ssv_member(comp)] = _ssv(comp)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
+    fd, tmp_name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
+    os.close(fd)
+    tmp = Path(tmp_name)
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
         for arc in sorted(files):
             info = zipfile.ZipInfo(arc, ZIP_DATE)
