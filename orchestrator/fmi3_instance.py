@@ -23,7 +23,7 @@ from __future__ import annotations
 import ctypes
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
@@ -47,6 +47,21 @@ def _parse_start(text: Any, typ: str, n: int) -> list[Any]:
     conv = {"Real": float, "Integer": int, "Boolean": lambda s: s in ("true", "1")}[typ]
     vals = [conv(p) for p in parts]
     return vals * n if len(vals) == 1 and n > 1 else vals
+
+
+class _Io(NamedTuple):
+    """One batched get or set of the master, precomputed on its first call."""
+
+    vrs: Any  # the master's element indices (kept alive: the plan is keyed by its id)
+    fvrs: Any  # FMI 3 value references of the arrays that hold them
+    n_fvrs: int
+    values: Any  # ctypes buffer of the whole arrays
+    n_values: int
+    view: np.ndarray  # numpy view of ``values``
+    out: np.ndarray  # numpy view of the master's buffer
+    pick: np.ndarray  # position of each requested element in ``values``
+    elements: np.ndarray  # the requested elements (shadow indices)
+    whole: np.ndarray  # every element of the arrays (shadow indices), in ``values`` order
 
 
 class _Fmu3:
@@ -127,7 +142,7 @@ class Instance3(Instance):
         self._shadow_py: list[Any] = list(self._starts)
         self._shadow = np.array([float(s) if isinstance(s, int | float) else 0.0
                                  for s in self._starts])
-        self._plans: dict[int, tuple] = {}
+        self._plans: dict[int, _Io] = {}
         self.messages: list[str] = []
         self.failed = False
         raw = FMU3Slave(guid=md.guid, unzipDirectory=self.dir,
@@ -159,32 +174,32 @@ class Instance3(Instance):
                 out.append(self._elem_vr[k])
         return out
 
-    def _plan_for(self, vrs: Any, n: int, buf: Any) -> tuple:
+    def _plan_for(self, vrs: Any, n: int, buf: Any) -> _Io:
         elements = [int(vrs[i]) for i in range(n)]
         fvrs = self._variables_of(elements)
         whole = [k for vr in fvrs for k in self._var_elems[vr]]
-        arr = (ctypes.c_uint32 * len(fvrs))(*fvrs)
-        vbuf = (ctypes.c_double * len(whole))()
-        plan = (vrs, arr, len(fvrs), vbuf, len(whole), np.ctypeslib.as_array(vbuf),
-                np.ctypeslib.as_array(buf, (n,)) if n else np.zeros(0),
-                np.array([whole.index(k) for k in elements], dtype=int),
-                np.array(elements, dtype=int), np.array(whole, dtype=int))
-        self._plans[id(vrs)] = plan
-        return plan
+        values = (ctypes.c_double * len(whole))()
+        io = _Io(vrs, (ctypes.c_uint32 * len(fvrs))(*fvrs), len(fvrs), values, len(whole),
+                 np.ctypeslib.as_array(values),
+                 np.ctypeslib.as_array(buf, (n,)) if n else np.zeros(0),
+                 np.array([whole.index(k) for k in elements], dtype=int),
+                 np.array(elements, dtype=int), np.array(whole, dtype=int))
+        self._plans[id(vrs)] = io
+        return io
 
     def get_real(self, c: Any, vrs: Any, n: int, buf: Any) -> int:
         """fmi2GetReal's signature over fmi3GetFloat64 (element indices as value references)."""
-        p = self._plans.get(id(vrs)) or self._plan_for(vrs, n, buf)
-        st = self._get(c, p[1], p[2], p[3], p[4])
-        p[6][:] = p[5][p[7]]
+        io = self._plans.get(id(vrs)) or self._plan_for(vrs, n, buf)
+        st = self._get(c, io.fvrs, io.n_fvrs, io.values, io.n_values)
+        io.out[:] = io.view[io.pick]
         return st
 
     def set_real(self, c: Any, vrs: Any, n: int, buf: Any) -> int:
         """fmi2SetReal's signature over fmi3SetFloat64: whole arrays from the shadow."""
-        p = self._plans.get(id(vrs)) or self._plan_for(vrs, n, buf)
-        self._shadow[p[8]] = p[6]
-        p[5][:] = self._shadow[p[9]]
-        return self._set(c, p[1], p[2], p[3], p[4])
+        io = self._plans.get(id(vrs)) or self._plan_for(vrs, n, buf)
+        self._shadow[io.elements] = io.out
+        io.view[:] = self._shadow[io.whole]
+        return self._set(c, io.fvrs, io.n_fvrs, io.values, io.n_values)
 
     def do_step(self, c: Any, t: float, h: float, flag: int) -> int:
         """fmi2DoStep's signature over fmi3DoStep."""
