@@ -5,8 +5,8 @@ El Centro each, no reference runs):
 
 1. a plain in-process loop of ``orchestrator.master.run`` (fresh FMU instances per point);
 2. the sweep engine in this process (``workers=0``: FMU instances reused through fmi2Reset);
-3. a LocalCluster with 1 worker process and 4. with 2 (started before the clock starts; the
-   start-up time is printed separately).
+3. a LocalCluster with 1 worker process and 4. with 2, started and with the worker processes'
+   imports done before the clock starts (both one-time costs of a sweep are printed apart).
 
 Speedup = time(1 worker) / time(2 workers) (target >= 1.8 on 2 cores). Per-point cluster
 overhead = (time(1 worker) - time(in-process loop)) / 40. The machine load average is printed
@@ -34,15 +34,23 @@ reference = false
 """
 
 
+def _warm() -> None:
+    import orchestrator.sweep_worker  # noqa: F401  (numpy, scipy, fmpy, the cores)
+
+
 def _cluster(n: int):
+    """A LocalCluster of n workers, its start-up time and the workers' import time."""
     import logging
 
-    from dask.distributed import LocalCluster
+    from dask.distributed import Client, LocalCluster
 
     t0 = time.perf_counter()
     c = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                      silence_logs=logging.ERROR)
-    return c, time.perf_counter() - t0
+    t1 = time.perf_counter()
+    with Client(c) as client:
+        client.run(_warm)
+    return c, t1 - t0, time.perf_counter() - t1
 
 
 def main() -> None:
@@ -74,10 +82,10 @@ def main() -> None:
 
     times: dict[int, list[float]] = {1: [], 2: []}
     busy: dict[int, tuple[float, float]] = {}  # (sum of task wall time, sum of task CPU time)
-    startup: dict[int, float] = {}
+    startup: dict[int, tuple[float, float]] = {}
     for rep in range(a.repeat):
         for n in (1, 2):
-            cluster, startup[n] = _cluster(n)
+            cluster, *startup[n] = _cluster(n)
             try:
                 t0 = time.perf_counter()
                 r = sw.run(s, out=tmp / f"w{n}-{rep}", scheduler=cluster.scheduler_address,
@@ -98,10 +106,10 @@ def main() -> None:
     print(f"  plain in-process loop (master.run)     {t_loop:7.2f} s   {t_loop / 40 * 1e3:7.1f} ms/point")
     print(f"  sweep engine in process (reuse)        {t_engine:7.2f} s   {t_engine / 40 * 1e3:7.1f} ms/point"
           f"   (stepping alone {run_s:.2f} s)")
-    print(f"  LocalCluster, 1 worker                 {t1:7.2f} s   {t1 / 40 * 1e3:7.1f} ms/point"
-          f"   (cluster start-up {startup[1]:.2f} s, not counted)")
-    print(f"  LocalCluster, 2 workers                {t2:7.2f} s   {t2 / 40 * 1e3:7.1f} ms/point"
-          f"   (cluster start-up {startup[2]:.2f} s, not counted)")
+    for n, tn in ((1, t1), (2, t2)):
+        print(f"  LocalCluster, {n} worker{'s' if n > 1 else ' '}                {tn:7.2f} s   "
+              f"{tn / 40 * 1e3:7.1f} ms/point   (not counted: cluster start-up "
+              f"{startup[n][0]:.2f} s, worker imports {startup[n][1]:.2f} s)")
     print(f"  speedup 2 workers / 1 worker           {t1 / t2:7.2f} x   (target >= 1.8)")
     print(f"  cluster overhead per point vs loop     {(t1 - t_loop) / 40 * 1e3:7.1f} ms"
           f"   (vs the in-process engine {(t1 - t_engine) / 40 * 1e3:.1f} ms)")
