@@ -16,3 +16,22 @@ def fmu_dir() -> Path:
     build_all()
     return paths.fmu_dir()
 
+
+
+@pytest.fixture(scope="module")
+def private_fmu_dir(tmp_path_factory) -> Path:
+    """This tree's FMUs (FMI 2, and FMI 3 in ``fmi3/``) built into a folder of this module only.
+
+    ``MDOF_FMU_DIR`` points there for the module, so scenario names resolve to it. Other
+    processes that share fmus/ (concurrent test runs of other source states) cannot rebuild
+    an FMU under the module's feet.
+    """
+    from orchestrator.build3 import build_all3
+
+    d = tmp_path_factory.mktemp("fmus")
+    mp = pytest.MonkeyPatch()
+    mp.setenv("MDOF_FMU_DIR", str(d))
+    build_all(d)
+    build_all3(d / "fmi3")
+    yield d
+    mp.undo()

@@ -22,7 +22,7 @@ from fmpy.validation import validate_fmu
 
 from orchestrator import scenario as sc
 from orchestrator.build import all_cores
-from orchestrator.build3 import as_fmi3, build_all3, build_fmu3, slave_module3
+from orchestrator.build3 import as_fmi3, build_fmu3, slave_module3
 from orchestrator.errors import MdofError
 from orchestrator.master import run
 from structure_fmu.fmi3_vars import element_names, fmi3_variables
@@ -34,12 +34,13 @@ HOST_SRC = Path(__file__).parent / "c_host3" / "fmi3_host.c"
 STEPS, H = 1000, 0.001
 
 
+pytestmark = pytest.mark.usefixtures("private_fmu_dir")
+
+
 @pytest.fixture(scope="module")
-def fmu3_dir(tmp_path_factory) -> Path:
-    """Every FMI 3 FMU, built once for this module."""
-    d = tmp_path_factory.mktemp("fmi3")
-    build_all3(d)
-    return d
+def fmu3_dir(private_fmu_dir) -> Path:
+    """Every FMI 3 FMU, built once for this module (conftest.private_fmu_dir)."""
+    return private_fmu_dir / "fmi3"
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -28,6 +28,8 @@ from orchestrator.master import run
 from orchestrator.ssp import export_ssp, fmpy_parameter_set, plan_export
 from structure_fmu.ground import GroundMotionCore
 
+pytestmark = pytest.mark.usefixtures("private_fmu_dir")
+
 H = 0.001
 TOL = 1e-6
 FRAME_OUT = [f"frame.{b}[{i}]" for b in ("x", "v", "a", "drift", "drift_velocity")
@@ -86,7 +88,7 @@ def _libcosim(ssp: Path, variables: list[str], stop: float) -> dict[str, np.ndar
 
 
 @pytest.fixture(scope="module")
-def uncontrolled(tmp_path_factory):
+def uncontrolled(tmp_path_factory, private_fmu_dir):
     """The exported ``uncontrolled`` (full record), unzipped, and our master's run of it."""
     d = tmp_path_factory.mktemp("ssp")
     ex = export_ssp("uncontrolled", d / "uncontrolled.ssp")
