@@ -314,6 +314,13 @@ def test_scheduler_option_runs_on_an_external_cluster(tmp_path, fmu_dir):
         t = pd.read_csv(out / "results.csv")
         assert list(t["status"]) == ["ok"] * 8
         assert {w.rsplit(":", 1)[1] for w in t["worker"]} == {str(procs[1].pid)}
+        # the frame, sensors, filter and controllers are linear: doubling the ground motion
+        # (exactly, in binary) doubles every signal of a point and of its reference alike
+        red = [c for c in t.columns if c.startswith("red_pct:")]
+        assert len(red) == 9 and (t["efficiency_pct"] > 5).all()
+        half, full = t[t["ground.scale"] == 0.25], t[t["ground.scale"] == 0.5]
+        assert np.allclose(half[red].to_numpy(), full[red].to_numpy(), rtol=1e-12, atol=1e-12)
+        assert t["reference"].nunique() == 4
     finally:
         for p in reversed(procs):
             p.terminate()
