@@ -162,6 +162,9 @@ def fmu_contents(core: type[Core]) -> tuple[str, dict[str, bytes]]:
     }
     for arc, f in (*_package_files(), *_binaries(core.MODEL)):
         files[arc] = f.read_bytes()
+    if f"binaries/linux64/{core.MODEL}.so" not in files:  # e.g. pythonfmu being reinstalled
+        raise MdofError(f"{core.MODEL}: pythonfmu's linux64 binary is missing from "
+                        f"{Path(pythonfmu.__file__).parent / 'resources' / 'binaries'}")
     needs = cshim.python_needs()
     if needs is not None and cshim.shim_library()[0] is not None:
         files[cshim.CONFIG] = needs.text().encode()
