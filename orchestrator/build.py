@@ -26,6 +26,7 @@ from structure_fmu.ports import Core, Port
 from structure_fmu.units import UNITS
 
 from . import __version__, cshim, paths
+from .errors import MdofError
 
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 PACKAGES = (structure_fmu, controller_fmu)
