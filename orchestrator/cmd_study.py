@@ -156,8 +156,8 @@ def run_study(points: list[dict[str, Any]], jobs: int = 1, sets: Sequence[str] =
     cluster at ``scheduler``; each point is measured against the uncontrolled run with its
     experiment, ground and frame (the same reference as :func:`efficiency_metrics`). The
     sweep's own files (``results.csv``/``.parquet``, ``points.jsonl``) go to ``out`` (default:
-    a temporary folder). Returns a pandas DataFrame, one row per point; identical (scenario,
-    overrides) are run once.
+    a temporary folder, removed afterwards). Returns a pandas DataFrame, one row per point;
+    identical (scenario, overrides) are run once.
     """
     import tempfile
 
@@ -168,9 +168,9 @@ def run_study(points: list[dict[str, Any]], jobs: int = 1, sets: Sequence[str] =
     sweep = sw.Sweep("study-ioc", "Fig. 5-11", [
         sw.Point(i, p["panel"], p["scenario"], {}, tuple(p["overrides"]))
         for i, p in enumerate(points)], [], sw.Reference("uncontrolled", ("ground", "frame")))
-    res = sw.run(sweep, out=out or tempfile.mkdtemp(prefix="mdof_study_"),
-                 workers=0 if jobs <= 1 and not scheduler else jobs, scheduler=scheduler,
-                 progress=progress)
+    with tempfile.TemporaryDirectory(prefix="mdof_study_") as tmp:
+        res = sw.run(sweep, out=out or tmp, workers=0 if jobs <= 1 and not scheduler else jobs,
+                     scheduler=scheduler, progress=progress)
     rows = []
     for p, (_, r) in zip(points, res.table.iterrows(), strict=True):
         row = {k: v for k, v in p.items() if k != "overrides"}
