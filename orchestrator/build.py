@@ -169,21 +169,24 @@ def fmu_contents(core: type[Core]) -> tuple[str, dict[str, bytes]]:
     needs = cshim.python_needs()
     if needs is not None and cshim.shim_library()[0] is not None:
         files[cshim.CONFIG] = needs.text().encode()
-    digest = hashlib.sha256()
-    digest.update(model_description(core, "{guid}"))
-    for arc in sorted(files):
-        digest.update(arc.encode() + b"\0" + files[arc])
-    guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, digest.hexdigest())) + "}"
+    guid = content_guid(model_description(core, "{guid}"), files)
     files["modelDescription.xml"] = model_description(core, guid)
     return guid, files
 
 
-def build_fmu(core: type[Core], dest: Path) -> Path:
-    """Build one FMU into folder ``dest``; returns the .fmu path."""
-    _, files = fmu_contents(core)
-    dest.mkdir(parents=True, exist_ok=True)
-    out = dest / f"{core.MODEL}.fmu"
-    fd, tmp_name = tempfile.mkstemp(dir=dest, prefix=f".{core.MODEL}.", suffix=".tmp")
+def content_guid(description: bytes, files: dict[str, bytes]) -> str:
+    """A GUID derived from the modelDescription (without its GUID) and every archive member."""
+    digest = hashlib.sha256()
+    digest.update(description)
+    for arc in sorted(files):
+        digest.update(arc.encode() + b"\0" + files[arc])
+    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, digest.hexdigest())) + "}"
+
+
+def write_archive(files: dict[str, bytes], out: Path) -> Path:
+    """Write a deterministic zip (sorted members, fixed dates and modes), atomically."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=".tmp")
     os.close(fd)
     tmp = Path(tmp_name)  # unique: concurrent builds each replace the file atomically
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
@@ -196,9 +199,13 @@ def build_fmu(core: type[Core], dest: Path) -> Path:
     return out
 
 
-def build_all(dest: Path | None = None, only: Iterable[str] | None = None) -> list[Path]:
-    """Build every FMU (or those named in ``only``) into ``dest`` (default: the fmus folder)."""
-    dest = Path(dest) if dest else paths.fmu_dir()
+def build_fmu(core: type[Core], dest: Path) -> Path:
+    """Build one FMU into folder ``dest``; returns the .fmu path."""
+    return write_archive(fmu_contents(core)[1], dest / f"{core.MODEL}.fmu")
+
+
+def select_cores(only: Iterable[str] | None = None) -> list[type[Core]]:
+    """Every core, or those whose model identifier is in ``only`` (unknown names: KeyError)."""
     cores = all_cores()
     if only:
         wanted = set(only)
@@ -207,7 +214,13 @@ def build_all(dest: Path | None = None, only: Iterable[str] | None = None) -> li
             raise KeyError(f"unknown FMU {sorted(unknown)[0]!r}; known: "
                            f"{', '.join(c.MODEL for c in cores)}")
         cores = [c for c in cores if c.MODEL in wanted]
-    return [build_fmu(c, dest) for c in cores]
+    return cores
+
+
+def build_all(dest: Path | None = None, only: Iterable[str] | None = None) -> list[Path]:
+    """Build every FMU (or those named in ``only``) into ``dest`` (default: the fmus folder)."""
+    dest = Path(dest) if dest else paths.fmu_dir()
+    return [build_fmu(c, dest) for c in select_cores(only)]
 
 
 def core_by_model(model: str) -> type[Core]:

@@ -17,11 +17,7 @@ both gets whichever was imported first.
 from __future__ import annotations
 
 import copy
-import hashlib
-import os
 import re
-import tempfile
-import uuid
 import zipfile
 from collections.abc import Iterable
 from pathlib import Path
@@ -34,7 +30,15 @@ from structure_fmu.ports import Core
 from structure_fmu.units import UNITS
 
 from . import __version__, paths
-from .build import ZIP_DATE, _fmt, _package_files, _variability, all_cores
+from .build import (
+    _fmt,
+    _package_files,
+    _variability,
+    all_cores,
+    content_guid,
+    select_cores,
+    write_archive,
+)
 from .errors import MdofError
 from .scenario import Scenario
 
@@ -147,45 +151,20 @@ def fmu3_contents(core: type[Core]) -> tuple[str, dict[str, bytes]]:
     for arc, f in (*_package_files(pythonfmu3), *_binaries3(core.MODEL)):
         if "/pythonfmu-export/" not in arc:  # pythonfmu3's C++ build files
             files[arc] = f.read_bytes()
-    digest = hashlib.sha256()
-    digest.update(model_description3(core, "{token}"))
-    for arc in sorted(files):
-        digest.update(arc.encode() + b"\0" + files[arc])
-    token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, digest.hexdigest())) + "}"
+    token = content_guid(model_description3(core, "{token}"), files)
     files["modelDescription.xml"] = model_description3(core, token)
     return token, files
 
 
 def build_fmu3(core: type[Core], dest: Path) -> Path:
     """Build one FMI 3 FMU into folder ``dest``; returns the .fmu path."""
-    _, files = fmu3_contents(core)
-    dest.mkdir(parents=True, exist_ok=True)
-    out = dest / f"{core.MODEL}.fmu"
-    fd, tmp_name = tempfile.mkstemp(dir=dest, prefix=f".{core.MODEL}.", suffix=".tmp")
-    os.close(fd)
-    tmp = Path(tmp_name)  # unique: concurrent builds each replace the file atomically
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        for arc in sorted(files):
-            info = zipfile.ZipInfo(arc, ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            z.writestr(info, files[arc])
-    tmp.replace(out)
-    return out
+    return write_archive(fmu3_contents(core)[1], dest / f"{core.MODEL}.fmu")
 
 
 def build_all3(dest: Path | None = None, only: Iterable[str] | None = None) -> list[Path]:
     """Build every FMI 3 FMU (or those named in ``only``) into ``dest`` (default fmus/fmi3)."""
     dest = Path(dest) if dest else fmi3_dir()
-    cores = all_cores()
-    if only:
-        wanted = set(only)
-        unknown = wanted - {c.MODEL for c in cores}
-        if unknown:
-            raise KeyError(f"unknown FMU {sorted(unknown)[0]!r}; known: "
-                           f"{', '.join(c.MODEL for c in cores)}")
-        cores = [c for c in cores if c.MODEL in wanted]
-    return [build_fmu3(c, dest) for c in cores]
+    return [build_fmu3(c, dest) for c in select_cores(only)]
 
 
 _FRESH3: set[str] = set()

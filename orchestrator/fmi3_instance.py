@@ -21,7 +21,6 @@ element of ``F``: conservative, never missing a feedthrough.
 from __future__ import annotations
 
 import ctypes
-import sys
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -32,6 +31,7 @@ from structure_fmu.fmi3_vars import element_names
 
 from . import scenario as sc
 from .errors import MdofError
+from .fmu_files import scrub_sys_path
 from .master import Instance, Var, _coerce, _load
 
 #: FMI 3 type -> the master's (FMI 2) type name; other FMI 3 types are not supported.
@@ -161,10 +161,7 @@ class Instance3(Instance):
 
     def _unpath(self) -> None:
         """pythonfmu3 prepends the resources folder to sys.path per instance: remove it."""
-        res = str(Path(self.dir, "resources"))
-        for p in (res, res + "/", res + "\\"):
-            while p in sys.path:
-                sys.path.remove(p)
+        scrub_sys_path()
 
     # -- the master's call signatures -----------------------------------------------------
     def _variables_of(self, elements: list[int]) -> list[int]:

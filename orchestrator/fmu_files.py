@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import re
+import sys
 import zipfile
 from pathlib import Path, PurePosixPath
 
@@ -46,6 +48,18 @@ def resolve_fmu(ref: str, base: Path | None = None) -> Path:
 
 
 _FRESH: set[str] = set()
+
+
+def scrub_sys_path() -> None:
+    """Drop FMU ``resources/`` folders from ``sys.path``.
+
+    pythonfmu (and pythonfmu3) prepend an FMU's resources folder to ``sys.path`` at every
+    instantiation. Left there, the copies of pythonfmu and of our packages inside an FMU shadow
+    the installed ones for later imports, here and in every process spawned from here (which
+    inherits ``sys.path``): a build would then package the shadow copy.
+    """
+    sys.path[:] = [p for p in sys.path
+                   if not (p and os.path.isfile(os.path.join(p, "slavemodule.txt")))]
 
 
 def _guid(path: Path) -> str | None:

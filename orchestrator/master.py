@@ -46,7 +46,7 @@ import structure_fmu  # noqa: F401
 
 from . import scenario as sc
 from .errors import MdofError
-from .fmu_files import model_description, resolve_fmu
+from .fmu_files import model_description, resolve_fmu, scrub_sys_path
 from .results import Result
 
 STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
@@ -116,10 +116,8 @@ class Instance:
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_free)
         # No fmpy logger proxy: it keeps one global target, so with several instances the
         # messages of one would reach another's log. pythonfmu passes plain messages.
-        res = str(Path(self.dir, "resources"))
         self.call("instantiate", lambda: self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True))
-        while res in sys.path:  # pythonfmu prepends the resources folder per instance
-            sys.path.remove(res)
+        scrub_sys_path()  # pythonfmu prepends the resources folder per instance
         f = self.fmu._functions
         self.c = self.fmu.component
         self.get_real, self.set_real, self.do_step = (
@@ -167,9 +165,7 @@ class Instance:
         """fmi2Reset: back to the state after fmi2Instantiate (parameters at their starts)."""
         self.messages.clear()
         self.call("reset", self.fmu.reset)
-        res = str(Path(self.dir, "resources"))
-        while res in sys.path:
-            sys.path.remove(res)
+        scrub_sys_path()
 
     def free(self) -> None:
         if not self.failed:  # after a fatal error pythonfmu's instance is gone: leave it

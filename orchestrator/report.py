@@ -108,6 +108,9 @@ def run_all(jobs: list[tuple[str, tuple[str, ...], str]], workers: int) -> list[
     """Run the jobs on ``workers`` processes (spawned: each has its own Python for pythonfmu)."""
     if workers <= 1:
         return [_run_one(j) for j in jobs]
+    from .fmu_files import scrub_sys_path
+
+    scrub_sys_path()  # spawned workers inherit sys.path
     with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:
         return list(ex.map(_run_one, jobs))
 

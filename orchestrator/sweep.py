@@ -211,6 +211,10 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     """A Dask client: on ``scheduler``, or on a LocalCluster of ``workers`` processes."""
     from dask.distributed import Client, LocalCluster
 
+    from .fmu_files import scrub_sys_path
+
+    scrub_sys_path()  # worker processes inherit sys.path
+
     if scheduler:
         try:
             client = Client(scheduler, timeout="20s")

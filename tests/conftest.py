@@ -8,6 +8,7 @@ import pytest
 
 from orchestrator import paths
 from orchestrator.build import build_all
+from orchestrator.fmu_files import scrub_sys_path
 
 
 @pytest.fixture(scope="session")
@@ -35,3 +36,11 @@ def private_fmu_dir(tmp_path_factory) -> Path:
     build_all3(d / "fmi3")
     yield d
     mp.undo()
+
+
+@pytest.fixture(autouse=True)
+def _no_fmu_resources_on_sys_path():
+    """Tests that drive FMUs through fmpy directly leave pythonfmu's resources folders on
+    sys.path; processes spawned later would import the FMU's copies of our packages."""
+    yield
+    scrub_sys_path()
