@@ -19,6 +19,7 @@ used: the modelDescription is written by the builder from the same port list).
 from __future__ import annotations
 
 import copy
+import atexit
 import ctypes
 import pickle
 import sys
@@ -36,7 +37,7 @@ _REGISTERED: set[str] = set()
 
 
 def _finalize_early(resources: str | None, model: str) -> None:
-    """Work around pythonfmu3 0.3's exit-time crash in hosts without Python.
+    """Work around pythonfmu3 0.3's exit-time crashes (hosts with and without Python).
 
     In a host without Python, pythonfmu3 starts the interpreter itself (program name
     ``./PythonFMU``) and finalizes it from a C++ static destructor at process exit. That runs
@@ -47,17 +48,24 @@ def _finalize_early(resources: str | None, model: str) -> None:
     instance is still alive, or when the host started Python). The library is opened once more
     with ctypes so that it can never be unloaded before that handler runs.
     """
-    if (sys.platform != "linux" or sys.orig_argv or Path(sys.executable).name != "PythonFMU"
-            or not resources or model in _REGISTERED):
+    if sys.platform != "linux" or not resources:
         return
     lib = Path(resources).parent / "binaries" / "x86_64-linux" / f"{model}.so"
+    if str(lib) in _REGISTERED:
+        return
     try:
         fmu = ctypes.CDLL(str(lib))
-        libc = ctypes.CDLL(None)
-        libc.__cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-        fn = ctypes.cast(fmu.finalizePythonInterpreter, ctypes.c_void_p)
-        libc.__cxa_atexit(fn, None, None)
-        _REGISTERED.add(model)
+        if sys.orig_argv or Path(sys.executable).name != "PythonFMU":
+            # A Python host: the library's static shared_ptr would be reset after its own
+            # static destructor ran (a double free at exit, about one exit in two). Resetting
+            # it from Python's atexit, before any static destructor, leaves nothing to free.
+            atexit.register(fmu.finalizePythonInterpreter)
+        else:
+            libc = ctypes.CDLL(None)
+            libc.__cxa_atexit.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+            fn = ctypes.cast(fmu.finalizePythonInterpreter, ctypes.c_void_p)
+            libc.__cxa_atexit(fn, None, None)
+        _REGISTERED.add(str(lib))
         _KEEP.append(fmu)
     except (OSError, AttributeError):
         pass
