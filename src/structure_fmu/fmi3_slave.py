@@ -18,8 +18,8 @@ used: the modelDescription is written by the builder from the same port list).
 
 from __future__ import annotations
 
-import copy
 import atexit
+import copy
 import ctypes
 import pickle
 import sys
