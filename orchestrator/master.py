@@ -483,6 +483,9 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
     n_out = plan.n_out
     rec_all = np.array_equal(rec_idx, np.arange(n_out))  # record = value vector: slice copy
     absbuf = np.empty(n_out)
+    min_bound = float(bounds.min()) if n_out else np.inf
+    d0 = int(plan.delayed_n[0]) if nd else 0
+    s0 = int(plan.delayed_src[0]) if nd else 0
     okbuf = np.empty(n_out, dtype=bool)
     # per action: (is_get, multiple, fmi function, component, vrs, n, buffer, view, slots)
     acts = []
@@ -504,7 +507,9 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
     take = np.take
     try:
         for k in range(n_steps + 1):
-            if nd:
+            if nd == 1:  # the common case: one delayed connection, plain indexing
+                vals[n_out] = ring[0, (k - d0) % ring_len]
+            elif nd:
                 vals[n_out:] = ring[rows, (k - plan.delayed_n) % ring_len]
             for is_get, m, fn, c, vrs, n, buf, view, slots, inst in acts:
                 if m != 1 and k % m:
@@ -521,7 +526,9 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
                         raise _StepError(inst, "fmi2SetReal", st, t0 + k * h)
             out = vals[:n_out]
             np.abs(out, out=absbuf)
-            if not np.less_equal(absbuf, bounds, out=okbuf).all():
+            # fast path: everything within the smallest bound (a NaN fails it too)
+            if not absbuf.max() <= min_bound and not np.less_equal(absbuf, bounds,
+                                                                   out=okbuf).all():
                 bad = int(np.flatnonzero(~okbuf)[0])
                 why = ("is not finite" if not np.isfinite(out[bad])
                        else f"exceeds the bound {bounds[bad]:g}")
@@ -536,7 +543,9 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
                 times[j] = t0 + k * h
                 data[j] = out if rec_all else vals[rec_idx]
                 j += 1
-            if nd:
+            if nd == 1:
+                ring[0, k % ring_len] = vals[s0]
+            elif nd:
                 ring[:, k % ring_len] = vals[plan.delayed_src]
             if k == n_steps:
                 break
@@ -546,7 +555,8 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
                     st = do_step(c, t, m * h, 1)
                     if st > 1:
                         raise _StepError(inst, "fmi2DoStep", st, t)
-            bar.update(k)
+            if not k & 255:
+                bar.update(k)
     except _StepError as exc:
         error = str(exc)
     finally:
@@ -580,7 +590,7 @@ class _Progress:
         self.shown = False
 
     def update(self, k: int) -> None:
-        if not self.enabled or k & 255:
+        if not self.enabled:
             return
         now = time.perf_counter()
         if now - self.t0 < 2.0 or now - self.last < 0.2:

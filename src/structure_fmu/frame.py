@@ -176,18 +176,19 @@ class FrameCore(Core):
         # y = Cy z + Dy u, u = [ag, F], y = [x, v, a, drift, drift_velocity]
         self._cy = np.block([[np.eye(n), zero], [zero, np.eye(n)],
                              [-minv @ s.K, -minv @ s.C], [e, zero], [zero, e]])
-        self._dy = np.zeros((5 * n, 1 + n))
-        self._dy[2 * n:3 * n, 1:] = minv
+        dy = np.zeros((5 * n, 1 + n))
+        dy[2 * n:3 * n, 1:] = minv
+        self._cd = np.hstack([self._cy, dy])  # y = [Cy Dy] [z; u]: one product per call
         self._h = None
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
-        return self._cy @ self.z + self._dy @ u
+        return self._cd @ np.concatenate((self.z, u))
 
     def advance(self, t: float, h: float, u: np.ndarray) -> None:
         if h != self._h:
-            self._ad, self._bd = self.structure.discrete(h)
+            self._abd = np.hstack(self.structure.discrete(h))  # z+ = [Ad Bd] [z; u]
             self._h = h
-        self.z = self._ad @ self.z + self._bd @ u
+        self.z = self._abd @ np.concatenate((self.z, u))
 
     def calculated(self) -> dict[str, Any]:
         m = self.structure.modal
