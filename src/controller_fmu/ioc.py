@@ -38,10 +38,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from structure_fmu.frame import N_FLOORS, Structure, drift_matrix, structure_ports, tendon_ports
-from structure_fmu.ports import Core, Port, vector_from, vector_ports
+from structure_fmu.ports import Core, Port, vector_ports
 from structure_fmu.units import LB2_S2_PER_IN2
 
-from .lqr import compensation_delays
 from .modal import (
     LoopModes,
     compensate_modes,
@@ -52,6 +51,7 @@ from .modal import (
     modal_model,
     reconstruction_matrix,
 )
+from .phase_shift import compensation_delays, compensation_from, compensation_ports
 
 #: The report's experimental weight ratio, Q/R = 5e4 lb^2 s^2/in^2 (Section 5.3), in SI.
 Q_OVER_R_REPORT = 5e4
@@ -144,7 +144,7 @@ def design_ioc(s: Structure, q_over_r: float = Q_OVER_R_SI, beta: float = 0.0,
 
     Every mode is reconstructed from all stories (eq. 3-6, exact), its gains g1 = G_x Phi,
     g2 = G_v Phi are shifted for the delay ``tau`` (plus the phase delay of a Butterworth
-    filter of ``filter_order``, as :func:`controller_fmu.lqr.compensation_delays`) at the
+    filter of ``filter_order``, as :func:`controller_fmu.phase_shift.compensation_delays`) at the
     mode's designed closed-loop frequency (its undamped one if the law overdamps it), and
     mapped back to z, as the LQR controller does.
 
@@ -221,16 +221,7 @@ class IocCore(Core):
                     "Controller sample period h, the step of the recursion (> 0; a multiple of "
                     "the communication step)", 0.001)]
             + option
-            + [Port("delay", "parameter", "s", "Delay compensated by phase shift (eq. 4-2) in "
-                    "every mode (0: none)", 0.0),
-               Port("filter_order", "parameter", "", "Also compensate the phase delay of a "
-                    "Butterworth filter of this order at each mode's frequency (0: none)", 0,
-                    type="Integer"),
-               Port("filter_cutoff", "parameter", "Hz", "Cutoff of that Butterworth filter", 5.0),
-               Port("delay_per_mode", "parameter", "", "Use delay_mode[i] instead of delay and "
-                    "the filter", False, type="Boolean")]
-            + vector_ports("delay_mode", n, "parameter", "s",
-                           "Delay compensated in mode {i} when delay_per_mode", 0.0)
+            + compensation_ports(n)
             + vector_ports("drift", n, "input", "m", "Measured drift of story {i}")
             + vector_ports("drift_velocity", n, "input", "m/s",
                            "Measured drift velocity of story {i}")
@@ -266,13 +257,8 @@ class IocCore(Core):
             raise ValueError("Q_over_R and beta must be >= 0")
         if self.dt <= 0 or self.period <= 0:
             raise ValueError("dt and sample_period must be > 0")
-        if p["delay_per_mode"]:
-            tau: Any = vector_from(p, "delay_mode", n)
-            order = 0
-        else:
-            tau, order = float(p["delay"]), int(p["filter_order"])
-        self.design = design_ioc(s, self.q_over_r, self.beta, self.dt, tau, order,
-                                 float(p["filter_cutoff"]))
+        self.design = design_ioc(s, self.q_over_r, self.beta, self.dt,
+                                 *compensation_from(p, n))
         self.measured_update = bool(p.get("measured_update", True))
         self.sent_in_recursion = bool(p.get("recursion_sent_command", False))
         self.gain = self.design.gain[0]

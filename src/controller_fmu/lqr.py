@@ -33,11 +33,11 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from structure_fmu.butterworth import phase_delay
 from structure_fmu.frame import N_FLOORS, Structure, drift_matrix, structure_ports, tendon_ports
 from structure_fmu.ports import Core, Port, vector_ports
 
 from . import modal
+from .phase_shift import compensation_delays, compensation_from, compensation_ports
 
 #: Table 5-II, in the report's units (in/in and in s/in); u = -G [x1, x2, x3, v1, v2, v3].
 TABLE_5_II = {
@@ -132,19 +132,6 @@ def riccati_modal(mm: modal.ModalModel, modes: np.ndarray, q: np.ndarray,
     return g[:nc], g[nc:], lam[np.argsort(np.abs(lam))]
 
 
-def compensation_delays(tau: float | np.ndarray, f_hz: np.ndarray, filter_order: int = 0,
-                        filter_cutoff: float = 5.0) -> np.ndarray:
-    """Delay to compensate per mode: ``tau`` plus the Butterworth phase delay at ``f_hz``.
-
-    ``filter_order`` 0 means no filter. The filter is the analog low-pass of
-    :mod:`structure_fmu.butterworth` (its phase delay -arg H(j w) / w).
-    """
-    out = np.broadcast_to(np.asarray(tau, dtype=float), np.shape(f_hz)).copy()
-    if filter_order > 0:
-        out += phase_delay(int(filter_order), float(filter_cutoff), np.asarray(f_hz))
-    return out
-
-
 def design_lqr(s: Structure, modes: list[int] | np.ndarray = (0, 1, 2),
                measured: list[bool] | np.ndarray = (True, True, True),
                q: np.ndarray | None = None, r: float | None = None,
@@ -225,17 +212,8 @@ class LqrControllerCore(Core):
                     "q_mass [[0,0],[0,M]] on [x, v] (Table 5-II: 1)", 1.0),
                Port("q_mass", "parameter", "1", "Weight of the kinetic-energy term of Q "
                     "(Table 5-II: 0)", 0.0),
-               Port("r_over_kc", "parameter", "1", "R = r_over_kc * kc (Table 5-II: 20)", 20.0),
-               Port("delay", "parameter", "s", "Delay compensated by phase shift (eq. 4-2) in "
-                    "every controlled mode (0: none)", 0.0),
-               Port("filter_order", "parameter", "", "Also compensate the phase delay of a "
-                    "Butterworth filter of this order at each mode's frequency (0: none)", 0,
-                    type="Integer"),
-               Port("filter_cutoff", "parameter", "Hz", "Cutoff of that Butterworth filter", 5.0),
-               Port("delay_per_mode", "parameter", "", "Use delay_mode[i] instead of delay and "
-                    "the filter", False, type="Boolean")]
-            + vector_ports("delay_mode", n, "parameter", "s",
-                           "Delay compensated in mode {i} when delay_per_mode", 0.0)
+               Port("r_over_kc", "parameter", "1", "R = r_over_kc * kc (Table 5-II: 20)", 20.0)]
+            + compensation_ports(n, "every controlled mode")
             + [Port("sample_period", "parameter", "s", "The controller samples its inputs every "
                     "sample_period and holds u in between (0: at every communication point)", 0.0)]
             + vector_ports("drift", n, "input", "m", "Measured drift of story {i}")
@@ -266,14 +244,12 @@ class LqrControllerCore(Core):
         s = Structure.from_params(p)
         modes = [i for i in range(n) if p[f"controlled[{i + 1}]"]]
         measured = [bool(p[f"measured[{i + 1}]"]) for i in range(n)]
-        if p["delay_per_mode"]:
-            tau: Any = np.array([float(p[f"delay_mode[{i + 1}]"]) for i in modes])
-            order = 0
-        else:
-            tau, order = float(p["delay"]), int(p["filter_order"])
+        tau, order, cutoff = compensation_from(p, n)
+        if np.ndim(tau):
+            tau = tau[modes]  # per controlled mode
         self.design = design_lqr(
             s, modes, measured, default_q(s, float(p["q_stiffness"]), float(p["q_mass"])),
-            float(p["r_over_kc"]) * s.kc, tau, order, float(p["filter_cutoff"]))
+            float(p["r_over_kc"]) * s.kc, tau, order, cutoff)
         self._k = -self.design.gain_comp_drift[0]
         self.period = float(p["sample_period"])
         if self.period < 0:
