@@ -213,7 +213,7 @@ def plot_study(df: Any, path: Path) -> None:
                               .clip(upper=FORCE_MAX), "o-", label=alg)
             for ax, ycol, top in ((axes[0, col], "efficiency_pct", EFF_LIM),
                                   (axes[1, col], "force_pct", (0.0, FORCE_MAX))):
-                off = da[(da[ycol] < top[0]) | (da[ycol] > top[1])]
+                off = da[(da.status == "ok") & ((da[ycol] < top[0]) | (da[ycol] > top[1]))]
                 for _, row in off.iterrows():  # off-scale points: clipped, value written
                     ax.annotate(f"{row[ycol]:.0f}", (row[xname], float(np.clip(row[ycol], *top))),
                                 textcoords="offset points", xytext=(4, -10), fontsize=7)

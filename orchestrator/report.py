@@ -418,7 +418,7 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
     ``stop`` shortens every run (and the study) to that many seconds: a quick check of the
     machinery, not the report's numbers.
     """
-    from .cmd_study import plot_study, run_study, study_points
+    from .cmd_study import FIG_QR, plot_study, run_study, study_points
 
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
@@ -437,7 +437,7 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
     demos = runs[len(EL_CENTRO):len(EL_CENTRO) + len(DEMOS)]
     wn = runs[len(EL_CENTRO) + len(DEMOS):]
     say("Fig. 5-11 parameter study")
-    points = (study_points(qr=[5e3, 1.6e4, 5e4, 1.6e5, 5e5], beta=[0.0, 0.5, 1.0]) if stop is None
+    points = (study_points(qr=FIG_QR[:5], beta=[0.0, 0.5, 1.0]) if stop is None
               else study_points(qr=[5e4], beta=[0.5], sets=short))
     study = run_study(points, jobs=workers, progress=False)
     study.to_csv(out / "fig5_11.csv", index=False)
