@@ -24,14 +24,13 @@ import ctypes
 import pickle
 import sys
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
-import numpy as np
 from pythonfmu3 import Fmi3Slave as _PythonFmu3Slave
 from pythonfmu3.enums import Fmi3Status
 
+from .binding import CoreBinding
 from .fmi3_vars import FMI3_TYPE, fmi3_variables
-from .ports import Core
 
 _REGISTERED: set[str] = set()
 
@@ -74,30 +73,18 @@ def _finalize_early(resources: str | None, model: str) -> None:
 _KEEP: list[Any] = []
 
 
-class CoreSlave3(_PythonFmu3Slave):
+class CoreSlave3(CoreBinding, _PythonFmu3Slave):
     """pythonfmu3 slave that exposes a :class:`~structure_fmu.ports.Core` through FMI 3."""
 
-    CORE: ClassVar[type[Core]]
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         _finalize_early(self.resources, self.CORE.MODEL)
-        ports = self.CORE.ports()
-        variables = fmi3_variables(ports)
-        self._names = [p.name for p in ports]
-        self._vals: list[Any] = [p.start for p in ports]
+        variables = fmi3_variables(self._bind())
         # value reference -> (FMI 3 type, port positions); vr 0 is time
         self._slots: list[tuple[str, tuple[int, ...]]] = [("Float64", ())]
         self._slots += [(FMI3_TYPE[v.first.type], v.index) for v in variables]
         self._var_names = ["time"] + [v.name for v in variables]
-        self._params = [i for i, p in enumerate(ports) if p.causality == "parameter"]
-        self._inputs = [i for i, p in enumerate(ports) if p.causality == "input"]
-        self._outputs = [i for i, p in enumerate(ports) if p.causality == "output"]
-        self._calc = [i for i, p in enumerate(ports) if p.causality == "calculatedParameter"]
-        self._is_input = [p.causality == "input" for p in ports]
-        self._feedthrough = self.CORE.feedthrough()
-        self._core: Core | None = None
-        self._dirty = False
         self._time = 0.0
         self._first_step = True
 
@@ -105,44 +92,22 @@ class CoreSlave3(_PythonFmu3Slave):
     def exit_initialization_mode(self) -> None:
         # pythonfmu3 0.3 does not pass fmi3EnterInitializationMode's startTime to Python:
         # the core starts at t = 0 and takes the host's time from the first doStep.
-        params = {self._names[i]: self._vals[i] for i in self._params}
-        try:
-            self._core = self.CORE(params, start_time=self._time)
-        except Exception as exc:
-            self.log(f"{self.CORE.MODEL}: {exc}", Fmi3Status.error)
-            raise
-        calc = self._core.calculated()
-        for i in self._calc:
-            self._vals[i] = calc[self._names[i]]
-        self._refresh()
+        self._start(self._time, self._log_error)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        vals = self._vals
-        u = np.array([vals[i] for i in self._inputs], dtype=float)
-        core = self._core
         if self._first_step:
-            core.t = float(current_time)
+            self._core.t = float(current_time)
             self._first_step = False
-        try:
-            core.step(current_time, step_size, u)
-        except Exception as exc:  # a core refusing a step: discard, with its message
-            self.log(f"{self.CORE.MODEL}: {exc}", Fmi3Status.error)
-            return False
+        if not self._advance(current_time, step_size, self._log_error):
+            return False  # a core refusing a step: discard, with its message
         self._time = current_time + step_size
-        for i, y in zip(self._outputs, core.outputs(u).tolist(), strict=True):
-            vals[i] = y
-        self._dirty = False
         return True
+
+    def _log_error(self, msg: str) -> None:
+        self.log(msg, Fmi3Status.error)
 
     def terminate(self) -> None:
         pass
-
-    def _refresh(self) -> None:
-        vals = self._vals
-        u = np.array([vals[i] for i in self._inputs], dtype=float)
-        for i, y in zip(self._outputs, self._core.outputs(u).tolist(), strict=True):
-            vals[i] = y
-        self._dirty = False
 
     # -- values -------------------------------------------------------------------------
     def _getter(typ: str):  # noqa: N805  (a method factory evaluated in the class body)
@@ -164,22 +129,18 @@ class CoreSlave3(_PythonFmu3Slave):
     def _setter(typ: str):  # noqa: N805
         def set_(self, vrs: list[int], values: list[Any]) -> None:
             vals, slots = self._vals, self._slots
-            started = self._core is not None
             k = 0
             for vr in vrs:
                 t, idx = slots[vr]
                 if t != typ or vr == 0:
                     raise TypeError(f"{self._var_names[vr]} (vr {vr}) cannot be set as {typ}")
-                if started and not self._is_input[idx[0]]:
-                    raise ValueError(f"{self._var_names[vr]} is not an input: it cannot be set "
-                                     "after initialization")
+                self._check_settable(idx[0], self._var_names[vr])
                 for i in idx:
                     vals[i] = values[k]
                     k += 1
             if k != len(values):
                 raise ValueError(f"{len(values)} values for {k} elements")
-            if started and self._feedthrough:
-                self._dirty = True
+            self._changed()
         return set_
 
     get_float64, set_float64 = _getter("Float64"), _setter("Float64")
@@ -194,6 +155,7 @@ class CoreSlave3(_PythonFmu3Slave):
 
     def _set_fmu_state(self, state: Any) -> None:
         self._vals, self._core, self._dirty, self._time, self._first_step = copy.deepcopy(state)
+        self._u = None
 
     @staticmethod
     def _fmu_state_to_bytes(state: Any) -> bytes:

@@ -1,0 +1,98 @@
+"""What the FMI 2 and FMI 3 adapters share: a core's values by port position.
+
+No FMI code here. An adapter (``fmi_slave.CoreSlave``, ``fmi3_slave.CoreSlave3``) mixes this
+in next to its pythonfmu base class: parameters and inputs are stored in one list, the core is
+made from the parameters at the end of initialization, and outputs are recomputed lazily (after
+a step or a set input) on the next read, so a master can evaluate a feedthrough chain at one
+time instant.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, ClassVar
+
+import numpy as np
+
+from .ports import Core, Port
+
+
+def _span(idx: list[int]) -> slice | list[int]:
+    """A slice when the indices are contiguous (the fast path), else the list."""
+    if idx and idx == list(range(idx[0], idx[0] + len(idx))):
+        return slice(idx[0], idx[0] + len(idx))
+    return idx
+
+
+class CoreBinding:
+    """Port bookkeeping of one core instance (mixed into the FMU slave classes)."""
+
+    CORE: ClassVar[type[Core]]
+
+    def _bind(self) -> list[Port]:
+        """Set up the value list from the core's ports; returns the ports."""
+        ports = self.CORE.ports()
+        self._names = [p.name for p in ports]
+        self._vals: list[Any] = [p.start for p in ports]
+        self._params = [i for i, p in enumerate(ports) if p.causality == "parameter"]
+        self._calc = [i for i, p in enumerate(ports) if p.causality == "calculatedParameter"]
+        self._is_input = [p.causality == "input" for p in ports]
+        self._in = _span([i for i, p in enumerate(ports) if p.causality == "input"])
+        self._out = _span([i for i, p in enumerate(ports) if p.causality == "output"])
+        self._core: Core | None = None
+        self._dirty = False  # outputs are stale: recompute on the next get
+        self._u: np.ndarray | None = None  # cached input vector
+        return ports
+
+    def _start(self, t0: float, log: Callable[[str], None]) -> None:
+        """Make the core from the parameters (end of initialization)."""
+        params = {self._names[i]: self._vals[i] for i in self._params}
+        try:
+            self._core = self.CORE(params, start_time=t0)
+        except Exception as exc:
+            log(f"{self.CORE.MODEL}: {exc}")
+            raise
+        calc = self._core.calculated()
+        for i in self._calc:
+            self._vals[i] = calc[self._names[i]]
+        self._refresh()
+
+    def _advance(self, t: float, h: float, log: Callable[[str], None]) -> bool:
+        """Step the core; a core refusing the step logs why and returns False."""
+        try:
+            core = self._core
+            core.advance(t, h, self._input_vector())
+            core.t = t + h
+        except Exception as exc:
+            log(f"{self.CORE.MODEL}: {exc}")
+            return False
+        self._dirty = True
+        return True
+
+    def _check_settable(self, pos: int, name: str) -> None:
+        """After initialization only inputs may be set."""
+        if self._core is not None and not self._is_input[pos]:
+            raise ValueError(f"{name} is not an input: it cannot be set after initialization")
+
+    def _changed(self) -> None:
+        """Values were set: inputs and outputs are stale."""
+        self._u = None
+        if self._core is not None:
+            self._dirty = True
+
+    def _input_vector(self) -> np.ndarray:
+        """The inputs as an array, rebuilt only after a set."""
+        if self._u is None:
+            vals = self._vals
+            self._u = np.array(vals[self._in] if isinstance(self._in, slice)
+                               else [vals[i] for i in self._in], dtype=float)
+        return self._u
+
+    def _refresh(self) -> None:
+        y = self._core.outputs(self._input_vector()).tolist()
+        if isinstance(self._out, slice):
+            self._vals[self._out] = y
+        else:
+            for i, v in zip(self._out, y, strict=True):
+                self._vals[i] = v
+        self._dirty = False
