@@ -76,7 +76,6 @@ _KEEP: list[Any] = []
 class CoreSlave3(CoreBinding, _PythonFmu3Slave):
     """pythonfmu3 slave that exposes a :class:`~structure_fmu.ports.Core` through FMI 3."""
 
-
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         _finalize_early(self.resources, self.CORE.MODEL)
