@@ -311,15 +311,22 @@ class IocCore(Core):
                              f"now t = {t:.9g} s)")
         return abs(t - ts) <= tol
 
+    def _law_at(self, t: float, u: np.ndarray) -> tuple[float, float, np.ndarray]:
+        """:meth:`law`, computed once per sample instant and input (outputs, then advance)."""
+        key = (t, u.tobytes())
+        if getattr(self, "_law_key", None) != key:
+            self._law_key, self._law_val = key, self.law(u)
+        return self._law_val
+
     def outputs(self, u: np.ndarray) -> np.ndarray:
         if self._at_sample(self.t):
-            return np.array([self.law(u)[1]])
+            return np.array([self._law_at(self.t, u)[1]])
         return np.array([self.held])
 
     def advance(self, t: float, h: float, u: np.ndarray) -> None:
         if not self._at_sample(t):
             return
-        c, self.held, _ = self.law(u)
+        c, self.held, _ = self._law_at(t, u)
         if self.W_PREDICTED:
             self.p = self.recursion(u, self.held if self.sent_in_recursion else c)
         self.j += 1
