@@ -55,12 +55,25 @@ _TMP = tempfile.mkdtemp(prefix="mdof_fmus_")
 atexit.register(shutil.rmtree, _TMP, True)
 
 
+_DIGESTS: dict[tuple, str] = {}  # (path, inode, mtime, size) -> sha256
+
+
+def file_sha256(path: Path) -> str:
+    """sha256 of a file, read again only when the file changed (inode, mtime, size)."""
+    st = path.stat()
+    key = (str(path), st.st_ino, st.st_mtime_ns, st.st_size)
+    if key not in _DIGESTS:
+        _DIGESTS[key] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return _DIGESTS[key]
+
+
 def _load(path: Path) -> tuple[str, Any, str]:
     """Extract an FMU once per process (by content hash); returns (dir, md, sha256)."""
-    data = path.read_bytes()
-    digest = hashlib.sha256(data).hexdigest()
+    digest = file_sha256(path)
     if digest not in _EXTRACTED:
-        # work on a private copy of the bytes hashed: the file may be rebuilt meanwhile
+        data = path.read_bytes()
+        digest = hashlib.sha256(data).hexdigest()  # of the bytes extracted, should the file
+        # have been replaced meanwhile; they are extracted from a private copy for the same reason
         snap = Path(tempfile.mkdtemp(dir=_TMP)) / path.name
         snap.write_bytes(data)
         try:
@@ -278,7 +291,7 @@ def build_plan(s: sc.Scenario) -> Plan:
 
 def fmu_set(s: sc.Scenario) -> tuple[tuple[str, str], ...]:
     """(component, FMU sha256) of every component of ``s``, in order: what a plan reuses."""
-    return tuple((name, hashlib.sha256(resolve_fmu(c.fmu, s.base_dir).read_bytes()).hexdigest())
+    return tuple((name, file_sha256(resolve_fmu(c.fmu, s.base_dir)))
                  for name, c in s.components.items())
 
 
