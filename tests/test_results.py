@@ -51,3 +51,34 @@ def test_summary_and_run_json(run_dir, fmu_dir):
 def test_displacement_png(run_dir):
     png = (run_dir / "displacements.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+def test_progress_bar_on_a_terminal(tmp_path):
+    """Runs longer than 2 s draw a progress bar when stderr is a terminal (none otherwise,
+    as the fixture above checks)."""
+    import os
+    import pty
+
+    master, slave = pty.openpty()
+    try:
+        r = subprocess.run([sys.executable, "-m", "orchestrator", "run",
+                            "lqr-3modes-35ms-whitenoise", "--set", "experiment.stop=60",
+                            "--out", str(tmp_path / "o")], stdout=subprocess.PIPE,
+                           stderr=slave, timeout=300)
+        os.close(slave)
+        chunks = []
+        while True:
+            try:
+                data = os.read(master, 65536)
+            except OSError:
+                break
+            if not data:
+                break
+            chunks.append(data)
+    finally:
+        os.close(master)
+    assert r.returncode == 0
+    wall = float(r.stdout.decode().split(" steps in ")[1].split(" s")[0])
+    text = b"".join(chunks).decode(errors="replace")
+    assert wall > 2.5, f"the run took {wall} s: too short to show a bar, lengthen it"
+    assert "[" in text and "%" in text and "eta" in text, text[-500:]
