@@ -517,7 +517,7 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
     wall0 = time.perf_counter()
     bar = _Progress(n_steps, progress)
     k = 0
-    take = np.take
+    take = vals.take  # the bound method: np.take's Python wrapper costs a microsecond a call
     try:
         for k in range(n_steps + 1):
             if nd == 1:  # the common case: one delayed connection, plain indexing
@@ -533,7 +533,7 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
                         raise _StepError(inst, "fmi2GetReal", st, t0 + k * h)
                     vals[slots] = view
                 else:
-                    take(vals, slots, out=view)
+                    take(slots, out=view)
                     st = fn(c, vrs, n, buf)
                     if st > 1:
                         raise _StepError(inst, "fmi2SetReal", st, t0 + k * h)

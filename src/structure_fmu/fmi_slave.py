@@ -56,8 +56,10 @@ class CoreSlave(CoreBinding, _PythonFmuSlave):
 
     def _set(self, vrs: list[int], values: list[Any]) -> None:
         if self._core is not None:
+            is_input = self._is_input
             for vr in vrs:
-                self._check_settable(vr, self._names[vr])
+                if not is_input[vr]:
+                    self._check_settable(vr, self._names[vr])  # raises
         vals = self._vals
         for vr, v in zip(vrs, values, strict=True):
             vals[vr] = v
