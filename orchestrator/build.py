@@ -73,6 +73,21 @@ def _variability(p: Port) -> str:
     return "continuous" if p.type == "Real" else "discrete"
 
 
+def common_elements(root: Element, units: set[str], experiment: tuple[float, float, float]) -> None:
+    """UnitDefinitions, LogCategories and DefaultExperiment (the same in FMI 2.0 and 3.0)."""
+    if units:
+        defs = SubElement(root, "UnitDefinitions")
+        for name in sorted(units):
+            SubElement(SubElement(defs, "Unit", {"name": name}), "BaseUnit",
+                       {k: str(v) for k, v in UNITS[name].items()})
+    cats = SubElement(root, "LogCategories")
+    for c in ("logStatusWarning", "logStatusError", "logStatusFatal", "logAll"):
+        SubElement(cats, "Category", {"name": c})
+    t0, t1, h = experiment
+    SubElement(root, "DefaultExperiment",
+               {"startTime": repr(t0), "stopTime": repr(t1), "stepSize": repr(h)})
+
+
 def model_description(core: type[Core], guid: str) -> bytes:
     """modelDescription.xml for ``core``; value reference = port position."""
     ports = core.ports()
@@ -88,17 +103,7 @@ def model_description(core: type[Core], guid: str) -> bytes:
         "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
         "canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": "true",
         "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true"})
-    used = sorted({p.unit for p in ports if p.unit})
-    if used:
-        units = SubElement(root, "UnitDefinitions")
-        for name in used:
-            SubElement(SubElement(units, "Unit", {"name": name}), "BaseUnit",
-                       {k: str(v) for k, v in UNITS[name].items()})
-    cats = SubElement(root, "LogCategories")
-    for c in ("logStatusWarning", "logStatusError", "logStatusFatal", "logAll"):
-        SubElement(cats, "Category", {"name": c})
-    SubElement(root, "DefaultExperiment",
-               {"startTime": repr(t0), "stopTime": repr(t1), "stepSize": repr(h)})
+    common_elements(root, {p.unit for p in ports if p.unit}, core.DEFAULT_EXPERIMENT)
     mv = SubElement(root, "ModelVariables")
     for vr, p in enumerate(ports):
         attrs = {"name": p.name, "valueReference": str(vr), "description": p.description,

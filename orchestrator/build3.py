@@ -17,8 +17,6 @@ both gets whichever was imported first.
 from __future__ import annotations
 
 import copy
-import re
-import zipfile
 from collections.abc import Iterable
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement, indent, tostring
@@ -27,7 +25,6 @@ import pythonfmu3
 
 from structure_fmu.fmi3_vars import FMI3_TYPE, Var3, fmi3_variables
 from structure_fmu.ports import Core
-from structure_fmu.units import UNITS
 
 from . import __version__, paths
 from .build import (
@@ -35,11 +32,13 @@ from .build import (
     _package_files,
     _variability,
     all_cores,
+    common_elements,
     content_guid,
     select_cores,
     write_archive,
 )
 from .errors import MdofError
+from .fmu_files import md_attribute
 from .scenario import Scenario
 
 PLATFORMS = (("x86_64-linux", ".so"), ("x86_64-windows", ".dll"))
@@ -105,17 +104,8 @@ def model_description3(core: type[Core], token: str) -> bytes:
         "canSerializeFMUState": "true", "canHandleVariableCommunicationStepSize": "true",
         "providesIntermediateUpdate": "false", "canReturnEarlyAfterIntermediateUpdate": "false",
         "hasEventMode": "false"})
-    used = sorted({p.unit for p in ports if p.unit and p.type == "Real"})
-    if used:
-        units = SubElement(root, "UnitDefinitions")
-        for name in used:
-            SubElement(SubElement(units, "Unit", {"name": name}), "BaseUnit",
-                       {k: str(v) for k, v in UNITS[name].items()})
-    cats = SubElement(root, "LogCategories")
-    for c in ("logStatusWarning", "logStatusError", "logStatusFatal", "logAll"):
-        SubElement(cats, "Category", {"name": c})
-    SubElement(root, "DefaultExperiment",
-               {"startTime": repr(t0), "stopTime": repr(t1), "stepSize": repr(h)})
+    used = {p.unit for p in ports if p.unit and p.type == "Real"}
+    common_elements(root, used, core.DEFAULT_EXPERIMENT)
     mv = SubElement(root, "ModelVariables")
     SubElement(mv, "Float64", {"name": "time", "valueReference": "0", "causality": "independent",
                                "variability": "continuous", "description": "Simulation time",
@@ -179,20 +169,10 @@ def resolve_fmu3(model: str) -> Path:
     built = fmi3_dir() / f"{model}.fmu"
     if model not in _FRESH3:
         token, _ = fmu3_contents(core)
-        if _token(built) != token:
+        if md_attribute(built, "instantiationToken") != token:
             build_fmu3(core, built.parent)
         _FRESH3.add(model)
     return built
-
-
-def _token(path: Path) -> str | None:
-    try:
-        with zipfile.ZipFile(path) as z:
-            text = z.read("modelDescription.xml").decode()
-    except (OSError, KeyError, zipfile.BadZipFile):
-        return None
-    m = re.search(r'instantiationToken="([^"]+)"', text)
-    return m.group(1) if m else None
 
 
 def as_fmi3(s: Scenario) -> Scenario:

@@ -32,7 +32,7 @@ def resolve_fmu(ref: str, base: Path | None = None) -> Path:
         if core is not None:  # a model of this source tree: (re)build when missing or stale
             if ref not in _FRESH:
                 guid, _ = fmu_contents(core)
-                if not built.is_file() or _guid(built) != guid:
+                if not built.is_file() or md_attribute(built, "guid") != guid:
                     build_fmu(core, built.parent)
                 _FRESH.add(ref)
             return built
@@ -62,13 +62,14 @@ def scrub_sys_path() -> None:
                    if not (p and os.path.isfile(os.path.join(p, "slavemodule.txt")))]
 
 
-def _guid(path: Path) -> str | None:
+def md_attribute(path: Path, name: str) -> str | None:
+    """An attribute of a built FMU's modelDescription root (``guid``, ``instantiationToken``)."""
     try:
         with zipfile.ZipFile(path) as z:
             text = z.read("modelDescription.xml").decode()
     except (OSError, KeyError, zipfile.BadZipFile):
         return None
-    m = re.search(r'guid="([^"]+)"', text)
+    m = re.search(rf'\b{name}="([^"]+)"', text)
     return m.group(1) if m else None
 
 

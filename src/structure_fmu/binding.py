@@ -9,6 +9,8 @@ time instant.
 
 from __future__ import annotations
 
+import copy
+import pickle
 from collections.abc import Callable
 from typing import Any, ClassVar
 
@@ -28,6 +30,8 @@ class CoreBinding:
     """Port bookkeeping of one core instance (mixed into the FMU slave classes)."""
 
     CORE: ClassVar[type[Core]]
+    #: attributes that make up the FMU state (besides the values and the core)
+    STATE: ClassVar[tuple[str, ...]] = ()
 
     def _bind(self) -> list[Port]:
         """Set up the value list from the core's ports; returns the ports."""
@@ -96,3 +100,22 @@ class CoreBinding:
             for i, v in zip(self._out, y, strict=True):
                 self._vals[i] = v
         self._dirty = False
+
+    # -- FMU state: the whole core, deep-copied ------------------------------------------
+    def _get_fmu_state(self) -> Any:
+        return copy.deepcopy(tuple(getattr(self, a) for a in ("_vals", "_core", "_dirty",
+                                                               *self.STATE)))
+
+    def _set_fmu_state(self, state: Any) -> None:
+        for a, v in zip(("_vals", "_core", "_dirty", *self.STATE), copy.deepcopy(state),
+                        strict=True):
+            setattr(self, a, v)
+        self._u = None
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: Any) -> bytes:
+        return pickle.dumps(state)
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes) -> Any:
+        return pickle.loads(state)

@@ -19,9 +19,7 @@ used: the modelDescription is written by the builder from the same port list).
 from __future__ import annotations
 
 import atexit
-import copy
 import ctypes
-import pickle
 import sys
 from pathlib import Path
 from typing import Any
@@ -75,6 +73,8 @@ _KEEP: list[Any] = []
 
 class CoreSlave3(CoreBinding, _PythonFmu3Slave):
     """pythonfmu3 slave that exposes a :class:`~structure_fmu.ports.Core` through FMI 3."""
+
+    STATE = ("_time", "_first_step")
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -147,19 +147,3 @@ class CoreSlave3(CoreBinding, _PythonFmu3Slave):
     get_boolean, set_boolean = _getter("Boolean"), _setter("Boolean")
     get_string, set_string = _getter("String"), _setter("String")
     del _getter, _setter
-
-    # -- FMU state: the whole core, deep-copied ------------------------------------------
-    def _get_fmu_state(self) -> Any:
-        return copy.deepcopy((self._vals, self._core, self._dirty, self._time, self._first_step))
-
-    def _set_fmu_state(self, state: Any) -> None:
-        self._vals, self._core, self._dirty, self._time, self._first_step = copy.deepcopy(state)
-        self._u = None
-
-    @staticmethod
-    def _fmu_state_to_bytes(state: Any) -> bytes:
-        return pickle.dumps(state)
-
-    @staticmethod
-    def _fmu_state_from_bytes(state: bytes) -> Any:
-        return pickle.loads(state)

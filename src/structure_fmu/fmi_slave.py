@@ -15,8 +15,6 @@ directly (pythonfmu's per-variable lambdas are bypassed, for speed).
 
 from __future__ import annotations
 
-import copy
-import pickle
 from typing import Any
 
 from pythonfmu import Fmi2Slave as _PythonFmuSlave
@@ -27,6 +25,8 @@ from .binding import CoreBinding
 
 class CoreSlave(CoreBinding, _PythonFmuSlave):
     """pythonfmu slave that exposes a :class:`~structure_fmu.ports.Core` through FMI 2."""
+
+    STATE = ("_t0",)
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -67,19 +67,3 @@ class CoreSlave(CoreBinding, _PythonFmuSlave):
 
     get_real = get_integer = get_boolean = get_string = _get
     set_real = set_integer = set_boolean = set_string = _set
-
-    # -- FMU state: the whole core, deep-copied ------------------------------------------
-    def _get_fmu_state(self) -> Any:
-        return copy.deepcopy((self._vals, self._core, self._dirty, self._t0))
-
-    def _set_fmu_state(self, state: Any) -> None:
-        self._vals, self._core, self._dirty, self._t0 = copy.deepcopy(state)
-        self._u = None
-
-    @staticmethod
-    def _fmu_state_to_bytes(state: Any) -> bytes:
-        return pickle.dumps(state)
-
-    @staticmethod
-    def _fmu_state_from_bytes(state: bytes) -> Any:
-        return pickle.loads(state)
