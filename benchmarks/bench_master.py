@@ -45,11 +45,11 @@ def master_run() -> tuple[float, int, dict]:
 
 def numpy_loop() -> tuple[float, int, float]:
     """The same discrete system as one plain loop: ZOH frame, sensors, gain, delay, filter."""
+    from fmu_kit.lti import zoh
+    from fmu_kit.units import G0
     from structure_fmu.butterworth import analog_ss
-    from structure_fmu.frame import Structure, drift_matrix
     from structure_fmu.ground import load_record
-    from structure_fmu.lti import zoh
-    from structure_fmu.units import G0
+    from structure_fmu.structure import Structure, drift_matrix
 
     h, n = 0.001, 31180
     s = Structure()
@@ -89,8 +89,8 @@ def numpy_loop() -> tuple[float, int, float]:
 def fmi_call_floor() -> tuple[float, int]:
     """Cost of one fmi2GetReal through pythonfmu's binary (1 variable, no model work) and the
     number of FMI calls the master makes per step for SCENARIO."""
-    import orchestrator.master as m
-    import orchestrator.scenario as sc
+    import orchestrator.cosim.master as m
+    import orchestrator.cosim.scenario as sc
 
     plan = m.build_plan(sc.load(SCENARIO))
     try:

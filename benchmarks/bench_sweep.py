@@ -3,7 +3,7 @@
 One run measures, on the same 40 points (ioc-closed-35ms, 8 Q/R x 5 ground scales, STOP s of
 El Centro each, no reference runs):
 
-1. a plain in-process loop of ``orchestrator.master.run`` (fresh FMU instances per point);
+1. a plain in-process loop of ``orchestrator.cosim.master.run`` (fresh FMU instances per point);
 2. the sweep engine in this process (``workers=0``: FMU instances reused through fmi2Reset);
 3. a LocalCluster with 1 worker process and 4. with 2, started and with the worker processes'
    imports done before the clock starts (both one-time costs of a sweep are printed apart).
@@ -35,7 +35,7 @@ reference = false
 
 
 def _warm() -> None:
-    import orchestrator.sweep_worker  # noqa: F401  (numpy, scipy, fmpy, the cores)
+    import orchestrator.sweep.worker  # noqa: F401  (numpy, scipy, fmpy, the cores)
 
 
 def _cluster(n: int):
@@ -59,8 +59,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="repeat the cluster measurements")
     a = ap.parse_args()
 
-    from orchestrator import master
-    from orchestrator import sweep as sw
+    from orchestrator.cosim import master
+    from orchestrator.sweep import engine as sw
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     f = tmp / "bench-40.toml"

@@ -1,17 +1,17 @@
-"""Co-simulation master, scenarios, results and the ``mdof`` command line."""
+"""Co-simulation master, scenarios, results, studies and the ``mdof`` command line.
 
-from importlib.metadata import PackageNotFoundError, version
+Subpackages, each depending only on those after it (README, "Layout"): ``cli`` → ``study`` →
+``analysis`` / ``sweep`` / ``interop`` → ``cosim`` → ``host``; only ``cosim.resolve`` reaches
+``build``. Nothing imports ``cli``.
+"""
 
-try:
-    __version__ = version("mdof-active-control")
-except PackageNotFoundError:  # running from a source tree without installation
-    __version__ = "0.0.0+local"
+from orchestrator.version import __version__
 
 __all__ = ["__version__", "run"]
 
 
 def run(scenario, overrides=None, **kwargs):
     """Run a scenario (name, path or dict) with ``--set``-style overrides; returns a Result."""
-    from .master import run as _run
+    from orchestrator.cosim.master import run as _run
 
     return _run(scenario, overrides, **kwargs)

@@ -1,5 +1,5 @@
 """``python -m orchestrator`` is the ``mdof`` command."""
 
-from .cli import main
+from orchestrator.cli.main import main
 
 raise SystemExit(main())

@@ -1,4 +1,4 @@
-"""orchestrator.analysis on systems whose frequency response is known exactly."""
+"""orchestrator.analysis.frf on systems whose frequency response is known exactly."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import scipy.signal as sig
 
-from orchestrator import analysis as an
-from structure_fmu.frame import Structure
+from orchestrator.analysis import frf as an
+from structure_fmu.structure import Structure
 
 FS = 200.0
 

@@ -7,8 +7,8 @@ import pytest
 from fmpy import simulate_fmu
 
 from structure_fmu.butterworth import ButterworthCore, phase_delay, response
-from structure_fmu.frame import Structure
 from structure_fmu.sensors import SensorsCore
+from structure_fmu.structure import Structure
 from structure_fmu.tendon import ActiveTendonCore
 
 from .util import steady_state_fit

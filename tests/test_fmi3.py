@@ -20,13 +20,14 @@ import pytest
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from orchestrator import scenario as sc
-from orchestrator.build import all_cores
-from orchestrator.build3 import as_fmi3, build_fmu3, slave_module3
+from fmu_kit.fmi3_vars import element_names, fmi3_variables
+from orchestrator.build.fmi3 import build_fmu3, slave_module3
+from orchestrator.build.models import all_cores
+from orchestrator.cosim import scenario as sc
+from orchestrator.cosim.master import run
+from orchestrator.cosim.resolve import as_fmi3
 from orchestrator.errors import MdofError
-from orchestrator.master import run
-from structure_fmu.fmi3_vars import element_names, fmi3_variables
-from structure_fmu.frame import K_SI
+from structure_fmu.structure import K_SI
 
 CORES = all_cores()
 MODELS = [c.MODEL for c in CORES]

@@ -11,8 +11,8 @@ from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
-from orchestrator.build import all_cores, build_all, slave_module
-from structure_fmu import PLANT_CORES
+from orchestrator.build.fmi2 import build_all, slave_module
+from orchestrator.build.models import CORES, all_cores
 
 MODELS = [c.MODEL for c in all_cores()]
 
@@ -104,7 +104,7 @@ PARAMS = {"Frame": {"x0[2]": 0.003}, "Sensors": {"noise_drift": 1e-4, "seed": 5,
           "GroundMotion": {"scale": 0.25}}
 
 
-@pytest.mark.parametrize("core", PLANT_CORES, ids=lambda c: c.MODEL)
+@pytest.mark.parametrize("core", CORES[:7], ids=lambda c: c.MODEL)
 def test_fmu_outputs_are_bit_identical_to_the_core(fmu_dir, core):
     path = fmu_dir / f"{core.MODEL}.fmu"
     d = extract(str(path))
@@ -128,7 +128,7 @@ def test_two_instances_side_by_side(fmu_dir, model, pa, pb):
     path = fmu_dir / f"{model}.fmu"
     d = extract(str(path))
     a, b = Slave(path, d, "a", pa), Slave(path, d, "b", pb)
-    core = next(c for c in PLANT_CORES if c.MODEL == model)
+    core = next(c for c in CORES[:7] if c.MODEL == model)
     n_in = len(core().input_names)
     u = np.sin(np.arange(300) * 0.05)[:, None] * np.ones((1, n_in)) * 0.1
     # interleave the two instances step by step

@@ -7,8 +7,9 @@ import pytest
 import scipy.linalg as sla
 from fmpy import simulate_fmu
 
-from structure_fmu.frame import C_REPORT, K_REPORT, M_REPORT, FrameCore, Structure
-from structure_fmu.units import LB_PER_IN
+from fmu_kit.units import LB_PER_IN
+from structure_fmu.frame import FrameCore
+from structure_fmu.structure import C_REPORT, K_REPORT, M_REPORT, Structure
 
 from .util import steady_state_fit
 

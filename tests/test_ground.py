@@ -7,6 +7,7 @@ import pytest
 import scipy.signal as sig
 from fmpy import simulate_fmu
 
+from fmu_kit.units import G0
 from structure_fmu.ground import (
     GroundMotionCore,
     RecordError,
@@ -15,7 +16,6 @@ from structure_fmu.ground import (
     read_at2,
     read_csv,
 )
-from structure_fmu.units import G0
 
 OLD_HEADER = """PEER STRONG MOTION DATABASE RECORD
 SYNTHETIC, TEST

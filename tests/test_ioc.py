@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from controller_fmu.ioc import (
-    CORES,
     Q_OVER_R_SI,
     IocClosedLoopCore,
     IocOpenClosedLoopCore,
@@ -20,7 +19,9 @@ from controller_fmu.ioc import (
     design_ioc,
 )
 from controller_fmu.modal import continuous_modes, discrete_modes
-from structure_fmu.frame import (
+from fmu_kit.units import G0, INCH, LB_S_PER_IN, LBF
+from structure_fmu.ground import load_record
+from structure_fmu.structure import (
     ALPHA_DEG,
     C_REPORT,
     K_REPORT,
@@ -29,8 +30,6 @@ from structure_fmu.frame import (
     Structure,
     drift_matrix,
 )
-from structure_fmu.ground import load_record
-from structure_fmu.units import G0, INCH, LB_S_PER_IN, LBF
 
 S = Structure()
 TG_REPORT = 4 * KC_REPORT * np.cos(np.radians(ALPHA_DEG))  # lb per in of stroke
@@ -78,7 +77,7 @@ class ReportModel:
 
 
 def _core_params(q_over_r_report: float, beta: float, dt: float, h: float) -> dict:
-    from structure_fmu.units import LB2_S2_PER_IN2
+    from fmu_kit.units import LB2_S2_PER_IN2
 
     return {"Q_over_R": q_over_r_report * LB2_S2_PER_IN2, "beta": beta, "dt": dt,
             "sample_period": h}
@@ -128,7 +127,7 @@ def test_three_algorithms_identical_on_a_trapezoidal_plant(ag_in, beta, dt, h):
     rm = ReportModel(5e4, beta)
     ag = ag_in[:: round(h / 0.001)]
     out = {}
-    for core_cls in CORES:
+    for core_cls in (IocOpenLoopCore, IocClosedLoopCore, IocOpenClosedLoopCore):
         out[core_cls.MODEL], states = _trapezoidal_loop(
             core_cls(_core_params(5e4, beta, dt, h)), rm, ag, h)
         if dt == h:  # the report's printed forms (Yang's dt = h) on the same plant states

@@ -15,7 +15,7 @@ import pytest
 from controller_fmu.ioc import Q_OVER_R_SI, design_ioc
 from controller_fmu.modal import continuous_modes, discrete_modes, modal_model
 from orchestrator import run
-from orchestrator.cmd_study import (
+from orchestrator.study.ioc_study import (
     ALGORITHMS,
     FLOORS,
     RESPONSES,
@@ -24,7 +24,7 @@ from orchestrator.cmd_study import (
     table_5_iii,
     table_markdown,
 )
-from structure_fmu.frame import K_SI, Structure
+from structure_fmu.structure import K_SI, Structure
 
 STOP = ["experiment.stop=8.0"]
 NOISE = ["sensors.noise_drift=5e-5", "sensors.noise_velocity=1e-3", "sensors.seed=3"]

@@ -12,9 +12,11 @@ import pytest
 import scipy.linalg as sla
 
 from controller_fmu import modal
-from controller_fmu.lqr import TABLE_5_II, LqrControllerCore, design_lqr
+from controller_fmu.lqr import LqrControllerCore, design_lqr
+from fmu_kit.lti import zoh
 from structure_fmu.butterworth import analog_ss, phase_delay
-from structure_fmu.frame import (
+from structure_fmu.report_numbers import TABLE_5_II
+from structure_fmu.structure import (
     ALPHA_DEG,
     C_REPORT,
     K_REPORT,
@@ -23,7 +25,6 @@ from structure_fmu.frame import (
     Structure,
     drift_matrix,
 )
-from structure_fmu.lti import zoh
 
 S = Structure()
 
@@ -216,7 +217,7 @@ def test_core_parameters_and_errors():
 def test_mdof_design_json_and_text(capsys):
     import json
 
-    from orchestrator.cli import main
+    from orchestrator.cli.main import main
 
     for modes in (1, 3):
         assert main(["design", "lqr", "--modes", str(modes), "--json"]) == 0

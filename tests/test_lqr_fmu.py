@@ -11,10 +11,10 @@ from fmpy.fmi2 import FMU2Slave
 import orchestrator
 from controller_fmu import modal
 from controller_fmu.lqr import design_lqr
-from orchestrator import analysis as an
+from fmu_kit.units import INCH
+from orchestrator.analysis import frf as an
 from structure_fmu.butterworth import analog_ss
-from structure_fmu.frame import Structure
-from structure_fmu.units import INCH
+from structure_fmu.structure import Structure
 
 S = Structure()
 FLOORS = [f"frame.x[{i}]" for i in (1, 2, 3)]
@@ -140,7 +140,7 @@ def test_observation_spillover_diverges_and_all_floors_do_not():
     assert max(good.peak(v) for v in FLOORS) < 0.02  # stays well inside the guard
 
 
-def _whitenoise(name: str) -> orchestrator.results.Result:
+def _whitenoise(name: str) -> orchestrator.cosim.results.Result:
     return orchestrator.run({
         "extends": name, "experiment": {"stop": 30.0, "output_interval": 0.005},
         "components": {"ground": {"parameters": {"wn_duration": 30.0}}},

@@ -7,9 +7,10 @@ import pytest
 import scipy.signal as sig
 
 import orchestrator
-from structure_fmu.frame import Structure
+from fmu_kit.units import G0, INCH
 from structure_fmu.ground import load_record
-from structure_fmu.units import G0, INCH
+from structure_fmu.report_numbers import TABLE_5_III
+from structure_fmu.structure import Structure
 
 
 def exact_frame(ag: np.ndarray, force: callable | None, h: float) -> np.ndarray:
@@ -42,14 +43,14 @@ def test_uncontrolled_equals_exact_discrete_reference(uncontrolled):
 
 
 def test_uncontrolled_peaks_near_table_5_3(uncontrolled):
-    report = [0.2134, 0.4594, 0.6323]  # in, Table 5-III uncontrolled
+    report = TABLE_5_III["uncontrolled"]["x"]  # in
     for i in range(3):
         peak = uncontrolled.peak(f"frame.x[{i + 1}]") / INCH
         assert abs(peak / report[i] - 1) < 0.15, (i, peak)
 
 
 def _chain(tmp_path, record: list[tuple[float, float]], h: float, delays: list[float],
-           multiples: list[int] | None = None) -> orchestrator.results.Result:
+           multiples: list[int] | None = None) -> orchestrator.cosim.results.Result:
     """ground -> tendon1 -> tendon2 -> ... (ideal tendons pass the stroke through)."""
     p = tmp_path / "rec.csv"
     p.write_text("time,acc\n" + "\n".join(f"{t!r},{a / G0!r}" for t, a in record))
@@ -180,8 +181,8 @@ def test_loop_without_feedthrough_is_jacobi_and_exact():
     """frame -> VelocityFeedback -> filter (no feedthrough) -> tendon -> frame.F[1], no delay:
     the filter's input at t_k comes from the frame's output at t_k (Gauss-Seidel through the
     feedthrough controller), its output at t_k is its state, and all step from t_k together."""
+    from fmu_kit.lti import zoh
     from structure_fmu.butterworth import analog_ss
-    from structure_fmu.lti import zoh
 
     scenario = {"extends": "uncontrolled", "experiment": {"stop": 5.0},
                 "components": {"controller": {"fmu": "VelocityFeedback",

@@ -7,7 +7,7 @@ import re
 
 import pytest
 
-from orchestrator.report import DEMOS, EL_CENTRO, build_report
+from orchestrator.study.report import DEMOS, EL_CENTRO, build_report
 
 
 @pytest.fixture(scope="module")

@@ -21,11 +21,11 @@ import pytest
 from fmpy.ssp.simulation import simulate_ssp
 from fmpy.ssp.ssd import read_ssd, read_ssv
 
-from orchestrator import scenario as sc
-from orchestrator.build3 import as_fmi3
+from orchestrator.cosim import scenario as sc
+from orchestrator.cosim.master import run
+from orchestrator.cosim.resolve import as_fmi3
 from orchestrator.errors import MdofError
-from orchestrator.master import run
-from orchestrator.ssp import export_ssp, fmpy_parameter_set, plan_export
+from orchestrator.interop.ssp import export_ssp, fmpy_parameter_set, plan_export
 from structure_fmu.ground import GroundMotionCore
 
 pytestmark = pytest.mark.usefixtures("private_fmu_dir")

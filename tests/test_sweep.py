@@ -14,11 +14,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from orchestrator import master, sweep_worker
-from orchestrator import sweep as sw
-from orchestrator.cli import main
+from orchestrator.cli.main import main
+from orchestrator.cosim import master
+from orchestrator.cosim.scenario import parse_value
 from orchestrator.errors import MdofError
-from orchestrator.scenario import parse_value
+from orchestrator.sweep import engine as sw
+from orchestrator.sweep import worker as sweep_worker
 
 
 def _sweep_file(folder: Path, text: str, name: str = "s.toml") -> Path:
@@ -159,7 +160,7 @@ set = ["experiment.stop=0.3"]
 
 
 def test_shipped_ioc_sweep_is_the_study_grid():
-    from orchestrator.cmd_study import study_points
+    from orchestrator.study.ioc_study import study_points
 
     study = {(p["scenario"], tuple(p["overrides"])) for p in study_points()}
     assert study == {(p.scenario, p.overrides) for p in sw.load("ioc-fig5-11").points}
@@ -167,7 +168,7 @@ def test_shipped_ioc_sweep_is_the_study_grid():
 
 def test_study_ioc_runs_through_the_sweep_engine(tmp_path, fmu_dir):
     """run_study (the sweep engine) against efficiency_metrics (plain master runs)."""
-    from orchestrator.cmd_study import efficiency_metrics, run_study, study_points
+    from orchestrator.study.ioc_study import efficiency_metrics, run_study, study_points
 
     sets = ["experiment.stop=2.0"]
     pts = study_points(qr=[5e4], beta=[0.5], algorithms=["closed"], sets=sets)

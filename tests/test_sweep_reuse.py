@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestrator import master
-from orchestrator import scenario as sc
+from orchestrator.cosim import master
+from orchestrator.cosim import scenario as sc
 from orchestrator.errors import MdofError
 
 A = ["experiment.stop=1.0", "frame.x0[1]=0.01", "ground.scale=0.5"]

@@ -37,9 +37,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from structure_fmu.frame import N_FLOORS, Structure, drift_matrix, structure_ports, tendon_ports
-from structure_fmu.ports import Core, Port, vector_ports
-from structure_fmu.units import LB2_S2_PER_IN2
+from fmu_kit.ports import Core, Port, vector_ports
+from fmu_kit.units import LB2_S2_PER_IN2
+from structure_fmu.structure import N_FLOORS, Structure, drift_matrix, structure_ports, tendon_ports
 
 from .modal import (
     LoopModes,
@@ -58,30 +58,6 @@ Q_OVER_R_REPORT = 5e4
 Q_OVER_R_SI = Q_OVER_R_REPORT * LB2_S2_PER_IN2
 #: The Δt of the gain that reproduces Table 5-III (docs/instantaneous.md, README).
 DT_GAIN = 0.02
-
-#: Table 5-III (experimental), report units: per floor, peak relative displacement (in), story
-#: drift (in), absolute acceleration (g); the report's reductions (%), its efficiencies per
-#: response (%) and the peak control force (% of the 6250 lb weight).
-TABLE_5_III: dict[str, dict[str, Any]] = {
-    "uncontrolled": {"x": [0.2134, 0.4594, 0.6323], "drift": [0.2134, 0.2621, 0.1787],
-                     "a": [0.1576, 0.2210, 0.3223]},
-    "open": {"x": [0.1444, 0.3324, 0.4623], "drift": [0.1444, 0.1952, 0.1299],
-             "a": [0.1156, 0.1605, 0.2373],
-             "red": {"x": [33.3, 27.6, 26.9], "drift": [33.3, 25.5, 27.4],
-                     "a": [26.6, 27.4, 26.4]},
-             "eff": {"x": 29.3, "drift": 28.7, "a": 26.8}, "force_pct": 2.20},
-    "open-closed": {"x": [0.1370, 0.2898, 0.4060], "drift": [0.1370, 0.1694, 0.1162],
-                    "a": [0.1146, 0.1576, 0.2129],
-                    "red": {"x": [35.8, 36.9, 35.8], "drift": [35.8, 35.4, 35.0],
-                            "a": [27.3, 28.6, 33.9]},
-                    "eff": {"x": 36.2, "drift": 35.4, "a": 29.9}, "force_pct": 3.84},
-    "closed": {"x": [0.1255, 0.2978, 0.4189], "drift": [0.1255, 0.1777, 0.1216],
-               "a": [0.0990, 0.1468, 0.2256],
-               "red": {"x": [41.2, 35.2, 33.7], "drift": [41.2, 32.2, 32.0],
-                       "a": [37.2, 33.6, 30.0]},
-               "eff": {"x": 36.7, "drift": 35.1, "a": 33.6}, "force_pct": 2.88},
-}
-
 
 def weight_matrix(beta: float, n: int = N_FLOORS) -> np.ndarray:
     """Q / Q_1 of eq. 5-1: diag(1, beta, .., beta) on the drifts and again on their velocities."""
@@ -372,4 +348,3 @@ class IocOpenClosedLoopCore(IocCore):
     W_MEASURED, W_PREDICTED = 0.5, 0.5
 
 
-CORES = [IocOpenLoopCore, IocClosedLoopCore, IocOpenClosedLoopCore]

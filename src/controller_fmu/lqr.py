@@ -33,19 +33,11 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from structure_fmu.frame import N_FLOORS, Structure, drift_matrix, structure_ports, tendon_ports
-from structure_fmu.ports import Core, Port, vector_ports
+from fmu_kit.ports import Core, Port, vector_ports
+from structure_fmu.structure import N_FLOORS, Structure, drift_matrix, structure_ports, tendon_ports
 
 from . import modal
 from .phase_shift import compensation_delays, compensation_from, compensation_ports
-
-#: Table 5-II, in the report's units (in/in and in s/in); u = -G [x1, x2, x3, v1, v2, v3].
-TABLE_5_II = {
-    3: {"gain": [0.1857, -0.1571, 0.0641, 0.0171, 0.0021, 0.0055],
-        "frequency_hz": [2.28, 6.94, 11.56], "damping_pct": [12.77, 12.27, 5.45], "delay": 0.035},
-    1: {"gain": [0.0056, 0.0123, 0.0157, 0.0027, 0.0059, 0.0076],
-        "frequency_hz": [2.28, 6.83, 11.53], "damping_pct": [12.77, 0.39, 0.36], "delay": 0.088},
-}
 
 
 @dataclass(frozen=True)
@@ -284,4 +276,3 @@ class LqrControllerCore(Core):
         return out
 
 
-CORES = [LqrControllerCore]

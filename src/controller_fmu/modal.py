@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from structure_fmu.frame import Structure, drift_matrix
-from structure_fmu.lti import zoh
+from fmu_kit.lti import zoh
+from structure_fmu.structure import Structure, drift_matrix
 
 from .phase_shift import compensate
 

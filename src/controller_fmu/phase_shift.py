@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from fmu_kit.ports import Port, vector_from, vector_ports
 from structure_fmu.butterworth import phase_delay
-from structure_fmu.ports import Port, vector_from, vector_ports
 
 
 def compensate(g1: np.ndarray, g2: np.ndarray, omega: np.ndarray,

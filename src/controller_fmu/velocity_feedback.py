@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from structure_fmu.frame import N_FLOORS
-from structure_fmu.ports import Core, Port, vector_from, vector_ports
+from fmu_kit.ports import Core, Port, vector_from, vector_ports
+from structure_fmu.structure import N_FLOORS
 
 
 class VelocityFeedbackCore(Core):
@@ -37,4 +37,3 @@ class VelocityFeedbackCore(Core):
         pass
 
 
-CORES = [VelocityFeedbackCore]

@@ -1,18 +1,7 @@
 """Plant-side components of the NCEER-88-0025 laboratory: pure numpy/scipy cores.
 
-Each core declares its ports once (:mod:`structure_fmu.ports`); the FMU adapter
-(:mod:`structure_fmu.fmi_slave`) and the builder (:mod:`orchestrator.build`) read them.
+``structure`` holds the frame's data (Table 5-I) shared with the controllers; ``frame``,
+``ground``, ``tendon``, ``sensors``, ``butterworth`` and ``delay`` one core each;
+``report_numbers`` the report's published values. The package imports nothing, so an FMU
+carries only the modules its core imports.
 """
-
-from .butterworth import Butterworth6Core, ButterworthCore
-from .delay import DelayCore
-from .frame import FrameCore, Structure
-from .ground import GroundMotionCore
-from .sensors import SensorsCore
-from .tendon import ActiveTendonCore
-
-PLANT_CORES = [GroundMotionCore, FrameCore, ActiveTendonCore, SensorsCore, ButterworthCore,
-               Butterworth6Core, DelayCore]
-
-__all__ = ["PLANT_CORES", "ActiveTendonCore", "Butterworth6Core", "ButterworthCore", "DelayCore",
-           "FrameCore", "GroundMotionCore", "SensorsCore", "Structure"]

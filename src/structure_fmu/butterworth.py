@@ -12,8 +12,8 @@ from functools import lru_cache
 import numpy as np
 import scipy.signal as sig
 
-from .lti import zoh
-from .ports import Core, Port, vector_ports
+from fmu_kit.lti import zoh
+from fmu_kit.ports import Core, Port, vector_ports
 
 
 @lru_cache(maxsize=32)

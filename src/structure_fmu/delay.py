@@ -20,7 +20,7 @@ from collections import deque
 
 import numpy as np
 
-from .ports import Core, Port
+from fmu_kit.ports import Core, Port
 
 
 class DelayCore(Core):

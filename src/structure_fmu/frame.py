@@ -11,128 +11,13 @@ Story drifts are y = E x with E the first-difference matrix (eq. 2-2).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from functools import cached_property
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla
 
-from .lti import zoh
-from .ports import Core, Port, matrix_from, matrix_ports, vector_from, vector_ports
-from .units import LB_PER_IN, LB_S2_PER_IN, LB_S_PER_IN
+from fmu_kit.ports import Core, Port, vector_from, vector_ports
 
-N_FLOORS = 3
-
-# Table 5-I, in the report's units (lb, in, s).
-M_REPORT = 5.6 * np.eye(3)  # lb s^2/in
-K_REPORT = np.array([[15649.0, -9370.0, 2107.0], [-9370.0, 17250.0, -9274.0],
-                     [2107.0, -9274.0, 7612.0]])  # lb/in
-C_REPORT = np.array([[2.185, -0.327, 0.352], [-0.327, 2.608, -0.015],
-                     [0.352, -0.015, 2.497]])  # lb s/in
-KC_REPORT = 2124.0  # lb/in, tendon stiffness
-ALPHA_DEG = 36.0  # tendon inclination
-WEIGHT_LB = 6250.0  # total weight of the model (Fig. 5-1)
-
-# The same in SI.
-M_SI = M_REPORT * LB_S2_PER_IN  # kg
-K_SI = K_REPORT * LB_PER_IN  # N/m
-C_SI = C_REPORT * LB_S_PER_IN  # N s/m
-KC_SI = KC_REPORT * LB_PER_IN  # N/m
-ALPHA_SI = float(np.radians(ALPHA_DEG))  # rad
-
-
-def drift_matrix(n: int = N_FLOORS) -> np.ndarray:
-    """E with drift_i = x_i - x_(i-1) (x_0 = 0, the ground)."""
-    return np.eye(n) - np.eye(n, k=-1)
-
-
-@dataclass(frozen=True)
-class Modal:
-    """Modal properties of the damped frame."""
-
-    frequency_hz: np.ndarray  # natural frequencies |lambda| / 2 pi of the damped system
-    damping: np.ndarray  # damping ratios -Re(lambda)/|lambda| (fraction, not %)
-    undamped_hz: np.ndarray  # sqrt of the eigenvalues of (K, M), / 2 pi
-    shapes: np.ndarray  # mass-normalized undamped mode shapes, columns (Phi^T M Phi = I)
-
-
-@dataclass(frozen=True, eq=False)
-class Structure:
-    """Mass, damping and stiffness of the frame plus the tendon geometry, in SI.
-
-    Defaults are Table 5-I converted to SI.
-    """
-
-    M: np.ndarray = field(default_factory=lambda: M_SI.copy())
-    K: np.ndarray = field(default_factory=lambda: K_SI.copy())
-    C: np.ndarray = field(default_factory=lambda: C_SI.copy())
-    kc: float = KC_SI
-    alpha: float = ALPHA_SI
-
-    @property
-    def n(self) -> int:
-        return self.M.shape[0]
-
-    @property
-    def tendon_gain(self) -> float:
-        """Force on floor 1 per unit actuator stroke: 4 kc cos(alpha) (N/m)."""
-        return 4.0 * self.kc * np.cos(self.alpha)
-
-    @cached_property
-    def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(A, B, w): z' = A z + B F + w ag (eq. 2-1)."""
-        n = self.n
-        minv = np.linalg.inv(self.M)
-        a = np.block([[np.zeros((n, n)), np.eye(n)], [-minv @ self.K, -minv @ self.C]])
-        b = np.vstack([np.zeros((n, n)), minv])
-        w = np.concatenate([np.zeros(n), -np.ones(n)])
-        return a, b, w
-
-    @cached_property
-    def modal(self) -> Modal:
-        """Frequencies, damping ratios and mass-normalized mode shapes."""
-        a, _, _ = self.state_space
-        lam = np.linalg.eigvals(a)
-        lam = lam[lam.imag > 0]
-        lam = lam[np.argsort(np.abs(lam))]
-        w2, phi = sla.eigh(self.K, self.M)
-        phi = phi * np.sign(phi[0])  # first-floor component positive
-        return Modal(np.abs(lam) / (2 * np.pi), -lam.real / np.abs(lam),
-                     np.sqrt(w2) / (2 * np.pi), phi)
-
-    def discrete(self, h: float) -> tuple[np.ndarray, np.ndarray]:
-        """(Ad, Bd) for inputs [ag, F_1..F_n] held over a step h; cached per h."""
-        cache = self.__dict__.setdefault("_zoh_cache", {})
-        if h not in cache:
-            a, b, w = self.state_space
-            cache[h] = zoh(a, np.column_stack([w, b]), h)
-        return cache[h]
-
-    @classmethod
-    def from_params(cls, p: dict[str, Any]) -> Structure:
-        """Build from flat FMU-style parameters (``M[i,j]``, ``K[i,j]``, ``C[i,j]``, kc, alpha)."""
-        kw: dict[str, Any] = {}
-        for name in ("M", "K", "C"):
-            if f"{name}[1,1]" in p:
-                kw[name] = matrix_from(p, name, (N_FLOORS, N_FLOORS))
-        for name in ("kc", "alpha"):
-            if name in p:
-                kw[name] = float(p[name])
-        return cls(**kw)
-
-
-def structure_ports() -> list[Port]:
-    """The structure parameter set shared by the Frame and the model-based controllers."""
-    return (matrix_ports("M", M_SI, "kg", "Mass matrix")
-            + matrix_ports("K", K_SI, "N/m", "Stiffness matrix")
-            + matrix_ports("C", C_SI, "N.s/m", "Damping matrix"))
-
-
-def tendon_ports() -> list[Port]:
-    """Tendon stiffness and inclination (Table 5-I), shared by ActiveTendon and controllers."""
-    return [Port("kc", "parameter", "N/m", "Tendon stiffness", KC_SI),
-            Port("alpha", "parameter", "rad", "Tendon inclination", ALPHA_SI)]
+from .structure import N_FLOORS, Structure, drift_matrix, structure_ports
 
 
 class FrameCore(Core):

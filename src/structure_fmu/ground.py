@@ -14,10 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .ports import Core, Port
-from .units import G0
+from fmu_kit.ports import Core, Port
+from fmu_kit.units import G0
 
 BUILTIN = {"elcentro": "elcentro_1940_ns.csv", "elcentro-nga": "RSN6_IMPVALL_I-ELC180.AT2"}
+#: data files (relative to this package) an FMU of a core importing this module carries
+PACKAGE_DATA = ("data/elcentro_1940_ns.csv", "data/RSN6_IMPVALL_I-ELC180.AT2")
 WHITE_NOISE = "whitenoise"
 
 

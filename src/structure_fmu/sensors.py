@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .frame import N_FLOORS, drift_matrix
-from .lti import lag_coefficient
-from .ports import Core, Port, vector_ports
+from fmu_kit.lti import lag_coefficient
+from fmu_kit.ports import Core, Port, vector_ports
+
+from .structure import N_FLOORS, drift_matrix
 
 
 class SensorsCore(Core):

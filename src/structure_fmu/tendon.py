@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .frame import tendon_ports
-from .lti import lag_coefficient
-from .ports import Core, Port
+from fmu_kit.lti import lag_coefficient
+from fmu_kit.ports import Core, Port
+
+from .structure import tendon_ports
 
 
 def _clip(v: float, limit: float) -> float:

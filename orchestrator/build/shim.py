@@ -1,0 +1,135 @@
+"""The linux64 FMU binary for hosts without Python: a C shim in front of pythonfmu's library.
+
+``mdof build`` compiles ``c/fmi2_shim.c`` once (cached by the hash of its source, flags and
+headers) and installs it as ``binaries/linux64/<model>.so``; pythonfmu's own library goes next to
+it as ``binaries/linux64/libpythonfmu-export.so``, and ``resources/mdof_python.txt`` names the
+Python the FMU needs (version, libpython, the build environment's python). How the shim works and
+why: ``docs/hosts.md``.
+
+Without a C compiler, Python headers or a shared libpython, the build falls back to pythonfmu's
+binary alone (the FMU then runs in Python hosts only) and says so.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.metadata
+import os
+import platform
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import fmpy
+
+SOURCE = Path(__file__).resolve().parent / "c" / "fmi2_shim.c"
+PYTHONFMU_LIB = "libpythonfmu-export.so"
+CONFIG = "resources/mdof_python.txt"
+FLAGS = ("-O2", "-std=gnu11", "-Wall", "-fPIC", "-shared", "-fvisibility=hidden", "-s")
+LIBS = ("-ldl", "-lpthread")
+PACKAGES = ("numpy", "scipy")
+
+
+@dataclass(frozen=True)
+class PythonNeeds:
+    """The Python an FMU needs outside a Python host (written to ``resources/mdof_python.txt``)."""
+
+    version: str
+    libpython: str
+    executable: str
+    packages: tuple[tuple[str, str], ...]
+
+    def text(self) -> str:
+        """The file's contents (key = value lines, read by the shim)."""
+        pkgs = ", ".join(f"{n} {v}" for n, v in self.packages)
+        return ("# The Python this FMU needs (written by mdof build; docs/hosts.md).\n"
+                "# In a Python process (fmpy, libcosimpy, ...) the FMU uses that process's Python,\n"
+                "# which must be the same major.minor version and have the packages below.\n"
+                "# In a host without Python the FMU's binary loads `libpython` and starts it as\n"
+                "# `executable` (the build environment), so that environment must stay in place;\n"
+                "# edit these paths if it moves.\n"
+                f"python = {self.version}\nlibpython = {self.libpython}\n"
+                f"executable = {self.executable}\npackages = {pkgs}\n")
+
+
+@functools.lru_cache(maxsize=1)
+def python_needs() -> PythonNeeds | None:
+    """The running Python as an FMU requirement, or None if it has no shared libpython."""
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    multiarch = sysconfig.get_config_var("MULTIARCH") or ""
+    for name in (sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LDLIBRARY")):
+        for folder in (Path(libdir), Path(libdir) / multiarch):
+            if name and ".so" in name and (folder / name).is_file():
+                pkgs = tuple((p, importlib.metadata.version(p)) for p in PACKAGES)
+                return PythonNeeds(platform.python_version(), str(folder / name), executable(), pkgs)
+    return None
+
+
+def executable() -> str:
+    """The environment's ``bin/pythonX.Y`` (the same however the build was started: ``mdof``,
+    ``python``, ``python3``), else ``sys.executable``."""
+    v = sys.version_info
+    canonical = Path(sys.prefix) / "bin" / f"python{v.major}.{v.minor}"
+    return str(canonical if canonical.is_file() else Path(sys.executable).absolute())
+
+
+def _cache_dir() -> Path:
+    base = os.environ.get("MDOF_CACHE_DIR") or os.environ.get("XDG_CACHE_HOME")
+    return Path(base) / "mdof" if base else Path.home() / ".cache" / "mdof"
+
+
+def _compiler() -> str | None:
+    return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
+
+
+def _includes() -> tuple[str, str]:
+    return sysconfig.get_paths()["include"], str(Path(fmpy.__file__).parent / "c-code")
+
+
+@functools.lru_cache(maxsize=1)
+def shim_library() -> tuple[Path | None, str]:
+    """(compiled shim, "") or (None, why not); compiled once per source hash, then cached."""
+    if sys.platform != "linux" or platform.machine() != "x86_64":
+        return None, f"no shim for {sys.platform}/{platform.machine()} (linux64 only)"
+    if python_needs() is None:
+        return None, "this Python has no shared libpython"
+    cc = _compiler()
+    py_inc, fmi_inc = _includes()
+    if cc is None:
+        return None, "no C compiler (cc/gcc) found"
+    if not (Path(py_inc) / "Python.h").is_file():
+        return None, f"no Python.h in {py_inc}"
+    key = hashlib.sha256(" ".join((cc, *FLAGS, *LIBS)).encode())
+    for f in (SOURCE, Path(py_inc) / "patchlevel.h", Path(py_inc) / "cpython" / "initconfig.h",
+              *sorted(Path(fmi_inc).glob("fmi2*.h"))):
+        key.update(hashlib.sha256(f.read_bytes()).digest())
+    out = _cache_dir() / f"fmi2_shim-{key.hexdigest()[:20]}.so"
+    if out.is_file():
+        return out, ""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=".fmi2_shim.", suffix=".so")
+    os.close(fd)
+    # compiled from a fixed relative name in the source folder: no paths in the binary
+    cmd = [cc, *FLAGS, "-I", py_inc, "-I", fmi_inc, "-o", tmp, SOURCE.name, *LIBS]
+    proc = subprocess.run(cmd, cwd=SOURCE.parent, capture_output=True, text=True)
+    if proc.returncode != 0:
+        Path(tmp).unlink(missing_ok=True)
+        return None, f"compiling {SOURCE.name} failed: {proc.stderr.strip()[:500]}"
+    os.replace(tmp, out)  # atomic: concurrent builds each write a complete file
+    return out, ""
+
+
+def describe() -> str:
+    """One line for ``mdof build``: which hosts the FMUs run in, and on which Python."""
+    needs = python_needs()
+    py = f"Python {sys.version_info.major}.{sys.version_info.minor} hosts with numpy and scipy"
+    lib, why = shim_library()
+    if lib is None or needs is None:
+        return f"they run in {py} only ({why})"
+    return (f"they run in {py}, and in hosts without Python on {needs.libpython} started as "
+            f"{needs.executable} (see {CONFIG} in each FMU)")

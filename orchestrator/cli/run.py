@@ -1,0 +1,81 @@
+"""``mdof run`` (a scenario, or the report's experiment set) and ``mdof scenarios``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from orchestrator.cli.registry import command
+from orchestrator.errors import MdofError
+
+
+@command("run", "run a scenario (no scenario: the report's experiment set)")
+def _run(p: argparse.ArgumentParser):
+    p.add_argument("scenario", nargs="?", help="shipped scenario name or TOML path")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override: comp.param=V, experiment.stop=V, delay.comp.input=V, "
+                        "comp.step_multiple=N, SET.param=V (see docs/scenarios.md)")
+    p.add_argument("--out", help="output folder (default: results/<scenario>-<time>)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    def run(a):
+        if a.scenario is None:
+            return _report(a)
+        from orchestrator.cosim.master import run as run_scenario
+        from orchestrator.cosim.results import default_out
+        from orchestrator.cosim.scenario import load
+
+        s = load(a.scenario, a.sets)
+        res = run_scenario(s, progress=False if a.no_progress else None)
+        out = res.write(Path(a.out) if a.out else default_out(s.name))
+        summ = res.summary()
+        print(f"{s.name}: {res.steps} steps in {res.wall_time_s:.2f} s "
+              f"(realtime factor {summ['realtime_factor'] or 0:.1f}); results in {out}")
+        peaks = {n: v["peak"] for n, v in summ["variables"].items()
+                 if n.split(".", 1)[-1][:2] in ("x[", "a[")}
+        for n, v in peaks.items():
+            print(f"  peak |{n}| = {v:.6g}")
+        if res.message:
+            print(f"mdof: {'diverged' if res.diverged else 'error'}: {res.message}",
+                  file=sys.stderr)
+            return 2 if res.error else 1
+        return 0
+
+    return run
+
+
+def _report(a) -> int:
+    """``mdof run`` without a scenario: the report's experiment set."""
+    from orchestrator.study.report import build_report
+
+    out = Path(a.out) if a.out else Path("results")
+    if a.sets:
+        raise MdofError("--set needs a scenario: mdof run SCENARIO --set KEY=VALUE")
+    build_report(out, progress=not a.no_progress)
+    print(f"report: {out / 'report.md'} (also report.html, report.json)")
+    return 0
+
+
+@command("scenarios", "list the shipped scenarios")
+def _scenarios(p: argparse.ArgumentParser):
+    p.add_argument("--json", action="store_true")
+
+    def run(a):
+        from orchestrator.cosim.scenario import list_scenarios, load
+
+        rows = []
+        for name in list_scenarios():
+            try:
+                rows.append((name, load(name).description))
+            except MdofError as exc:
+                rows.append((name, f"(invalid: {exc})"))
+        if a.json:
+            print(json.dumps(dict(rows), indent=2))
+        else:
+            for name, desc in rows:
+                print(f"{name:<34} {desc}")
+        return 0
+
+    return run

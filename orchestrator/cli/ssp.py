@@ -1,0 +1,30 @@
+"""``mdof export-ssp SCENARIO -o X.ssp``: a scenario as an SSP 1.0 archive."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from orchestrator.cli.registry import command
+
+
+@command("export-ssp", "write a scenario as an SSP 1.0 archive (SystemStructure.ssd, FMUs, .ssv)")
+def _export_ssp(p: argparse.ArgumentParser):
+    p.add_argument("scenario", help="shipped scenario name or TOML path")
+    p.add_argument("-o", "--out", required=True, help="the .ssp file to write")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override, as for mdof run (see docs/scenarios.md)")
+
+    def run(a):
+        from orchestrator.interop.ssp import export_ssp
+
+        ex = export_ssp(a.scenario, a.out, a.sets)
+        print(f"wrote {ex.path}: {len(ex.components)} components "
+              f"({', '.join(c.name for c in ex.components)}), {len(ex.connections)} connections")
+        for d in ex.delays:
+            print(f"  delayed connection realised by the Delay component {d}")
+        for w in ex.warnings:
+            print(f"mdof: warning: {w}", file=sys.stderr)
+        return 0
+
+    return run

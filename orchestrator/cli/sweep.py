@@ -1,0 +1,52 @@
+"""``mdof sweep``: run a parameter sweep on Dask distributed (docs/sweeps.md)."""
+
+from __future__ import annotations
+
+import argparse
+
+from orchestrator.cli.registry import command
+
+
+@command("sweep", "run a parameter sweep (grid or zip of --set axes) on Dask distributed")
+def _sweep(p: argparse.ArgumentParser):
+    p.add_argument("sweep", nargs="?", help="shipped sweep name or TOML path (none: list them)")
+    p.add_argument("--out", help="results folder (default: results/<sweep>-<time>)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes of the embedded LocalCluster (default: one per core; "
+                        "0: run in this process)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run on an existing Dask cluster instead")
+    p.add_argument("--resume", action="store_true",
+                   help="skip the points already done in --out (default: the latest run)")
+    p.add_argument("--outputs", action="store_true",
+                   help="also write each point's time series (points/<id>.parquet)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override applied to every point (before the axes)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    def run(a):
+        from orchestrator.sweep import engine as sw
+
+        if a.sweep is None:
+            for name in sw.list_sweeps():
+                s = sw.load(name)
+                print(f"{name:<24} {len(s.points):>4} points  {s.description}")
+            return 0
+        if a.workers is not None and a.workers < 0:
+            from orchestrator.errors import MdofError
+
+            raise MdofError(f"--workers {a.workers}: expected 0 or more")
+        s = sw.load(a.sweep, a.sets)
+        res = sw.run(s, out=a.out, workers=a.workers, scheduler=a.scheduler, resume=a.resume,
+                     outputs=a.outputs, progress=False if a.no_progress else None)
+        counts = ", ".join(f"{n} {k}" for k, n in sorted(res.counts.items()))
+        print(f"{s.name}: {len(s.points)} points ({counts}); {res.ran} runs in "
+              f"{res.wall_time_s:.1f} s; table in {res.out / 'results.csv'} and .parquet")
+        failed = res.table[res.table["status"] != "ok"]
+        for _, row in failed.head(10).iterrows():
+            print(f"  point {row['point']} {row['status']}: {row['error']}")
+        if len(failed) > 10:
+            print(f"  ... {len(failed) - 10} more in results.csv")
+        return 1 if (res.table["status"].isin(["failed", "missing"])).any() else 0
+
+    return run

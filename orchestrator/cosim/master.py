@@ -1,0 +1,297 @@
+"""The co-simulation master: loads the FMUs, initializes them and executes a schedule.
+
+How components are coupled (order, delays, step multiples) is decided by
+:mod:`orchestrator.cosim.schedule`; here the plan is bound to FMU instances
+(:mod:`orchestrator.host`) and stepped from start to stop. Semantics: ``docs/master.md``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import controller_fmu  # noqa: F401  (in-process FMUs run the installed cores, see docs)
+import structure_fmu  # noqa: F401
+from orchestrator.cosim import scenario as sc
+from orchestrator.cosim.resolve import resolve_fmu
+from orchestrator.cosim.results import Result
+from orchestrator.cosim.schedule import Schedule, make_schedule
+from orchestrator.errors import MdofError
+from orchestrator.host.archive import file_sha256, load
+from orchestrator.host.base import STATUS, Instance
+from orchestrator.host.fmi2 import Instance2
+from orchestrator.host.fmi3 import Instance3
+
+
+@dataclass
+class _Action:
+    """A schedule transfer bound to an instance: FMI value references and a ctypes buffer."""
+
+    kind: str  # "get" or "set"
+    inst: Instance
+    multiple: int
+    vrs: Any
+    buf: Any
+    view: np.ndarray
+    idx: np.ndarray  # get: slots in the value vector; set: sources
+    n: int
+
+
+@dataclass
+class Plan:
+    """Everything the stepping loop needs, computed before the run."""
+
+    instances: dict[str, Instance]
+    schedule: Schedule
+    actions: list[_Action]
+
+
+def new_instance(comp: sc.Component, base: Path | None) -> Instance:
+    """An FMI 2 or FMI 3 instance of a scenario component."""
+    archive = load(resolve_fmu(comp.fmu, base))
+    cls = Instance3 if archive.md.fmiVersion == "3.0" else Instance2
+    return cls(comp.name, archive)
+
+
+def build_plan(s: sc.Scenario) -> Plan:
+    """Load and initialize the FMUs and schedule the data flow; errors before the run."""
+    insts: dict[str, Instance] = {}
+    try:
+        for name, comp in s.components.items():
+            insts[name] = new_instance(comp, s.base_dir)
+        return _plan(s, insts)
+    except BaseException:
+        for i in insts.values():
+            i.free()
+        raise
+
+
+def fmu_set(s: sc.Scenario) -> tuple[tuple[str, str], ...]:
+    """(component, FMU sha256) of every component of ``s``, in order: what a plan reuses."""
+    return tuple((name, file_sha256(resolve_fmu(c.fmu, s.base_dir)))
+                 for name, c in s.components.items())
+
+
+def reset_plan(s: sc.Scenario, plan: Plan) -> Plan:
+    """Reuse the FMU instances of ``plan`` for ``s``: reset each, then plan as build_plan.
+
+    ``s`` must name the same components, in the same order, with the same FMU files (by
+    content) as the plan was built for (:func:`fmu_set`). Parameters, connections, delays,
+    records and the experiment may all differ. On any error the instances are freed.
+    """
+    insts = plan.instances
+    try:
+        have = tuple((n, i.sha256) for n, i in insts.items())
+        if fmu_set(s) != have:
+            raise MdofError(f"{s.name}: cannot reuse the instances of another FMU set "
+                            f"({', '.join(f'{n}={h[:8]}' for n, h in have)})")
+        for inst in insts.values():
+            inst.reset()
+        return _plan(s, insts)
+    except BaseException:
+        for i in insts.values():
+            i.free()
+        raise
+
+
+def _bind(schedule: Schedule, insts: dict[str, Instance]) -> list[_Action]:
+    actions = []
+    for tr in schedule.transfers:
+        inst = insts[tr.comp]
+        n = len(tr.names)
+        vrs = (ctypes.c_uint * n)(*[inst.vars[v].vr for v in tr.names])
+        buf = (ctypes.c_double * n)()
+        actions.append(_Action(tr.kind, inst, tr.multiple, vrs, buf, np.ctypeslib.as_array(buf),
+                               np.array(tr.slots), n))
+    return actions
+
+
+def _plan(s: sc.Scenario, insts: dict[str, Instance]) -> Plan:
+    for name, comp in s.components.items():
+        inst = insts[name]
+        where = f"{s.name}: components.{name}.parameters"
+        for pname, value in comp.parameters.items():
+            v = inst.var(pname, where)
+            if v.type == "String":
+                f = sc.file_parameter(value, s.base_dir)
+                value = str(f) if f is not None else value
+            inst.set_parameter(pname, value, where)
+    schedule = make_schedule(s, {n: i.vars for n, i in insts.items()})
+    actions = _bind(schedule, insts)
+    for inst in insts.values():
+        inst.enter_initialization(s.start)
+        inst.exit_initialization()
+    return Plan(insts, schedule, actions)
+
+
+def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
+    """Step the plan from start to stop; a failure or divergence keeps what was computed."""
+    h, t0 = s.step, s.start
+    n_steps = sc.multiple_of(s.stop - s.start, h) or int(np.ceil((s.stop - s.start) / h))
+    rec_every = sc.multiple_of(s.output_interval or h, h)
+    n_rec = n_steps // rec_every + 1
+    times = np.empty(n_rec)
+    sch = plan.schedule
+    data = np.empty((n_rec, len(sch.record_idx)))
+    nd = len(sch.delayed_src)
+    vals = np.zeros(sch.n_out + nd)
+    ring_len = int(sch.delayed_n.max()) + 1 if nd else 1
+    ring = np.tile(sch.delayed_init[:, None], (1, ring_len)) if nd else np.zeros((0, 1))
+    rows = np.arange(nd)
+    delayed_n, delayed_src = sch.delayed_n, sch.delayed_src
+    bounds = sch.bounds
+    rec_idx = sch.record_idx
+    n_out = sch.n_out
+    rec_all = np.array_equal(rec_idx, np.arange(n_out))  # record = value vector: slice copy
+    absbuf = np.empty(n_out)
+    min_bound = float(bounds.min()) if n_out else np.inf
+    d0 = int(delayed_n[0]) if nd else 0
+    s0 = int(delayed_src[0]) if nd else 0
+    okbuf = np.empty(n_out, dtype=bool)
+    # per action: (is_get, multiple, fmi function, component, vrs, n, buffer, view, slots)
+    acts = []
+    for a in plan.actions:
+        slots = a.idx
+        if a.kind == "get" and np.array_equal(slots, np.arange(slots[0], slots[0] + a.n)):
+            slots = slice(int(slots[0]), int(slots[0]) + a.n)
+        fn = a.inst.get_real if a.kind == "get" else a.inst.set_real
+        acts.append((a.kind == "get", a.multiple, fn, a.inst.c, a.vrs, a.n, a.buf, a.view,
+                     slots, a.inst, a.inst.CALLS[a.kind]))
+    steppers = [(plan.instances[name].do_step, plan.instances[name].c, m, plan.instances[name])
+                for name, m in sch.steps]
+    error = None
+    diverged = False
+    j = 0
+    wall0 = time.perf_counter()
+    bar = _Progress(n_steps, progress)
+    k = 0
+    take = vals.take  # the bound method: np.take's Python wrapper costs a microsecond a call
+    try:
+        for k in range(n_steps + 1):
+            if nd == 1:  # the common case: one delayed connection, plain indexing
+                vals[n_out] = ring[0, (k - d0) % ring_len]
+            elif nd:
+                vals[n_out:] = ring[rows, (k - delayed_n) % ring_len]
+            for is_get, m, fn, c, vrs, n, buf, view, slots, inst, what in acts:
+                if m != 1 and k % m:
+                    continue
+                if is_get:
+                    st = fn(c, vrs, n, buf)
+                    if st > 1:
+                        raise _StepError(inst, what, st, t0 + k * h)
+                    vals[slots] = view
+                else:
+                    take(slots, out=view)
+                    st = fn(c, vrs, n, buf)
+                    if st > 1:
+                        raise _StepError(inst, what, st, t0 + k * h)
+            out = vals[:n_out]
+            np.abs(out, out=absbuf)
+            # fast path: everything within the smallest bound (a NaN fails it too)
+            if not absbuf.max() <= min_bound and not np.less_equal(absbuf, bounds,
+                                                                   out=okbuf).all():
+                bad = int(np.flatnonzero(~okbuf)[0])
+                why = ("is not finite" if not np.isfinite(out[bad])
+                       else f"exceeds the bound {bounds[bad]:g}")
+                error = (f"diverged: {sch.out_names[bad]} = {out[bad]:.6g} {why} "
+                         f"at t = {t0 + k * h:.6g} s")
+                diverged = True
+                times[j] = t0 + k * h
+                data[j] = out if rec_all else vals[rec_idx]
+                j += 1
+                break
+            if k % rec_every == 0:
+                times[j] = t0 + k * h
+                data[j] = out if rec_all else vals[rec_idx]
+                j += 1
+            if nd == 1:
+                ring[0, k % ring_len] = vals[s0]
+            elif nd:
+                ring[:, k % ring_len] = vals[delayed_src]
+            if k == n_steps:
+                break
+            t = t0 + k * h
+            for do_step, c, m, inst in steppers:
+                if m == 1 or k % m == 0:
+                    st = do_step(c, t, m * h)
+                    if st > 1:
+                        raise _StepError(inst, inst.CALLS["step"], st, t)
+            if not k & 255:
+                bar.update(k)
+    except _StepError as exc:
+        error = str(exc)
+    finally:
+        bar.close()
+    wall = time.perf_counter() - wall0
+    return Result(s, times[:j], data[:j], sch.record_names, steps=k, wall_time_s=wall,
+                  diverged=diverged, error=None if diverged else error,
+                  message=error, fmus={n: {"path": str(i.path), "guid": i.md.guid,
+                                           "sha256": i.sha256}
+                                       for n, i in plan.instances.items()})
+
+
+class _StepError(Exception):
+    def __init__(self, inst: Instance, what: str, status: int, t: float) -> None:
+        if status >= 3:
+            inst.failed = status == 4
+        log = inst.last_message()
+        super().__init__(f"{inst.name} ({inst.path.name}): {what} at t = {t:.6g} s returned "
+                         f"status {STATUS[status] if status < 6 else status}"
+                         + (f": {log}" if log else ""))
+
+
+class _Progress:
+    """A one-line progress bar on a terminal, shown once a run has taken 2 s."""
+
+    def __init__(self, total: int, enabled: bool | None) -> None:
+        self.total = max(total, 1)
+        self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.t0 = time.perf_counter()
+        self.last = 0.0
+        self.shown = False
+
+    def update(self, k: int) -> None:
+        if not self.enabled:
+            return
+        now = time.perf_counter()
+        if now - self.t0 < 2.0 or now - self.last < 0.2:
+            return
+        self.last, self.shown = now, True
+        frac = k / self.total
+        eta = (now - self.t0) * (1 - frac) / max(frac, 1e-9)
+        bar = "#" * int(30 * frac)
+        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f} %  eta {eta:5.1f} s")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.shown:
+            sys.stderr.write("\r" + " " * 60 + "\r")
+            sys.stderr.flush()
+
+
+def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None = None,
+        progress: bool | None = False) -> Result:
+    """Run a scenario; returns a :class:`~orchestrator.cosim.results.Result`.
+
+    Parameters
+    ----------
+    scenario : str, Path, dict or Scenario
+        A shipped scenario name, a TOML path, raw scenario data, or a resolved Scenario.
+    overrides : list of str
+        ``KEY=VALUE`` assignments as for ``mdof run --set`` (docs/scenarios.md).
+    progress : bool or None
+        Show a progress bar (None: on a terminal).
+    """
+    s = scenario if isinstance(scenario, sc.Scenario) else sc.load(scenario, overrides)
+    plan = build_plan(s)
+    try:
+        return execute(s, plan, progress)
+    finally:
+        for inst in plan.instances.values():
+            inst.free()

@@ -1,0 +1,306 @@
+"""Scenarios: TOML files naming components, parameter sets, connections and the experiment.
+
+The format is documented in ``docs/scenarios.md``. Loading resolves ``extends``, applies
+parameter sets and ``--set`` overrides, and checks everything that can be checked without the
+FMUs; :mod:`orchestrator.cosim.master` checks the rest against the modelDescriptions.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from orchestrator import paths
+from orchestrator.errors import MdofError
+
+RESERVED = {"experiment", "delay", "guard", "record", "step_multiple"}
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
+
+
+@dataclass
+class Component:
+    """One FMU instance of a scenario."""
+
+    name: str
+    fmu: str
+    parameters: dict[str, Any] = field(default_factory=dict)
+    step_multiple: int = 1
+
+
+@dataclass
+class Connection:
+    """``src.out -> dst.in`` with a transport delay in seconds."""
+
+    src: str
+    src_var: str
+    dst: str
+    dst_var: str
+    delay: float = 0.0
+
+    @property
+    def label(self) -> str:
+        return f"{self.src}.{self.src_var} -> {self.dst}.{self.dst_var}"
+
+
+@dataclass
+class Scenario:
+    """A fully resolved scenario."""
+
+    name: str
+    description: str
+    components: dict[str, Component]
+    connections: list[Connection]
+    start: float = 0.0
+    stop: float = 10.0
+    step: float = 0.001
+    output_interval: float | None = None
+    record: list[str] | None = None
+    bound: float = 1e9
+    bounds: dict[str, float] = field(default_factory=dict)
+    base_dir: Path | None = None
+    source: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved scenario as plain data (for run.json)."""
+        return {
+            "name": self.name, "description": self.description,
+            "experiment": {"start": self.start, "stop": self.stop, "step": self.step,
+                           "output_interval": self.output_interval or self.step},
+            "components": {c.name: {"fmu": c.fmu, "step_multiple": c.step_multiple,
+                                    "parameters": c.parameters}
+                           for c in self.components.values()},
+            "connections": [{"from": f"{c.src}.{c.src_var}", "to": f"{c.dst}.{c.dst_var}",
+                             "delay": c.delay} for c in self.connections],
+            "record": self.record, "guard": {"bound": self.bound, "bounds": self.bounds},
+        }
+
+
+def list_scenarios() -> list[str]:
+    """Names of the shipped scenarios."""
+    return sorted(p.stem for p in paths.SCENARIOS.glob("*.toml"))
+
+
+def _read(ref: str | Path, seen: tuple[str, ...] = ()) -> tuple[dict[str, Any], Path, str]:
+    """Read a scenario file by name or path, with ``extends`` merged in."""
+    p = Path(ref)
+    if p.suffix != ".toml":
+        shipped = paths.SCENARIOS / f"{ref}.toml"
+        if not shipped.is_file():
+            raise MdofError(f"unknown scenario {str(ref)!r}; shipped: {', '.join(list_scenarios())}")
+        p = shipped
+    if not p.is_file():
+        raise MdofError(f"scenario file not found: {ref}")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise MdofError(f"{p}: TOML syntax error: {exc}") from None
+    if str(p) in seen:
+        raise MdofError(f"{p}: 'extends' cycle: {' -> '.join(seen)}")
+    parent = data.pop("extends", None)
+    if parent is not None:
+        base_ref = parent if not str(parent).endswith(".toml") else str(p.parent / parent)
+        base, _, _ = _read(base_ref, (*seen, str(p)))
+        data = merge(base, data)
+    return data, p.parent, p.stem
+
+
+def merge(base: dict[str, Any], child: dict[str, Any]) -> dict[str, Any]:
+    """Deep-merge ``child`` into ``base``; connections are keyed by their ``to`` input.
+
+    A child connection with ``remove = true`` drops the parent's connection to that input.
+    """
+    out = copy.deepcopy(base)
+    for k, v in child.items():
+        if k == "connections":
+            conns = {c.get("to"): c for c in out.get("connections", [])}
+            for c in v:
+                if c.get("remove"):
+                    conns.pop(c.get("to"), None)
+                else:
+                    conns[c.get("to")] = {**conns.get(c.get("to"), {}), **c}
+            out["connections"] = list(conns.values())
+        elif isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set`` value: TOML scalar (number, true/false, quoted string) or a bare string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_override(data: dict[str, Any], assignment: str) -> None:
+    """Apply one ``KEY=VALUE`` override (syntax in docs/scenarios.md) to raw scenario data."""
+    if "=" not in assignment:
+        raise MdofError(f"--set {assignment!r}: expected KEY=VALUE")
+    key, text = assignment.split("=", 1)
+    key = key.strip()
+    value = parse_value(text.strip())
+    head, _, rest = key.partition(".")
+    if not rest:
+        raise MdofError(f"--set {key!r}: expected COMPONENT.PARAMETER, experiment.KEY, "
+                        "guard.KEY, record.KEY, delay.COMPONENT.INPUT or SET.PARAMETER")
+    if head == "experiment":
+        data.setdefault("experiment", {})[rest] = value
+    elif head in ("guard", "record"):
+        data.setdefault(head, {})[rest] = value
+    elif head == "delay":
+        for c in data.get("connections", []):
+            if c.get("to") == rest:
+                c["delay"] = value
+                return
+        raise MdofError(f"--set {key!r}: no connection feeds {rest!r}")
+    elif head in data.get("parameter_sets", {}):
+        data["parameter_sets"][head].setdefault("values", {})[rest] = value
+    elif head in data.get("components", {}):
+        comp = data["components"][head]
+        if rest in ("fmu", "step_multiple"):
+            comp[rest] = value
+        else:
+            comp.setdefault("parameters", {})[rest] = value
+    else:
+        raise MdofError(f"--set {key!r}: unknown component or parameter set {head!r}; "
+                        f"components: {', '.join(data.get('components', {}))}")
+
+
+def _number(data: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
+    v = data.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise MdofError(f"{where}.{key}: expected a finite number, got {v!r}")
+    return float(v)
+
+
+def multiple_of(value: float, step: float) -> int | None:
+    """``value / step`` if it is an integer to 1e-9 relative, else None."""
+    n = round(value / step)
+    return n if abs(n * step - value) <= 1e-9 * max(abs(value), step) else None
+
+
+def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -> Scenario:
+    """Load and resolve a scenario (name, path or raw dict) with ``--set`` overrides."""
+    if isinstance(ref, dict):
+        data, base, name = copy.deepcopy(ref), Path.cwd(), str(ref.get("name", "scenario"))
+        parent = data.pop("extends", None)
+        if parent is not None:
+            data = merge(_read(parent)[0], data)
+    else:
+        data, base, name = _read(ref)
+    for o in overrides or []:
+        apply_override(data, o)
+    where = name
+    exp = data.get("experiment", {})
+    start = _number(exp, "start", f"{where}: experiment", 0.0)
+    stop = _number(exp, "stop", f"{where}: experiment", 10.0)
+    step = _number(exp, "step", f"{where}: experiment", 0.001)
+    if step <= 0:
+        raise MdofError(f"{where}: experiment.step must be > 0, got {step}")
+    if stop <= start:
+        raise MdofError(f"{where}: experiment.stop ({stop}) must be > start ({start})")
+    oi = exp.get("output_interval")
+    if oi is not None:
+        oi = _number(exp, "output_interval", f"{where}: experiment")
+        if oi <= 0 or multiple_of(oi, step) is None:
+            raise MdofError(f"{where}: experiment.output_interval {oi} is not a positive "
+                            f"multiple of the step {step}")
+
+    raw_comps = data.get("components", {})
+    if not raw_comps:
+        raise MdofError(f"{where}: no [components]")
+    comps: dict[str, Component] = {}
+    for cname, c in raw_comps.items():
+        if not _NAME.match(cname) or cname in RESERVED:
+            raise MdofError(f"{where}: invalid component name {cname!r}")
+        if not isinstance(c, dict) or "fmu" not in c:
+            raise MdofError(f"{where}: components.{cname}: missing 'fmu'")
+        m = c.get("step_multiple", 1)
+        if isinstance(m, float) and m.is_integer():
+            m = int(m)
+        if not isinstance(m, int) or isinstance(m, bool) or m < 1:
+            raise MdofError(f"{where}: components.{cname}.step_multiple must be an integer "
+                            f">= 1 (the step must divide the component's period), got {m!r}")
+        comps[cname] = Component(cname, str(c["fmu"]), {}, m)
+    # parameter sets first, then each component's own parameters (which win)
+    for sname, s in data.get("parameter_sets", {}).items():
+        if sname in comps or sname in RESERVED:
+            raise MdofError(f"{where}: parameter set {sname!r} has the name of a component or "
+                            "a reserved word: --set would be ambiguous; rename the set")
+        targets = s.get("apply_to", [])
+        for t in targets:
+            if t not in comps:
+                raise MdofError(f"{where}: parameter_sets.{sname}.apply_to: unknown component "
+                                f"{t!r}")
+            comps[t].parameters.update(s.get("values", {}))
+    for cname, c in raw_comps.items():
+        comps[cname].parameters.update(c.get("parameters", {}))
+        period = c.get("period")
+        if period is not None:
+            m = multiple_of(float(period), step)
+            if m is None or m < 1:
+                raise MdofError(f"{where}: components.{cname}.period {period} s is not a "
+                                f"multiple of the step {step} s")
+            comps[cname].step_multiple = m
+
+    conns: list[Connection] = []
+    for i, c in enumerate(data.get("connections", [])):
+        loc = f"{where}: connections[{i}]"
+        try:
+            src, dst = str(c["from"]), str(c["to"])
+        except KeyError as exc:
+            raise MdofError(f"{loc}: missing {exc.args[0]!r}") from None
+        for ref_ in (src, dst):
+            comp, _, var = ref_.partition(".")
+            if not var:
+                raise MdofError(f"{loc}: {ref_!r} is not COMPONENT.VARIABLE")
+            if comp not in comps:
+                raise MdofError(f"{loc}: unknown component {comp!r} in {ref_!r}")
+        delay = _number(c, "delay", loc, 0.0)
+        if delay < 0:
+            raise MdofError(f"{loc}: negative delay {delay} s ({src} -> {dst})")
+        if multiple_of(delay, step) is None:
+            raise MdofError(f"{loc}: delay {delay} s is not a multiple of the step {step} s "
+                            f"({src} -> {dst})")
+        (s_c, _, s_v), (d_c, _, d_v) = src.partition("."), dst.partition(".")
+        conns.append(Connection(s_c, s_v, d_c, d_v, delay))
+    seen: dict[str, str] = {}
+    for c in conns:
+        key = f"{c.dst}.{c.dst_var}"
+        if key in seen:
+            raise MdofError(f"{where}: input {key} is fed twice ({seen[key]} and "
+                            f"{c.src}.{c.src_var})")
+        seen[key] = f"{c.src}.{c.src_var}"
+
+    rec = data.get("record", {})
+    variables = rec.get("variables") if isinstance(rec, dict) else rec
+    guard = data.get("guard", {})
+    bounds = {str(k): float(v) for k, v in guard.get("bounds", {}).items()}
+    return Scenario(
+        name=str(data.get("name", name)), description=str(data.get("description", "")),
+        components=comps, connections=conns, start=start, stop=stop, step=step,
+        output_interval=oi, record=list(variables) if variables else None,
+        bound=_number(guard, "bound", f"{where}: guard", 1e9), bounds=bounds,
+        base_dir=base, source=data)
+
+
+
+def file_parameter(value: Any, base: Path | None) -> Path | None:
+    """The existing file a parameter value names (relative to the scenario folder ``base``),
+    resolved; None when the value is not such a file name."""
+    if not isinstance(value, str) or not value or "\n" in value:
+        return None
+    p = Path(value)
+    if not p.is_absolute() and base is not None:
+        p = base / p
+    try:
+        return p.resolve() if p.is_file() else None
+    except OSError:
+        return None

@@ -1,0 +1,224 @@
+"""The coupling scheme: a scenario turned into an ordered plan of reads, writes and steps.
+
+This module alone decides how components are coupled (``docs/master.md``); the stepping loop
+(:mod:`orchestrator.cosim.master`) only executes the plan. At each communication point
+t_k = start + k h:
+
+1. every delayed connection's input gets its source's value at t_k - delay (a ring buffer of
+   the source's values; delays are whole numbers of steps);
+2. the zero-delay data flow is evaluated in topological order of variables: outputs that depend
+   on no input are read first, then each input is set as soon as its source is known and each
+   feedthrough output is read once all inputs it depends on are set (Gauss-Seidel along
+   feedthrough chains; components without feedthrough in a loop are effectively Jacobi);
+3. values are recorded and checked, and the delay buffers pushed;
+4. every component due at k (k divisible by its step multiple m) steps from t_k by m h, its
+   inputs held (zero-order hold).
+
+So an input at t_k holds its source's output at t_k - delay exactly, whatever the order.
+Another scheme (Jacobi, iterations) means another :func:`make_schedule`; nothing else changes.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from orchestrator.cosim import scenario as sc
+from orchestrator.errors import MdofError
+from orchestrator.host.base import Var
+
+
+@dataclass(frozen=True)
+class Transfer:
+    """One batched read ("get": outputs into value slots) or write ("set": slots into inputs)."""
+
+    kind: str
+    comp: str
+    names: tuple[str, ...]
+    slots: tuple[int, ...]  # get: where the outputs go; set: where each input's value comes from
+    multiple: int  # done only at steps k divisible by the component's step multiple
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """The data flow of one scenario, independent of any FMU instance."""
+
+    transfers: tuple[Transfer, ...]
+    out_names: list[str]  # value vector slots 0..n_out-1: "comp.var" outputs
+    n_out: int  # the delayed connections' inputs take slots n_out.. (one each)
+    delayed_src: np.ndarray  # value slot of each delayed connection's source
+    delayed_n: np.ndarray  # its delay in steps
+    delayed_init: np.ndarray  # its prehistory (the destination input's start value)
+    record_names: list[str]
+    record_idx: np.ndarray  # value slot of each recorded variable
+    bounds: np.ndarray  # divergence bound of each output slot
+    steps: tuple[tuple[str, int], ...]  # (component, step multiple), in scenario order
+
+
+def _checked_feeds(s: sc.Scenario, vars_: dict[str, dict[str, Var]]
+                   ) -> dict[tuple[str, str], sc.Connection]:
+    """Connections by destination input, after causality and type checks."""
+    feeds: dict[tuple[str, str], sc.Connection] = {}
+    for c in s.connections:
+        where = f"{s.name}: connection {c.label}"
+        src, dst = _var(vars_, c.src, c.src_var, where), _var(vars_, c.dst, c.dst_var, where)
+        if src.causality != "output":
+            raise MdofError(f"{where}: {c.src}.{c.src_var} is a {src.causality}, not an output")
+        if dst.causality != "input":
+            raise MdofError(f"{where}: {c.dst}.{c.dst_var} is a {dst.causality}, not an input"
+                            + (" (an output connected to an output)"
+                               if dst.causality == "output" else ""))
+        if src.type != dst.type:
+            raise MdofError(f"{where}: type mismatch: {src.type} output to {dst.type} input")
+        if src.type != "Real":
+            raise MdofError(f"{where}: only Real connections are supported, got {src.type}")
+        feeds[(c.dst, c.dst_var)] = c
+    return feeds
+
+
+def _var(vars_: dict[str, dict[str, Var]], comp: str, name: str, where: str) -> Var:
+    try:
+        return vars_[comp][name]
+    except KeyError:
+        raise MdofError(f"{where}: {comp} has no variable {name!r}") from None
+
+
+def _wanted(s: sc.Scenario, vars_: dict[str, dict[str, Var]],
+            feeds: dict[tuple[str, str], sc.Connection]) -> dict[str, list[str]]:
+    """The outputs read at every step: all (or the recorded ones) and every connected source."""
+    wanted: dict[str, list[str]] = {n: [] for n in vars_}
+    if s.record is None:
+        for n, vs in vars_.items():
+            wanted[n] = [v.name for v in vs.values() if v.causality == "output" and v.type == "Real"]
+    else:
+        for r in s.record:
+            comp, _, var = r.partition(".")
+            if comp not in vars_:
+                raise MdofError(f"{s.name}: record: unknown component {comp!r} in {r!r}")
+            v = _var(vars_, comp, var, f"{s.name}: record")
+            if v.causality == "output":
+                wanted[comp].append(var)
+            elif (comp, var) not in feeds:
+                raise MdofError(f"{s.name}: record: {r} is neither an output nor a connected "
+                                "input")
+    for c in s.connections:
+        if c.src_var not in wanted[c.src]:
+            wanted[c.src].append(c.src_var)
+    return wanted
+
+
+def _order(s: sc.Scenario, vars_: dict[str, dict[str, Var]], wanted: dict[str, list[str]],
+           feeds: dict[tuple[str, str], sc.Connection]) -> list[tuple[str, str, list[str]]]:
+    """(kind, component, variables) batches in a topological order of the zero-delay flow."""
+    # dependency graph on variables: nodes ("out", comp, var) and ("in", comp, var)
+    succ: dict[tuple, list[tuple]] = {}
+    indeg: dict[tuple, int] = {}
+
+    def node(k):
+        succ.setdefault(k, [])
+        indeg.setdefault(k, 0)
+
+    def edge(a, b):
+        node(a)
+        node(b)
+        succ[a].append(b)
+        indeg[b] += 1
+
+    for n in vars_:
+        inputs = [(n, v) for (cn, v) in feeds if cn == n]
+        for var in wanted[n]:
+            o = ("out", n, var)
+            node(o)
+            dep = vars_[n][var].depends
+            for (_, iv) in inputs:
+                if dep is None or iv in dep:
+                    edge(("in", n, iv), o)
+        for (_, iv) in inputs:
+            node(("in", n, iv))
+    for c in s.connections:
+        if c.delay == 0:
+            edge(("out", c.src, c.src_var), ("in", c.dst, c.dst_var))
+
+    # Kahn's algorithm over (kind, component) groups: a group whose remaining nodes are all
+    # ready goes first (one call covers it); otherwise the largest ready part of a group.
+    ready = [k for k, d in indeg.items() if d == 0]
+    left: dict[tuple[str, str], int] = {}
+    for k in indeg:
+        left[k[:2]] = left.get(k[:2], 0) + 1
+    comp_order = {n: i for i, n in enumerate(vars_)}
+    order: list[tuple[str, str, list[str]]] = []
+    done = 0
+    while ready:
+        count: dict[tuple[str, str], int] = {}
+        for k in ready:
+            count[k[:2]] = count.get(k[:2], 0) + 1
+        group = min(count, key=lambda g: (count[g] < left[g], -count[g] if count[g] < left[g]
+                                          else 0, g[0] != "out", comp_order[g[1]]))
+        batch = [k for k in ready if k[:2] == group]
+        ready = [k for k in ready if k[:2] != group]
+        left[group] -= len(batch)
+        order.append((group[0], group[1], [k[2] for k in batch]))
+        done += len(batch)
+        for k in batch:
+            for b in succ[k]:
+                indeg[b] -= 1
+                if indeg[b] == 0:
+                    ready.append(b)
+    if done < len(indeg):
+        loop = [f"{k[1]}.{k[2]}" for k, d in indeg.items() if d > 0]
+        raise MdofError(f"{s.name}: algebraic loop with no delay through direct feedthrough: "
+                        f"{', '.join(sorted(loop))}; put a delay on one of its connections")
+    return order
+
+
+def _bounds(s: sc.Scenario, slots: dict[str, int]) -> np.ndarray:
+    bounds = np.full(len(slots), s.bound)
+    for pattern, b in s.bounds.items():
+        rx = re.compile(re.escape(pattern).replace(r"\*", ".*").replace(r"\?", ".") + "$")
+        hit = [i for name, i in slots.items() if rx.match(name)]
+        if not hit:
+            raise MdofError(f"{s.name}: guard.bounds: {pattern!r} matches no recorded variable")
+        bounds[hit] = b
+    return bounds
+
+
+def make_schedule(s: sc.Scenario, vars_: dict[str, dict[str, Var]]) -> Schedule:
+    """The plan of scenario ``s`` for components with variables ``vars_`` (scenario order)."""
+    feeds = _checked_feeds(s, vars_)
+    wanted = _wanted(s, vars_, feeds)
+    slots: dict[str, int] = {}
+    for n in vars_:
+        for var in wanted[n]:
+            slots.setdefault(f"{n}.{var}", len(slots))
+    n_out = len(slots)
+
+    # delayed connections get slots after the outputs
+    delayed = [c for c in s.connections if c.delay > 0]
+    dslot = {(c.dst, c.dst_var): n_out + i for i, c in enumerate(delayed)}
+    source_slot = {}
+    for c in s.connections:
+        key = (c.dst, c.dst_var)
+        source_slot[key] = dslot[key] if c.delay > 0 else slots[f"{c.src}.{c.src_var}"]
+
+    transfers = tuple(
+        Transfer("get" if kind == "out" else "set", comp, tuple(names),
+                 tuple(slots[f"{comp}.{v}"] if kind == "out" else source_slot[(comp, v)]
+                       for v in names), s.components[comp].step_multiple)
+        for kind, comp, names in _order(s, vars_, wanted, feeds))
+
+    # records: outputs, or connected inputs (their source value)
+    rec_names = list(slots) if s.record is None else list(s.record)
+    rec_idx = []
+    for r in rec_names:
+        comp, _, var = r.partition(".")
+        rec_idx.append(slots[r] if r in slots else source_slot[(comp, var)])
+    h = s.step
+    return Schedule(
+        transfers, list(slots), n_out,
+        np.array([slots[f"{c.src}.{c.src_var}"] for c in delayed], dtype=int),
+        np.array([sc.multiple_of(c.delay, h) for c in delayed], dtype=int),
+        np.array([float(vars_[c.dst][c.dst_var].start or 0.0) for c in delayed]),
+        rec_names, np.array(rec_idx, dtype=int), _bounds(s, slots),
+        tuple((name, comp.step_multiple) for name, comp in s.components.items()))

@@ -1,0 +1,207 @@
+"""FMI 3.0 co-simulation FMUs in the master: scalar element names over FMI 3 arrays.
+
+The master (:mod:`orchestrator.cosim.master`) plans and steps scalar variables by name
+(``frame.x[1]``). An FMI 3 FMU declares arrays (``x`` of shape (3,), ``K`` of (3, 3)), so
+:class:`Instance3` exposes every array element under a scalar name
+(:func:`fmu_kit.fmi3_vars.element_names`: ``x[2]``, ``K[1,3]``, row-major) behind the
+interface of :mod:`orchestrator.host.base`, which :class:`~orchestrator.host.fmi2.Instance2`
+implements too:
+
+* ``get_real`` reads the whole arrays that hold the requested elements with one
+  ``fmi3GetFloat64`` and picks the elements;
+* ``set_real`` updates the requested elements in a shadow copy of the inputs (initially their
+  start values) and sends the whole arrays with one ``fmi3SetFloat64`` (FMI 3 sets an array as
+  a whole);
+* parameters are set the same way, through the shadow.
+
+An FMI 3 output's dependencies name whole input arrays, so element ``a[1]`` depends on every
+element of ``F``: conservative, never missing a feedthrough.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from typing import Any, NamedTuple
+
+import numpy as np
+from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
+
+from fmu_kit.fmi3_vars import element_names
+from orchestrator.errors import MdofError
+from orchestrator.host.archive import Archive, scrub_sys_path
+from orchestrator.host.base import Instance, Var
+
+#: FMI 3 type -> the master's (FMI 2) type name; other FMI 3 types are not supported.
+TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
+
+
+def _parse_start(text: Any, typ: str, n: int) -> list[Any]:
+    if text is None:
+        return [None] * n
+    if typ == "String":
+        return [str(text)] * n
+    parts = str(text).split()
+    conv = {"Real": float, "Integer": int, "Boolean": lambda s: s in ("true", "1")}[typ]
+    vals = [conv(p) for p in parts]
+    return vals * n if len(vals) == 1 and n > 1 else vals
+
+
+class _Io(NamedTuple):
+    """One batched get or set of the master, precomputed on its first call."""
+
+    vrs: Any  # the master's element indices (kept alive: the plan is keyed by its id)
+    fvrs: Any  # FMI 3 value references of the arrays that hold them
+    n_fvrs: int
+    values: Any  # ctypes buffer of the whole arrays
+    n_values: int
+    view: np.ndarray  # numpy view of ``values``
+    out: np.ndarray  # numpy view of the master's buffer
+    pick: np.ndarray  # position of each requested element in ``values``
+    elements: np.ndarray  # the requested elements (shadow indices)
+    whole: np.ndarray  # every element of the arrays (shadow indices), in ``values`` order
+
+
+class Instance3(Instance):
+    """One FMI 3.0 FMU instance."""
+
+    CALLS = {"get": "fmi3GetFloat64", "set": "fmi3SetFloat64", "step": "fmi3DoStep"}
+
+    def __init__(self, name: str, archive: Archive) -> None:
+        super().__init__(name, archive)
+        path, md = self.path, self.md
+        elems: list[tuple[Any, int, int]] = []  # element -> (variable, fmi3 vr, offset)
+        self.vars: dict[str, Var] = {}
+        self._var_elems: dict[int, list[int]] = {}  # fmi3 vr -> its element indices
+        self._var_type: dict[int, str] = {}
+        deps: dict[str, list[str] | None] = {}
+        for u in md.outputs:
+            deps[u.variable.name] = (None if u.dependencies is None
+                                     else [d.name for d in u.dependencies])
+        for v in md.modelVariables:
+            if v.causality == "independent":
+                continue
+            if v.type not in TYPES:
+                raise MdofError(f"{path}: variable {v.name}: FMI 3 type {v.type} is not supported")
+            if any(d.start is None for d in v.dimensions):
+                raise MdofError(f"{path}: variable {v.name}: structural-parameter dimensions are "
+                                "not supported")
+            typ = TYPES[v.type]
+            shape = tuple(int(d.start) for d in v.dimensions)
+            names = element_names(v.name, shape)
+            starts = _parse_start(v.start, typ, len(names))
+            self._var_type[v.valueReference] = typ
+            self._var_elems[v.valueReference] = []
+            for j, n in enumerate(names):
+                self._var_elems[v.valueReference].append(len(elems))
+                dep = deps.get(v.name)
+                self.vars[n] = Var(name, n, len(elems), typ, v.causality, starts[j], dep)
+                elems.append((v, v.valueReference, j))
+        # an output's dependencies name input arrays: expand them to element names
+        arrays = {v.name: v for v in md.modelVariables}
+        for var in self.vars.values():
+            if var.depends is not None:
+                var.depends = [n for d in var.depends for n in
+                               element_names(d, tuple(int(x.start) for x in arrays[d].dimensions))]
+        self._elem_vr = [e[1] for e in elems]
+        self._starts = [self.vars[n].start for n in self.vars]
+        self._shadow_py: list[Any] = list(self._starts)
+        self._shadow = np.array([float(s) if isinstance(s, int | float) else 0.0
+                                 for s in self._starts])
+        self._plans: dict[int, _Io] = {}
+        self._pythonfmu3 = "pythonfmu3" in (md.generationTool or "").lower()
+        raw = FMU3Slave(guid=md.guid, unzipDirectory=self.dir,
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu = raw
+        self.call("fmi3InstantiateCoSimulation", lambda: raw.instantiate(
+            loggingOn=True, logMessage=lambda env, st, cat, msg: self._log(st, msg)))
+        self._unpath()
+        f = raw._functions
+        self.c = raw.component
+        self._get, self._set, self._step = f["fmi3GetFloat64"], f["fmi3SetFloat64"], f["fmi3DoStep"]
+        self._flags = [fmi3Boolean(False) for _ in range(3)]
+        self._last = fmi3Float64(0.0)
+        self._step_refs = (*[ctypes.byref(b) for b in self._flags], ctypes.byref(self._last))
+
+    def _unpath(self) -> None:
+        """pythonfmu3 prepends the resources folder to sys.path per instance: remove it."""
+        scrub_sys_path()
+
+    # -- the master's call signatures -----------------------------------------------------
+    def _variables_of(self, elements: list[int]) -> list[int]:
+        out: list[int] = []
+        for k in elements:
+            if self._elem_vr[k] not in out:
+                out.append(self._elem_vr[k])
+        return out
+
+    def _plan_for(self, vrs: Any, n: int, buf: Any) -> _Io:
+        elements = [int(vrs[i]) for i in range(n)]
+        fvrs = self._variables_of(elements)
+        whole = [k for vr in fvrs for k in self._var_elems[vr]]
+        values = (ctypes.c_double * len(whole))()
+        io = _Io(vrs, (ctypes.c_uint32 * len(fvrs))(*fvrs), len(fvrs), values, len(whole),
+                 np.ctypeslib.as_array(values),
+                 np.ctypeslib.as_array(buf, (n,)) if n else np.zeros(0),
+                 np.array([whole.index(k) for k in elements], dtype=int),
+                 np.array(elements, dtype=int), np.array(whole, dtype=int))
+        self._plans[id(vrs)] = io
+        return io
+
+    def get_real(self, c: Any, vrs: Any, n: int, buf: Any) -> int:
+        """fmi3GetFloat64 of the arrays holding elements ``vrs`` (element indices) into ``buf``."""
+        io = self._plans.get(id(vrs)) or self._plan_for(vrs, n, buf)
+        st = self._get(c, io.fvrs, io.n_fvrs, io.values, io.n_values)
+        io.out[:] = io.view[io.pick]
+        return st
+
+    def set_real(self, c: Any, vrs: Any, n: int, buf: Any) -> int:
+        """fmi3SetFloat64 of elements ``vrs`` from ``buf``: whole arrays, from the shadow."""
+        io = self._plans.get(id(vrs)) or self._plan_for(vrs, n, buf)
+        self._shadow[io.elements] = io.out
+        io.view[:] = self._shadow[io.whole]
+        return self._set(c, io.fvrs, io.n_fvrs, io.values, io.n_values)
+
+    def do_step(self, c: Any, t: float, h: float) -> int:
+        """fmi3DoStep from ``t`` by ``h`` (noSetFMUStatePriorToCurrentPoint = true)."""
+        return self._step(c, t, h, True, *self._step_refs)
+
+    # -- parameters and lifecycle ---------------------------------------------------------
+    def set_parameter(self, name: str, value: Any, where: str) -> None:
+        v, value = self._settable(name, value, where)
+        k = v.vr
+        self._shadow_py[k] = value
+        if v.type == "Real":
+            self._shadow[k] = value
+        fvr = self._elem_vr[k]
+        values = [self._shadow_py[j] for j in self._var_elems[fvr]]
+        setter = {"Real": self.fmu.setFloat64, "Integer": self.fmu.setInt32,
+                  "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}[v.type]
+        self.call(f"setting {name}", lambda: setter([fvr], values))
+
+    def enter_initialization(self, start: float) -> None:
+        if start != 0.0 and self._pythonfmu3:
+            # pythonfmu3 0.3 drops fmi3EnterInitializationMode's startTime: a time-dependent
+            # core would give its t = 0 outputs at the start instant (docs/fmi3.md)
+            raise MdofError(f"experiment.start must be 0 with FMUs built by pythonfmu3 (it does "
+                            f"not pass the start time to the model), got {start}")
+        self.call("fmi3EnterInitializationMode",
+                  lambda: self.fmu.enterInitializationMode(startTime=start))
+
+    def exit_initialization(self) -> None:
+        self.call("fmi3ExitInitializationMode", self.fmu.exitInitializationMode)
+
+    def free(self) -> None:
+        if not self.failed:
+            for fn in (self.fmu.terminate, self.fmu.freeInstance):
+                try:
+                    fn()
+                except Exception:
+                    pass
+
+    def reset(self) -> None:
+        """fmi3Reset; the shadow values go back to the start values."""
+        self.messages.clear()
+        self.call("fmi3Reset", self.fmu.reset)
+        self._shadow_py = list(self._starts)
+        self._shadow[:] = [float(s) if isinstance(s, int | float) else 0.0 for s in self._starts]
+        self._unpath()

@@ -1,0 +1,181 @@
+"""Port declarations and the core protocol shared by every component.
+
+A component declares its ports once, as a list of :class:`Port`. The same list drives the
+pure-numpy core (parameter defaults, input/output vectors), the FMU adapter
+(:mod:`fmu_kit.fmi2_slave`) and the modelDescription writer (:mod:`orchestrator.build.fmi2`).
+Nothing here imports FMI code.
+
+Co-simulation semantics of a core (the same as an FMI 2 co-simulation slave):
+
+* ``outputs(u)`` gives the outputs at the current time for the current state and the inputs
+  ``u`` (only outputs listed in a port's ``depends`` use ``u``: direct feedthrough);
+* ``advance(t, h, u)`` integrates the state from ``t`` to ``t + h`` with ``u`` held constant
+  (zero-order hold).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+CAUSALITIES = ("parameter", "calculatedParameter", "input", "output")
+
+
+@dataclass(frozen=True)
+class Port:
+    """One scalar FMU variable.
+
+    Parameters
+    ----------
+    name : str
+        FMI name, e.g. ``"K[1,2]"`` or ``"x[3]"``.
+    causality : str
+        One of ``parameter``, ``calculatedParameter``, ``input``, ``output``.
+    unit : str
+        SI unit name (a key of :data:`fmu_kit.units.UNITS`), ``""`` if dimensionless.
+    description : str
+        Human-readable description (every variable has one).
+    start : float | int | str | bool
+        Default (parameters, inputs) or nominal initial value (outputs).
+    type : str
+        ``Real``, ``Integer``, ``Boolean`` or ``String``.
+    depends : tuple[str, ...]
+        For outputs: the inputs it depends on directly (direct feedthrough).
+    """
+
+    name: str
+    causality: str
+    unit: str
+    description: str
+    start: Any = 0.0
+    type: str = "Real"
+    depends: tuple[str, ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        if self.causality not in CAUSALITIES:
+            raise ValueError(f"port {self.name}: unknown causality {self.causality!r}")
+
+
+def vector_ports(
+    base: str, n: int, causality: str, unit: str, description: str, start: Any = 0.0, **kw: Any
+) -> list[Port]:
+    """Ports ``base[1]`` .. ``base[n]``; ``{i}`` in ``description`` is the 1-based index."""
+    start_list = list(np.broadcast_to(np.asarray(start, dtype=object), (n,)))
+    return [
+        Port(f"{base}[{i}]", causality, unit, description.format(i=i), _py(start_list[i - 1]), **kw)
+        for i in range(1, n + 1)
+    ]
+
+
+def matrix_ports(base: str, value: np.ndarray, unit: str, description: str) -> list[Port]:
+    """Parameter ports ``base[i,j]`` (1-based) with defaults from ``value``."""
+    value = np.asarray(value, dtype=float)
+    return [
+        Port(f"{base}[{i + 1},{j + 1}]", "parameter", unit, f"{description}, entry ({i + 1},{j + 1})",
+             float(value[i, j]))
+        for i in range(value.shape[0])
+        for j in range(value.shape[1])
+    ]
+
+
+def matrix_from(params: dict[str, Any], base: str, shape: tuple[int, int]) -> np.ndarray:
+    """Assemble the matrix ``base[i,j]`` from a flat parameter dictionary."""
+    out = np.empty(shape)
+    for i in range(shape[0]):
+        for j in range(shape[1]):
+            out[i, j] = float(params[f"{base}[{i + 1},{j + 1}]"])
+    return out
+
+
+def vector_from(params: dict[str, Any], base: str, n: int) -> np.ndarray:
+    """Assemble the vector ``base[1..n]`` from a flat parameter dictionary."""
+    return np.array([float(params[f"{base}[{i}]"]) for i in range(1, n + 1)])
+
+
+def _py(v: Any) -> Any:
+    """numpy scalar -> plain Python scalar."""
+    return v.item() if isinstance(v, np.generic) else v
+
+
+class Core:
+    """Base class of every component core.
+
+    Subclasses set :attr:`MODEL` and :attr:`DESCRIPTION` and implement :meth:`ports`,
+    :meth:`setup`, :meth:`outputs` and :meth:`advance`. Parameters arrive as a flat dictionary
+    keyed by port name; unknown names are an error.
+    """
+
+    MODEL: ClassVar[str] = ""
+    DESCRIPTION: ClassVar[str] = ""
+    #: Default experiment (start, stop, step) written to the modelDescription.
+    DEFAULT_EXPERIMENT: ClassVar[tuple[float, float, float]] = (0.0, 10.0, 0.001)
+
+    def __init__(self, params: dict[str, Any] | None = None, start_time: float = 0.0) -> None:
+        ports = self.ports()
+        self.params: dict[str, Any] = {
+            p.name: p.start for p in ports if p.causality == "parameter"
+        }
+        for name, value in (params or {}).items():
+            if name not in self.params:
+                raise KeyError(f"{self.MODEL}: unknown parameter {name!r}")
+            self.params[name] = value
+        self.input_names = [p.name for p in ports if p.causality == "input"]
+        self.output_names = [p.name for p in ports if p.causality == "output"]
+        self.calculated_names = [p.name for p in ports if p.causality == "calculatedParameter"]
+        self.t = float(start_time)
+        self.setup()
+
+    # -- to implement -------------------------------------------------------------------
+    @classmethod
+    def ports(cls) -> list[Port]:
+        """All ports of the component (parameters, inputs, outputs, calculated parameters)."""
+        raise NotImplementedError
+
+    def setup(self) -> None:
+        """Build the model from ``self.params`` and set the initial state."""
+        raise NotImplementedError
+
+    def outputs(self, u: np.ndarray) -> np.ndarray:
+        """Outputs at ``self.t`` for the current state and inputs ``u``."""
+        raise NotImplementedError
+
+    def advance(self, t: float, h: float, u: np.ndarray) -> None:
+        """Advance the state from ``t`` to ``t + h`` with inputs ``u`` held."""
+        raise NotImplementedError
+
+    # -- provided -----------------------------------------------------------------------
+    def step(self, t: float, h: float, u: np.ndarray) -> None:
+        """Advance from ``t`` to ``t + h`` with ``u`` held, and set the time to ``t + h``."""
+        self.advance(t, h, u)
+        self.t = t + h
+
+    def calculated(self) -> dict[str, Any]:
+        """Values of the calculated parameters (available after :meth:`setup`)."""
+        return {}
+
+    @classmethod
+    def feedthrough(cls) -> bool:
+        """True if any output depends directly on an input."""
+        return any(p.depends for p in cls.ports() if p.causality == "output")
+
+    def default_inputs(self) -> np.ndarray:
+        """Input vector of the ports' start values."""
+        return np.array([float(p.start) for p in self.ports() if p.causality == "input"])
+
+    def simulate(self, u: np.ndarray, h: float) -> np.ndarray:
+        """Run the core alone: ``u[k]`` held on step k; row k of the result is y(t0 + k h).
+
+        The output at t_k uses ``u[k]`` (feedthrough at the sample instant); the last row uses
+        the last input again. This is exactly what a master does with one component.
+        """
+        u = np.atleast_2d(np.asarray(u, dtype=float))
+        n = u.shape[0]
+        y = np.empty((n + 1, len(self.output_names)))
+        t0 = self.t
+        for k in range(n):
+            y[k] = self.outputs(u[k])
+            self.step(t0 + k * h, h, u[k])
+        y[n] = self.outputs(u[n - 1])
+        return y
