@@ -1,0 +1,163 @@
+"""The modelDescription.xml of each test FMU, generated from the variable tables below.
+
+The value references here and the ``VR_*`` constants of the C sources must agree; the tests
+in tests/test_cfmus.py read every variable back by name, so a mismatch fails there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from xml.sax.saxutils import quoteattr
+
+
+@dataclass(frozen=True)
+class Var:
+    name: str
+    vr: int
+    type: str
+    causality: str
+    variability: str
+    initial: str | None = None
+    start: str | None = None
+    unit: str | None = None
+    declared_type: str | None = None
+    description: str = ""
+    #: Outputs: the inputs (names) it depends on directly
+    deps: tuple[str, ...] = ()
+    #: InitialUnknowns: the knowns (names) it depends on in Initialization Mode
+    init_deps: tuple[str, ...] = ()
+    #: FMI 3: array dimensions (int = fixed size, str = name of a structural parameter)
+    dims: tuple[int | str, ...] = ()
+    #: FMI 3: names of <Alias> children
+    aliases: tuple[str, ...] = ()
+    extra: dict[str, str] = field(default_factory=dict)
+
+
+def _attrs(**kw) -> str:
+    return "".join(f" {k}={quoteattr(str(v))}" for k, v in kw.items() if v is not None)
+
+
+# --------------------------------------------------------------------------------------
+# FMI 2: Types2 / Once2
+# --------------------------------------------------------------------------------------
+
+PAR, IN, OUT = "parameter", "input", "output"
+FIX, CONT, DISC = "fixed", "continuous", "discrete"
+CALC, EXACT = "calculated", "exact"
+
+TYPES2_VARS: list[Var] = [
+    Var("k", 0, "Real", PAR, FIX, EXACT, "2", description="slope of y"),
+    Var("y0", 1, "Real", PAR, FIX, EXACT, "1", description="y at the start time"),
+    Var("y", 2, "Real", OUT, CONT, CALC, init_deps=("y0",), description="y0 + k*(t - tStart), integrated per step"),
+    Var("y_alias", 2, "Real", OUT, CONT, CALC, init_deps=("y0",), description="alias of y (same valueReference)"),
+    Var("u", 3, "Real", IN, CONT, start="0", description="input of the initial equation and of u_copy"),
+    Var("u_copy", 4, "Real", OUT, CONT, CALC, deps=("u",), init_deps=("u",), description="= u"),
+    Var("init_out", 5, "Real", OUT, DISC, CALC, init_deps=("u",),
+        description="2*u + 1 in Initialization Mode, then constant"),
+    Var("x_cm", 6, "Real", IN, CONT, start="0", unit="cm", description="a length in cm"),
+    Var("x_mm", 7, "Real", OUT, CONT, CALC, unit="mm", deps=("x_cm",), init_deps=("x_cm",),
+        description="the same length as x_cm, in mm (= 10*x_cm)"),
+    Var("time_s", 8, "Real", OUT, CONT, CALC, unit="s", description="the FMU's time, in s"),
+    Var("terminate_at", 9, "Real", PAR, FIX, EXACT, "-1", unit="s",
+        description="doStep reaching this time returns Discard with fmi2Terminated (-1: never)"),
+    Var("discard_at", 10, "Real", PAR, FIX, EXACT, "-1", unit="s",
+        description="the first doStep reaching this time returns Discard (-1: never)"),
+    Var("error_at", 11, "Real", PAR, FIX, EXACT, "-1", unit="s",
+        description="doStep reaching this time returns Error (-1: never)"),
+    Var("fatal_at", 12, "Real", PAR, FIX, EXACT, "-1", unit="s",
+        description="doStep reaching this time returns Fatal (-1: never)"),
+    Var("i_step", 20, "Integer", PAR, FIX, EXACT, "1", description="increment of counter per step"),
+    Var("counter", 21, "Integer", OUT, DISC, EXACT, "0", description="+= i_step per doStep"),
+    Var("i_in", 22, "Integer", IN, DISC, start="0"),
+    Var("i_copy", 23, "Integer", OUT, DISC, CALC, deps=("i_in",), init_deps=("i_in",), description="= i_in"),
+    Var("i_copy_alias", 23, "Integer", OUT, DISC, CALC, deps=("i_in",), init_deps=("i_in",),
+        description="alias of i_copy (same valueReference)"),
+    Var("toggle_enabled", 30, "Boolean", PAR, FIX, EXACT, "true", description="toggle flips only if true"),
+    Var("toggle", 31, "Boolean", OUT, DISC, EXACT, "false", description="flips every doStep"),
+    Var("b_in", 32, "Boolean", IN, DISC, start="false"),
+    Var("b_copy", 33, "Boolean", OUT, DISC, CALC, deps=("b_in",), init_deps=("b_in",), description="= b_in"),
+    Var("s_par", 40, "String", PAR, FIX, EXACT, "hello"),
+    Var("s_echo", 41, "String", OUT, DISC, CALC, init_deps=("s_par",), description="= s_par"),
+    Var("s_in", 42, "String", IN, DISC, start=""),
+    Var("s_copy", 43, "String", OUT, DISC, CALC, deps=("s_in",), init_deps=("s_in",), description="= s_in"),
+    Var("logfile", 44, "String", PAR, FIX, EXACT, "",
+        description="if not empty: every FMI call is appended to this file"),
+    Var("e_par", 50, "Enumeration", PAR, FIX, EXACT, "2", declared_type="Mode",
+        description="value of mode at the start time"),
+    Var("mode", 51, "Enumeration", OUT, DISC, CALC, declared_type="Mode", init_deps=("e_par",),
+        description="cycles Low, Mid, High (1, 2, 3) per doStep"),
+    Var("e_in", 52, "Enumeration", IN, DISC, start="1", declared_type="Mode"),
+    Var("e_copy", 53, "Enumeration", OUT, DISC, CALC, declared_type="Mode", deps=("e_in",),
+        init_deps=("e_in",), description="= e_in"),
+]
+
+UNITS = """  <UnitDefinitions>
+    <Unit name="mm"><BaseUnit m="1" factor="0.001"/></Unit>
+    <Unit name="cm"><BaseUnit m="1" factor="0.01"/></Unit>
+    <Unit name="s"><BaseUnit s="1"/></Unit>
+  </UnitDefinitions>
+"""
+
+
+def _index_of(variables: list[Var]) -> dict[str, int]:
+    return {v.name: i + 1 for i, v in enumerate(variables)}
+
+
+def _dep_attr(names: tuple[str, ...], index: dict[str, int]) -> str:
+    return " ".join(str(index[n]) for n in names)
+
+
+def types2_md(model_name: str, model_identifier: str, guid: str, once: bool) -> str:
+    v = TYPES2_VARS
+    index = _index_of(v)
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f"<fmiModelDescription{_attrs(fmiVersion='2.0', modelName=model_name, guid=guid)}"
+        f"{_attrs(description='FMI 2 test FMU: every variable type, aliases, units, behaviour switches')}"
+        f' generationTool="tests/cfmus/build.py" variableNamingConvention="flat" numberOfEventIndicators="0">',
+        f"  <CoSimulation{_attrs(modelIdentifier=model_identifier)}"
+        ' canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true" canSerializeFMUstate="false"'
+        ' canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"'
+        f' canBeInstantiatedOnlyOncePerProcess="{"true" if once else "false"}"/>',
+        UNITS.rstrip("\n"),
+        "  <TypeDefinitions>",
+        '    <SimpleType name="Mode">',
+        "      <Enumeration>",
+        '        <Item name="Low" value="1"/>',
+        '        <Item name="Mid" value="2"/>',
+        '        <Item name="High" value="3"/>',
+        "      </Enumeration>",
+        "    </SimpleType>",
+        "  </TypeDefinitions>",
+        "  <LogCategories>",
+        '    <Category name="logStatusError"/>',
+        '    <Category name="logAll"/>',
+        "  </LogCategories>",
+        '  <DefaultExperiment startTime="0" stopTime="1" stepSize="0.125"/>',
+        "  <ModelVariables>",
+    ]
+    for i, var in enumerate(v, 1):
+        lines.append(f"    <!-- {i} -->")
+        lines.append(
+            f"    <ScalarVariable{_attrs(name=var.name, valueReference=var.vr, description=var.description or None)}"
+            f"{_attrs(causality=var.causality, variability=var.variability, initial=var.initial)}>"
+        )
+        lines.append(f"      <{var.type}{_attrs(declaredType=var.declared_type, unit=var.unit, start=var.start)}/>")
+        lines.append("    </ScalarVariable>")
+    lines.append("  </ModelVariables>")
+    lines.append("  <ModelStructure>")
+    lines.append("    <Outputs>")
+    for var in v:
+        if var.causality == OUT:
+            lines.append(f'      <Unknown index="{index[var.name]}" dependencies="{_dep_attr(var.deps, index)}"/>')
+    lines.append("    </Outputs>")
+    lines.append("    <InitialUnknowns>")
+    for var in v:
+        if var.causality == OUT and var.initial == CALC:
+            lines.append(
+                f'      <Unknown index="{index[var.name]}" dependencies="{_dep_attr(var.init_deps, index)}"/>'
+            )
+    lines.append("    </InitialUnknowns>")
+    lines.append("  </ModelStructure>")
+    lines.append("</fmiModelDescription>")
+    return "\n".join(lines) + "\n"
