@@ -68,6 +68,11 @@ def _guid(digest: str) -> str:
     return "{" + f"{d[:8]}-{d[8:12]}-{d[12:16]}-{d[16:20]}-{d[20:32]}" + "}"
 
 
+def platform_dir(spec: Spec) -> str:
+    """binaries/ subfolder: FMI 2 platform name, FMI 3 platform tuple (FMI 3.0, 2.5.1.1)."""
+    return "linux64" if spec.fmi == 2 else "x86_64-linux"
+
+
 def model_description(name: str, guid: str) -> str:
     spec = MODELS[name]
     if spec.fmi == 2:
@@ -105,13 +110,13 @@ def build_test_fmu(name: str, out_dir: Path) -> Path:
     guid = _guid(digest)
     with tempfile.TemporaryDirectory(prefix=f"cfmu-{name}-") as tmp:
         root = Path(tmp)
-        lib = root / "binaries" / "linux64" / f"{spec.model_identifier}.so"
+        lib = root / "binaries" / platform_dir(spec) / f"{spec.model_identifier}.so"
         compile_library(spec, guid, lib, cc)
         md = model_description(name, guid)
         part = target.with_suffix(".fmu.part")
         with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("modelDescription.xml", md)
-            zf.write(lib, f"binaries/linux64/{lib.name}")
+            zf.write(lib, f"binaries/{platform_dir(spec)}/{lib.name}")
         part.replace(target)
     stamp.write_text(digest)
     _BUILT[digest] = target

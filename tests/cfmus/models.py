@@ -161,3 +161,135 @@ def types2_md(model_name: str, model_identifier: str, guid: str, once: bool) -> 
     lines.append("  </ModelStructure>")
     lines.append("</fmiModelDescription>")
     return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------------------
+# FMI 3: Types3
+# --------------------------------------------------------------------------------------
+
+#: type name, base value reference of its block, parameter start, input start
+TYPES3_BLOCKS: list[tuple[str, int, str, str]] = [
+    ("Float32", 10, "0.5", "0"),
+    ("Float64", 20, "0.5", "0"),
+    ("Int8", 30, "1", "0"),
+    ("UInt8", 40, "1", "0"),
+    ("Int16", 50, "1", "0"),
+    ("UInt16", 60, "1", "0"),
+    ("Int32", 70, "1", "0"),
+    ("UInt32", 80, "1", "0"),
+    ("Int64", 90, "9007199254740993", "0"),
+    ("UInt64", 100, "9007199254740993", "0"),
+    ("Boolean", 110, "true", "false"),
+    ("String", 120, "abc", ""),
+    ("Binary", 130, "0102", ""),
+]
+
+_BLOCK_OUT = {
+    "Boolean": "exclusive or of parameter and input",
+    "String": "parameter followed by input",
+    "Binary": "parameter bytes followed by input bytes",
+}
+
+
+def _types3_vars() -> list[Var]:
+    out: list[Var] = [Var("time", 0, "Float64", "independent", CONT, unit="s")]
+    for t, base, p, i in TYPES3_BLOCKS:
+        var_in = CONT if t.startswith("Float") else DISC
+        pre = t.lower()
+        out += [
+            Var(f"{pre}_par", base, t, PAR, FIX, EXACT, p),
+            Var(f"{pre}_in", base + 1, t, IN, var_in, start=i),
+            Var(f"{pre}_out", base + 2, t, OUT, var_in, CALC, deps=(f"{pre}_in",),
+                init_deps=(f"{pre}_par", f"{pre}_in"),
+                description=_BLOCK_OUT.get(t, "parameter + input (integers wrap)")),
+        ]
+    out += [
+        Var("k", 200, "Float64", PAR, FIX, EXACT, "2", aliases=("slope",), description="slope of y"),
+        Var("y0", 201, "Float64", PAR, FIX, EXACT, "1", description="y at the start time"),
+        Var("y", 202, "Float64", OUT, CONT, CALC, init_deps=("y0",),
+            description="y0 + k*(t - tStart), integrated per step"),
+        Var("u", 203, "Float64", IN, CONT, start="0", description="input of the initial equation"),
+        Var("init_out", 204, "Float64", OUT, DISC, CALC, init_deps=("u",),
+            description="2*u + 1 in Initialization Mode, then constant"),
+        Var("x_cm", 205, "Float64", IN, CONT, start="0", unit="cm"),
+        Var("x_mm", 206, "Float64", OUT, CONT, CALC, unit="mm", deps=("x_cm",), init_deps=("x_cm",),
+            description="= 10*x_cm"),
+        Var("t_out", 207, "Float64", OUT, CONT, CALC, unit="s", description="the FMU's time"),
+        Var("terminate_at", 210, "Float64", PAR, FIX, EXACT, "-1", unit="s",
+            description="doStep reaching this time sets terminateSimulation (-1: never)"),
+        Var("discard_at", 211, "Float64", PAR, FIX, EXACT, "-1", unit="s",
+            description="the first doStep reaching this time returns Discard (-1: never)"),
+        Var("error_at", 212, "Float64", PAR, FIX, EXACT, "-1", unit="s",
+            description="doStep reaching this time returns Error (-1: never)"),
+        Var("fatal_at", 213, "Float64", PAR, FIX, EXACT, "-1", unit="s",
+            description="doStep reaching this time returns Fatal (-1: never)"),
+        Var("vec_in", 220, "Float64", IN, CONT, start="1 2 3", dims=(3,)),
+        Var("vec_out", 221, "Float64", OUT, CONT, CALC, dims=(3,), deps=("vec_in",), init_deps=("vec_in",),
+            description="vec_in[i] + (i+1)*counter"),
+        Var("counter", 230, "Int32", OUT, DISC, EXACT, "0", aliases=("counter_alias",),
+            description="+1 per doStep"),
+        Var("big_i64", 231, "Int64", OUT, DISC, CALC, description="2^62 + counter"),
+        Var("big_u64", 232, "UInt64", OUT, DISC, CALC, description="2^63 + 2^62 + counter"),
+        Var("toggle", 233, "Boolean", OUT, DISC, EXACT, "false", description="flips every doStep"),
+        Var("bin_out", 234, "Binary", OUT, DISC, CALC, description="bytes 0xDE 0xAD (counter mod 256)"),
+        Var("logfile", 235, "String", PAR, FIX, EXACT, "",
+            description="if not empty: every FMI call is appended to this file"),
+        Var("n", 240, "UInt64", "structuralParameter", FIX, EXACT, "2",
+            description="size of dyn_out (1..8), settable in Configuration Mode"),
+        Var("dyn_out", 241, "Float64", OUT, DISC, CALC, dims=("n",), description="i + counter"),
+    ]
+    return out
+
+
+TYPES3_VARS: list[Var] = _types3_vars()
+
+
+def types3_md(model_name: str, model_identifier: str, token: str) -> str:
+    v = TYPES3_VARS
+    vr = {var.name: var.vr for var in v}
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f"<fmiModelDescription{_attrs(fmiVersion='3.0', modelName=model_name, instantiationToken=token)}"
+        f"{_attrs(description='FMI 3 test FMU: every variable type, arrays, aliases, units, behaviour switches')}"
+        ' generationTool="tests/cfmus/build.py" variableNamingConvention="flat">',
+        f"  <CoSimulation{_attrs(modelIdentifier=model_identifier)}"
+        ' canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true" canSerializeFMUState="false"'
+        ' hasEventMode="false" mightReturnEarlyFromDoStep="true" canReturnEarlyAfterIntermediateUpdate="false"'
+        ' providesIntermediateUpdate="false" providesDirectionalDerivatives="false"/>',
+        UNITS.rstrip("\n"),
+        "  <LogCategories>",
+        '    <Category name="logStatusError"/>',
+        '    <Category name="logEvents"/>',
+        "  </LogCategories>",
+        '  <DefaultExperiment startTime="0" stopTime="1" stepSize="0.125"/>',
+        "  <ModelVariables>",
+    ]
+    for var in v:
+        inline_start = var.start if var.type not in ("String", "Binary") else None
+        head = (f"    <{var.type}{_attrs(name=var.name, valueReference=var.vr, description=var.description or None)}"
+                f"{_attrs(causality=var.causality, variability=var.variability, initial=var.initial)}"
+                f"{_attrs(unit=var.unit, start=inline_start)}")
+        children = []
+        for d in var.dims:
+            children.append(f'<Dimension start="{d}"/>' if isinstance(d, int) else f'<Dimension valueReference="{vr[d]}"/>')
+        if var.type in ("String", "Binary") and var.start is not None:
+            children.append(f"<Start{_attrs(value=var.start)}/>")
+        children += [f"<Alias{_attrs(name=a)}/>" for a in var.aliases]
+        if children:
+            lines.append(head + ">")
+            lines += [f"      {ch}" for ch in children]
+            lines.append(f"    </{var.type}>")
+        else:
+            lines.append(head + "/>")
+    lines.append("  </ModelVariables>")
+    lines.append("  <ModelStructure>")
+    for var in v:
+        if var.causality == OUT:
+            lines.append(f'    <Output valueReference="{var.vr}" dependencies="{" ".join(str(vr[d]) for d in var.deps)}"/>')
+    for var in v:
+        if var.causality == OUT and var.initial == CALC:
+            deps = " ".join(str(vr[d]) for d in var.init_deps)
+            lines.append(f'    <InitialUnknown valueReference="{var.vr}" dependencies="{deps}"/>')
+    lines.append("  </ModelStructure>")
+    lines.append("</fmiModelDescription>")
+    return "\n".join(lines) + "\n"
