@@ -44,3 +44,12 @@ def _no_fmu_resources_on_sys_path():
     sys.path; processes spawned later would import the FMU's copies of our packages."""
     yield
     scrub_sys_path()
+
+
+@pytest.fixture(scope="session")
+def cfmu(tmp_path_factory):
+    """``cfmu(name)``: path of a C test FMU of tests/cfmus (built once per session)."""
+    from .cfmus import build_test_fmu
+
+    d = tmp_path_factory.mktemp("cfmus")
+    return lambda name: build_test_fmu(name, d)

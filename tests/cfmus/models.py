@@ -48,8 +48,10 @@ CALC, EXACT = "calculated", "exact"
 TYPES2_VARS: list[Var] = [
     Var("k", 0, "Real", PAR, FIX, EXACT, "2", description="slope of y"),
     Var("y0", 1, "Real", PAR, FIX, EXACT, "1", description="y at the start time"),
-    Var("y", 2, "Real", OUT, CONT, CALC, init_deps=("y0",), description="y0 + k*(t - tStart), integrated per step"),
-    Var("y_alias", 2, "Real", OUT, CONT, CALC, init_deps=("y0",), description="alias of y (same valueReference)"),
+    Var("y", 2, "Real", OUT, CONT, CALC, init_deps=("y0",),
+        description="y0 + k*(t - tStart), integrated per step"),
+    Var("y_alias", 2, "Real", OUT, CONT, CALC, init_deps=("y0",),
+        description="alias of y (same valueReference)"),
     Var("u", 3, "Real", IN, CONT, start="0", description="input of the initial equation and of u_copy"),
     Var("u_copy", 4, "Real", OUT, CONT, CALC, deps=("u",), init_deps=("u",), description="= u"),
     Var("init_out", 5, "Real", OUT, DISC, CALC, init_deps=("u",),
@@ -114,10 +116,12 @@ def types2_md(model_name: str, model_identifier: str, guid: str, once: bool) -> 
         '<?xml version="1.0" encoding="UTF-8"?>',
         f"<fmiModelDescription{_attrs(fmiVersion='2.0', modelName=model_name, guid=guid)}"
         f"{_attrs(description='FMI 2 test FMU: every variable type, aliases, units, behaviour switches')}"
-        f' generationTool="tests/cfmus/build.py" variableNamingConvention="flat" numberOfEventIndicators="0">',
+        ' generationTool="tests/cfmus/build.py" variableNamingConvention="flat"'
+        ' numberOfEventIndicators="0">',
         f"  <CoSimulation{_attrs(modelIdentifier=model_identifier)}"
-        ' canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true" canSerializeFMUstate="false"'
-        ' canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"'
+        ' canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true"'
+        ' canSerializeFMUstate="false" canNotUseMemoryManagementFunctions="true"'
+        ' providesDirectionalDerivative="false"'
         f' canBeInstantiatedOnlyOncePerProcess="{"true" if once else "false"}"/>',
         UNITS.rstrip("\n"),
         "  <TypeDefinitions>",
@@ -139,17 +143,20 @@ def types2_md(model_name: str, model_identifier: str, guid: str, once: bool) -> 
     for i, var in enumerate(v, 1):
         lines.append(f"    <!-- {i} -->")
         lines.append(
-            f"    <ScalarVariable{_attrs(name=var.name, valueReference=var.vr, description=var.description or None)}"
+            f"    <ScalarVariable{_attrs(name=var.name, valueReference=var.vr)}"
+            f"{_attrs(description=var.description or None)}"
             f"{_attrs(causality=var.causality, variability=var.variability, initial=var.initial)}>"
         )
-        lines.append(f"      <{var.type}{_attrs(declaredType=var.declared_type, unit=var.unit, start=var.start)}/>")
+        attrs = _attrs(declaredType=var.declared_type, unit=var.unit, start=var.start)
+        lines.append(f"      <{var.type}{attrs}/>")
         lines.append("    </ScalarVariable>")
     lines.append("  </ModelVariables>")
     lines.append("  <ModelStructure>")
     lines.append("    <Outputs>")
     for var in v:
         if var.causality == OUT:
-            lines.append(f'      <Unknown index="{index[var.name]}" dependencies="{_dep_attr(var.deps, index)}"/>')
+            deps = _dep_attr(var.deps, index)
+            lines.append(f'      <Unknown index="{index[var.name]}" dependencies="{deps}"/>')
     lines.append("    </Outputs>")
     lines.append("    <InitialUnknowns>")
     for var in v:
@@ -250,12 +257,13 @@ def types3_md(model_name: str, model_identifier: str, token: str) -> str:
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         f"<fmiModelDescription{_attrs(fmiVersion='3.0', modelName=model_name, instantiationToken=token)}"
-        f"{_attrs(description='FMI 3 test FMU: every variable type, arrays, aliases, units, behaviour switches')}"
+        f"{_attrs(description='FMI 3 test FMU: all types, arrays, aliases, units, behaviour switches')}"
         ' generationTool="tests/cfmus/build.py" variableNamingConvention="flat">',
         f"  <CoSimulation{_attrs(modelIdentifier=model_identifier)}"
-        ' canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true" canSerializeFMUState="false"'
-        ' hasEventMode="false" mightReturnEarlyFromDoStep="true" canReturnEarlyAfterIntermediateUpdate="false"'
-        ' providesIntermediateUpdate="false" providesDirectionalDerivatives="false"/>',
+        ' canHandleVariableCommunicationStepSize="true" canGetAndSetFMUState="true"'
+        ' canSerializeFMUState="false" hasEventMode="false" mightReturnEarlyFromDoStep="true"'
+        ' canReturnEarlyAfterIntermediateUpdate="false" providesIntermediateUpdate="false"'
+        ' providesDirectionalDerivatives="false"/>',
         UNITS.rstrip("\n"),
         "  <LogCategories>",
         '    <Category name="logStatusError"/>',
@@ -266,12 +274,16 @@ def types3_md(model_name: str, model_identifier: str, token: str) -> str:
     ]
     for var in v:
         inline_start = var.start if var.type not in ("String", "Binary") else None
-        head = (f"    <{var.type}{_attrs(name=var.name, valueReference=var.vr, description=var.description or None)}"
+        head = (f"    <{var.type}{_attrs(name=var.name, valueReference=var.vr)}"
+                f"{_attrs(description=var.description or None)}"
                 f"{_attrs(causality=var.causality, variability=var.variability, initial=var.initial)}"
                 f"{_attrs(unit=var.unit, start=inline_start)}")
         children = []
         for d in var.dims:
-            children.append(f'<Dimension start="{d}"/>' if isinstance(d, int) else f'<Dimension valueReference="{vr[d]}"/>')
+            if isinstance(d, int):
+                children.append(f'<Dimension start="{d}"/>')
+            else:
+                children.append(f'<Dimension valueReference="{vr[d]}"/>')
         if var.type in ("String", "Binary") and var.start is not None:
             children.append(f"<Start{_attrs(value=var.start)}/>")
         children += [f"<Alias{_attrs(name=a)}/>" for a in var.aliases]
@@ -285,7 +297,8 @@ def types3_md(model_name: str, model_identifier: str, token: str) -> str:
     lines.append("  <ModelStructure>")
     for var in v:
         if var.causality == OUT:
-            lines.append(f'    <Output valueReference="{var.vr}" dependencies="{" ".join(str(vr[d]) for d in var.deps)}"/>')
+            deps = " ".join(str(vr[d]) for d in var.deps)
+            lines.append(f'    <Output valueReference="{var.vr}" dependencies="{deps}"/>')
     for var in v:
         if var.causality == OUT and var.initial == CALC:
             deps = " ".join(str(vr[d]) for d in var.init_deps)

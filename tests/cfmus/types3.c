@@ -442,15 +442,15 @@ static void after_set(Instance *c) {
     if (c->v.state == S_STEP) c->v.set_since_step = 1;
 }
 
-#define NUMERIC(NAME, CT, FIELD, BASE, WIDE)                                                          \
-    fmi3Status fmi3Get##NAME(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,         \
+#define NUMERIC(FMINAME, NAME, CT, FIELD, BASE, WIDE)                                                          \
+    fmi3Status fmi3Get##FMINAME(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,         \
                              CT values[], size_t nValues) {                                            \
         Instance *c = (Instance *)instance;                                                            \
         size_t i, idx = 0, *index = &idx;                                                              \
         char extra[512];                                                                               \
         if (!c) return fmi3Error;                                                                      \
         calllog_vrs(extra, sizeof(extra), vr, nvr);                                                    \
-        if (check_access(c, "fmi3Get" #NAME, 0, T_##NAME, vr, nvr, nValues, values, extra) != fmi3OK)  \
+        if (check_access(c, "fmi3Get" #FMINAME, 0, T_##NAME, vr, nvr, nValues, values, extra) != fmi3OK)  \
             return fmi3Error;                                                                          \
         for (i = 0; i < nvr; i++) {                                                                    \
             if (vr[i] == BASE) PUT(c->v.FIELD[0]);                                                     \
@@ -458,30 +458,30 @@ static void after_set(Instance *c) {
             else if (vr[i] == BASE + 2) PUT((CT)((WIDE)c->v.FIELD[0] + (WIDE)c->v.FIELD[1]));          \
             else get_special_##NAME(c, vr[i], values, index, nValues);                                 \
         }                                                                                              \
-        return finish(c, "fmi3Get" #NAME, fmi3OK, extra);                                              \
+        return finish(c, "fmi3Get" #FMINAME, fmi3OK, extra);                                              \
     }                                                                                                  \
-    fmi3Status fmi3Set##NAME(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,         \
+    fmi3Status fmi3Set##FMINAME(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,         \
                              const CT values[], size_t nValues) {                                      \
         Instance *c = (Instance *)instance;                                                            \
         size_t i, idx = 0, *index = &idx;                                                              \
         char extra[512];                                                                               \
         if (!c) return fmi3Error;                                                                      \
         calllog_vrs(extra, sizeof(extra), vr, nvr);                                                    \
-        if (check_access(c, "fmi3Set" #NAME, 1, T_##NAME, vr, nvr, nValues, values, extra) != fmi3OK)  \
+        if (check_access(c, "fmi3Set" #FMINAME, 1, T_##NAME, vr, nvr, nValues, values, extra) != fmi3OK)  \
             return fmi3Error;                                                                          \
         for (i = 0; i < nvr; i++) {                                                                    \
             if (vr[i] == BASE) TAKE(c->v.FIELD[0]);                                                    \
             else if (vr[i] == BASE + 1) TAKE(c->v.FIELD[1]);                                           \
             else if (set_special_##NAME(c, vr[i], values, index, nValues) != 1)                        \
-                return finish(c, "fmi3Set" #NAME, fmi3Error, extra);                                   \
+                return finish(c, "fmi3Set" #FMINAME, fmi3Error, extra);                                   \
         }                                                                                              \
         after_set(c);                                                                                  \
-        return finish(c, "fmi3Set" #NAME, fmi3OK, extra);                                              \
+        return finish(c, "fmi3Set" #FMINAME, fmi3OK, extra);                                              \
     }
 
-/* The block outputs: parameter + input, wrapping for the integer types. The
- * functions return -1 on a short values[] only after check_access verified the
- * count, so the PUT/TAKE guards never fire in practice. */
+/* In the fmi3Get/fmi3Set functions below PUT/TAKE return fmi3Error instead of -1;
+ * check_access has verified nValues before, so the guards never fire in practice.
+ * The block outputs are parameter + input, computed in WIDE and wrapped to the type. */
 #undef PUT
 #undef TAKE
 #define PUT(X)                                   \
@@ -495,83 +495,16 @@ static void after_set(Instance *c) {
         (DST) = values[(*index)++];              \
     } while (0)
 
-NUMERIC(F32, fmi3Float32, f32, B_F32, float)
-NUMERIC(F64, fmi3Float64, f64, B_F64, double)
-NUMERIC(I8, fmi3Int8, i8, B_I8, int64_t)
-NUMERIC(U8, fmi3UInt8, u8, B_U8, uint64_t)
-NUMERIC(I16, fmi3Int16, i16, B_I16, int64_t)
-NUMERIC(U16, fmi3UInt16, u16, B_U16, uint64_t)
-NUMERIC(I32, fmi3Int32, i32, B_I32, int64_t)
-NUMERIC(U32, fmi3UInt32, u32, B_U32, uint64_t)
-NUMERIC(I64, fmi3Int64, i64, B_I64, uint64_t)
-NUMERIC(U64, fmi3UInt64, u64, B_U64, uint64_t)
-
-/* The FMI names of the functions above. */
-fmi3Status fmi3GetFloat32(fmi3Instance i, const fmi3ValueReference vr[], size_t n, fmi3Float32 v[], size_t nv) {
-    return fmi3GetF32(i, vr, n, v, nv);
-}
-fmi3Status fmi3GetFloat64(fmi3Instance i, const fmi3ValueReference vr[], size_t n, fmi3Float64 v[], size_t nv) {
-    return fmi3GetF64(i, vr, n, v, nv);
-}
-fmi3Status fmi3GetInt8(fmi3Instance i, const fmi3ValueReference vr[], size_t n, fmi3Int8 v[], size_t nv) {
-    return fmi3GetI8(i, vr, n, v, nv);
-}
-fmi3Status fmi3GetUInt8(fmi3Instance i, const fmi3ValueReference vr[], size_t n, fmi3UInt8 v[], size_t nv) {
-    return fmi3GetU8(i, vr, n, v, nv);
-}
-fmi3Status fmi3GetInt16(fmi3Instance i, const fmi3ValueReference vr[], size_t n, fmi3Int16 v[], size_t nv) {
-    return fmi3GetI16(i, vr, n, v, nv);
-}
-fmi3Status fmi3GetUInt16(fmi3Instance i, const fmi3ValueReference vr[], size_t n, fmi3UInt16 v[], size_t nv) {
-    return fmi3GetU16(i, vr, n, v, nv);
-}
-fmi3Status fmi3GetInt32(fmi3Instance i, const fmi3ValueReference vr[], size_t n, fmi3Int32 v[], size_t nv) {
-    return fmi3GetI32(i, vr, n, v, nv);
-}
-fmi3Status fmi3GetUInt32(fmi3Instance i, const fmi3ValueReference vr[], size_t n, fmi3UInt32 v[], size_t nv) {
-    return fmi3GetU32(i, vr, n, v, nv);
-}
-fmi3Status fmi3GetInt64(fmi3Instance i, const fmi3ValueReference vr[], size_t n, fmi3Int64 v[], size_t nv) {
-    return fmi3GetI64(i, vr, n, v, nv);
-}
-fmi3Status fmi3GetUInt64(fmi3Instance i, const fmi3ValueReference vr[], size_t n, fmi3UInt64 v[], size_t nv) {
-    return fmi3GetU64(i, vr, n, v, nv);
-}
-fmi3Status fmi3SetFloat32(fmi3Instance i, const fmi3ValueReference vr[], size_t n, const fmi3Float32 v[],
-                          size_t nv) {
-    return fmi3SetF32(i, vr, n, v, nv);
-}
-fmi3Status fmi3SetFloat64(fmi3Instance i, const fmi3ValueReference vr[], size_t n, const fmi3Float64 v[],
-                          size_t nv) {
-    return fmi3SetF64(i, vr, n, v, nv);
-}
-fmi3Status fmi3SetInt8(fmi3Instance i, const fmi3ValueReference vr[], size_t n, const fmi3Int8 v[], size_t nv) {
-    return fmi3SetI8(i, vr, n, v, nv);
-}
-fmi3Status fmi3SetUInt8(fmi3Instance i, const fmi3ValueReference vr[], size_t n, const fmi3UInt8 v[], size_t nv) {
-    return fmi3SetU8(i, vr, n, v, nv);
-}
-fmi3Status fmi3SetInt16(fmi3Instance i, const fmi3ValueReference vr[], size_t n, const fmi3Int16 v[], size_t nv) {
-    return fmi3SetI16(i, vr, n, v, nv);
-}
-fmi3Status fmi3SetUInt16(fmi3Instance i, const fmi3ValueReference vr[], size_t n, const fmi3UInt16 v[],
-                         size_t nv) {
-    return fmi3SetU16(i, vr, n, v, nv);
-}
-fmi3Status fmi3SetInt32(fmi3Instance i, const fmi3ValueReference vr[], size_t n, const fmi3Int32 v[], size_t nv) {
-    return fmi3SetI32(i, vr, n, v, nv);
-}
-fmi3Status fmi3SetUInt32(fmi3Instance i, const fmi3ValueReference vr[], size_t n, const fmi3UInt32 v[],
-                         size_t nv) {
-    return fmi3SetU32(i, vr, n, v, nv);
-}
-fmi3Status fmi3SetInt64(fmi3Instance i, const fmi3ValueReference vr[], size_t n, const fmi3Int64 v[], size_t nv) {
-    return fmi3SetI64(i, vr, n, v, nv);
-}
-fmi3Status fmi3SetUInt64(fmi3Instance i, const fmi3ValueReference vr[], size_t n, const fmi3UInt64 v[],
-                         size_t nv) {
-    return fmi3SetU64(i, vr, n, v, nv);
-}
+NUMERIC(Float32, F32, fmi3Float32, f32, B_F32, float)
+NUMERIC(Float64, F64, fmi3Float64, f64, B_F64, double)
+NUMERIC(Int8, I8, fmi3Int8, i8, B_I8, int64_t)
+NUMERIC(UInt8, U8, fmi3UInt8, u8, B_U8, uint64_t)
+NUMERIC(Int16, I16, fmi3Int16, i16, B_I16, int64_t)
+NUMERIC(UInt16, U16, fmi3UInt16, u16, B_U16, uint64_t)
+NUMERIC(Int32, I32, fmi3Int32, i32, B_I32, int64_t)
+NUMERIC(UInt32, U32, fmi3UInt32, u32, B_U32, uint64_t)
+NUMERIC(Int64, I64, fmi3Int64, i64, B_I64, uint64_t)
+NUMERIC(UInt64, U64, fmi3UInt64, u64, B_U64, uint64_t)
 
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Boolean values[],
                           size_t nValues) {
