@@ -1,0 +1,33 @@
+"""A non-editable wheel, installed in a fresh venv, builds the FMUs and runs a scenario there:
+package data and imports that only work from the source tree fail here."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(cmd: list[str], cwd: Path, timeout: float = 600) -> subprocess.CompletedProcess:
+    out = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+    assert out.returncode == 0, f"{' '.join(cmd)}:\n{out.stdout[-2000:]}\n{out.stderr[-2000:]}"
+    return out
+
+
+def test_wheel_in_a_fresh_venv_builds_and_runs(tmp_path):
+    _run([sys.executable, "-m", "pip", "wheel", "-q", str(ROOT), "--no-deps", "-w",
+          str(tmp_path / "wheel")], tmp_path)
+    wheel = next((tmp_path / "wheel").glob("*.whl"))
+    venv = tmp_path / "venv"
+    _run([sys.executable, "-m", "venv", str(venv)], tmp_path)
+    _run([str(venv / "bin" / "pip"), "install", "-q", str(wheel)], tmp_path)
+    work = tmp_path / "work"  # no source tree around: FMUs go to ./fmus
+    work.mkdir()
+    mdof = str(venv / "bin" / "mdof")
+    _run([mdof, "build"], work)
+    assert len(list((work / "fmus").glob("*.fmu"))) == 12
+    _run([mdof, "run", "uncontrolled", "--set", "experiment.stop=0.5", "--out", "r"], work)
+    rows = (work / "r" / "results.csv").read_text().splitlines()
+    assert len(rows) == 1 + 501
