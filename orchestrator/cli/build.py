@@ -1,32 +1,66 @@
-"""``mdof build`` and ``mdof info``."""
+"""``mdof build``, ``mdof build3`` and ``mdof info``."""
 
 from __future__ import annotations
 
 import argparse
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
 
 from orchestrator.cli.registry import command
+from orchestrator.errors import MdofError
+
+
+def _builder(p: argparse.ArgumentParser, dest: str, build: Callable, what: str,
+             where: Callable[[], str]) -> Callable:
+    p.add_argument("models", nargs="*", help="only these models (default: all)")
+    p.add_argument("--dest", help=f"output folder (default: {dest})")
+
+    def run(a):
+        t0 = time.perf_counter()
+        try:
+            out: list[Path] = build(a.dest, a.models or None)
+        except KeyError as exc:
+            raise MdofError(str(exc.args[0])) from None
+        for f in out:
+            print(f"built {f}")
+        print(f"{len(out)} {what} in {time.perf_counter() - t0:.1f} s; {where()}")
+        return 0
+
+    return run
+
+
+def _build_fmi2(dest, models):
+    from orchestrator.build.fmi2 import build_all
+
+    return build_all(dest, models)
+
+
+def _build_fmi3(dest, models):
+    from orchestrator.build.fmi3 import build_all3
+
+    return build_all3(dest, models)
+
+
+def _shim() -> str:
+    from orchestrator.build.shim import describe
+
+    return describe()
 
 
 @command("build", "build every FMU into fmus/")
 def _build(p: argparse.ArgumentParser):
-    p.add_argument("models", nargs="*", help="only these models (default: all)")
-    p.add_argument("--dest", help="output folder (default: fmus/)")
+    return _builder(p, "fmus/", _build_fmi2, "FMUs", _shim)
 
-    def run(a):
-        import time
 
-        from orchestrator.build.fmi2 import build_all
-
-        t0 = time.perf_counter()
-        out = build_all(a.dest, a.models or None)
-        for f in out:
-            print(f"built {f}")
-        from orchestrator.build.shim import describe
-
-        print(f"{len(out)} FMUs in {time.perf_counter() - t0:.1f} s; {describe()}")
-        return 0
-
-    return run
+@command("build3", "build every FMU as FMI 3.0 into fmus/fmi3/")
+def _build3(p: argparse.ArgumentParser):
+    v = sys.version_info
+    return _builder(p, "fmus/fmi3/", _build_fmi3, "FMI 3.0 FMUs", lambda: (
+        f"they run in a host process that has loaded libpython {v.major}.{v.minor} (a Python "
+        "host, or a C host with libpython preloaded) with numpy and scipy; in a scenario name "
+        "them fmi3:MODEL"))
 
 
 @command("info", "list an FMU's variables (like fmpy info)")
