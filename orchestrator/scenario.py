@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from structure_fmu.frame import damping_conflict
+
 from . import paths
 from .errors import MdofError
 
@@ -249,6 +251,10 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
                 raise MdofError(f"{where}: components.{cname}.period {period} s is not a "
                                 f"multiple of the step {step} s")
             comps[cname].step_multiple = m
+    for cname, comp in comps.items():  # the structure set's two damping models do not mix
+        why = damping_conflict(comp.parameters)
+        if why:
+            raise MdofError(f"{where}: components.{cname}: {why}")
 
     conns: list[Connection] = []
     for i, c in enumerate(data.get("connections", [])):

@@ -7,10 +7,17 @@ Equation of motion (report eq. 2-1, relative coordinates x, ground acceleration 
 State z = [x, x']; z' = A z + B F + w ag with A = [[0, I], [-M^-1 K, -M^-1 C]],
 B = [0; M^-1], w = [0; -1]. The absolute floor acceleration is x'' + ag = M^-1 (F - C x' - K x).
 Story drifts are y = E x with E the first-difference matrix (eq. 2-2).
+
+Damping is either the matrix C (``damping = "matrix"``, Table 5-I) or classical modal damping
+(``damping = "modal"``): C = M Phi diag(2 zeta_i omega_i) Phi^T M with Phi the mass-normalized
+undamped modes (Phi^T M Phi = I), omega_i the undamped circular frequencies and zeta_i the
+parameters ``modal_damping[i]``.
 """
 
 from __future__ import annotations
 
+import math
+import re
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -40,6 +47,56 @@ K_SI = K_REPORT * LB_PER_IN  # N/m
 C_SI = C_REPORT * LB_S_PER_IN  # N s/m
 KC_SI = KC_REPORT * LB_PER_IN  # N/m
 ALPHA_SI = float(np.radians(ALPHA_DEG))  # rad
+
+
+DAMPING_MODELS = ("matrix", "modal")
+
+
+def modal_damping_matrix(m: np.ndarray, k: np.ndarray, zeta: np.ndarray) -> np.ndarray:
+    """C = M Phi diag(2 zeta_i omega_i) Phi^T M: classical damping, mode i damped at zeta_i.
+
+    Phi are the mass-normalized undamped modes (Phi^T M Phi = I, so Phi^T C Phi =
+    diag(2 zeta_i omega_i)) and omega_i the undamped circular frequencies, in ascending order.
+    """
+    zeta = np.asarray(zeta, dtype=float)
+    check_modal_damping(zeta)
+    w2, phi = sla.eigh(k, m)
+    if np.any(w2 <= 0):
+        raise ValueError("modal damping needs a positive definite K: an undamped mode has "
+                         f"omega^2 = {w2.min():.6g} <= 0")
+    mp = m @ phi
+    c = mp @ np.diag(2.0 * zeta * np.sqrt(w2)) @ mp.T
+    return 0.5 * (c + c.T)
+
+
+def check_modal_damping(zeta: np.ndarray) -> None:
+    """Each modal damping fraction must satisfy 0 <= zeta_i < 1 (fraction of critical)."""
+    for i, z in enumerate(np.asarray(zeta, dtype=float).tolist(), start=1):
+        if not (math.isfinite(z) and 0.0 <= z < 1.0):
+            raise ValueError(f"modal_damping[{i}] = {z!r}: a modal damping ratio must satisfy "
+                             "0 <= modal_damping[i] < 1 (fraction of critical, not %)")
+
+
+def damping_conflict(params: dict[str, Any]) -> str | None:
+    """Why the explicitly set structure parameters ``params`` mix the two damping models.
+
+    ``damping = "modal"`` builds C from ``modal_damping[i]``, so a ``C[i,j]`` set beside it
+    would be ignored; ``modal_damping[i]`` set under ``damping = "matrix"`` likewise. Returns
+    None when there is no conflict (``params`` holds only what a user set, not defaults).
+    """
+    damping = params.get("damping", "matrix")
+    if isinstance(damping, str) and damping not in DAMPING_MODELS:
+        return (f"damping = {damping!r}: expected one of "
+                + ", ".join(repr(d) for d in DAMPING_MODELS))
+    c_set = sorted(k for k in params if re.fullmatch(r"C\[\d+,\d+\]", k))
+    z_set = sorted(k for k in params if re.fullmatch(r"modal_damping\[\d+\]", k))
+    if damping == "modal" and c_set:
+        return (f"damping = 'modal' computes C from modal_damping[i], so {', '.join(c_set)} "
+                "would be ignored: remove it or select damping = 'matrix'")
+    if damping == "matrix" and z_set:
+        return (f"damping = 'matrix' uses C[i,j], so {', '.join(z_set)} would be ignored: "
+                "also set damping = 'modal' (or remove it)")
+    return None
 
 
 def drift_matrix(n: int = N_FLOORS) -> np.ndarray:
@@ -111,7 +168,14 @@ class Structure:
 
     @classmethod
     def from_params(cls, p: dict[str, Any]) -> Structure:
-        """Build from flat FMU-style parameters (``M[i,j]``, ``K[i,j]``, ``C[i,j]``, kc, alpha)."""
+        """Build from flat FMU-style parameters (``M[i,j]``, ``K[i,j]``, ``C[i,j]``, kc, alpha,
+        ``damping``, ``modal_damping[i]``).
+
+        With ``damping = "modal"`` C is :func:`modal_damping_matrix` of M, K and the
+        ``modal_damping[i]``; a C that differs from Table 5-I beside it is refused, as are
+        ``modal_damping[i]`` that differ from their defaults under ``damping = "matrix"``
+        (either would be ignored in silence).
+        """
         kw: dict[str, Any] = {}
         for name in ("M", "K", "C"):
             if f"{name}[1,1]" in p:
@@ -119,14 +183,44 @@ class Structure:
         for name in ("kc", "alpha"):
             if name in p:
                 kw[name] = float(p[name])
+        damping = str(p.get("damping", "matrix"))
+        if damping not in DAMPING_MODELS:
+            raise ValueError(f"damping = {damping!r}: expected one of "
+                             + ", ".join(repr(d) for d in DAMPING_MODELS))
+        zeta = (vector_from(p, "modal_damping", N_FLOORS) if "modal_damping[1]" in p
+                else None)
+        if damping == "modal":
+            if "C" in kw and not np.array_equal(kw["C"], C_SI):
+                raise ValueError("damping = 'modal' computes C from modal_damping[i] and cannot "
+                                 "be combined with a C[i,j] that differs from Table 5-I: leave C "
+                                 "at its default or select damping = 'matrix'")
+            kw["C"] = modal_damping_matrix(kw.get("M", M_SI), kw.get("K", K_SI),
+                                           ZETA_TABLE_5_I if zeta is None else zeta)
+        elif zeta is not None:
+            check_modal_damping(zeta)
+            if not np.array_equal(zeta, ZETA_TABLE_5_I):
+                raise ValueError("modal_damping[i] differ from their defaults but damping = "
+                                 "'matrix' (the C[i,j] matrix) would ignore them: also set "
+                                 "damping = 'modal'")
         return cls(**kw)
+
+
+#: Damping ratios of the damped modes of Table 5-I (1.61 / 0.39 / 0.36 %): the defaults of
+#: ``modal_damping[i]``.
+ZETA_TABLE_5_I = Structure().modal.damping.copy()
 
 
 def structure_ports() -> list[Port]:
     """The structure parameter set shared by the Frame and the model-based controllers."""
     return (matrix_ports("M", M_SI, "kg", "Mass matrix")
             + matrix_ports("K", K_SI, "N/m", "Stiffness matrix")
-            + matrix_ports("C", C_SI, "N.s/m", "Damping matrix"))
+            + matrix_ports("C", C_SI, "N.s/m", "Damping matrix (used when damping = 'matrix')")
+            + [Port("damping", "parameter", "", "Damping model: 'matrix' (C[i,j]) or 'modal' "
+                    "(C = M Phi diag(2 modal_damping[i] omega_i) Phi^T M)", "matrix",
+                    type="String")]
+            + vector_ports("modal_damping", N_FLOORS, "parameter", "1",
+                           "Damping ratio of undamped mode {i}, fraction of critical, 0 <= "
+                           "value < 1 (used when damping = 'modal')", ZETA_TABLE_5_I))
 
 
 def tendon_ports() -> list[Port]:
