@@ -37,7 +37,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from structure_fmu.frame import N_FLOORS, Structure, drift_matrix, structure_ports, tendon_ports
+from structure_fmu.frame import (
+    N_FLOORS,
+    Structure,
+    damping_ports,
+    drift_matrix,
+    structure_ports,
+    tendon_ports,
+)
 from structure_fmu.ports import Core, Port, vector_ports
 from structure_fmu.units import LB2_S2_PER_IN2
 
@@ -244,6 +251,7 @@ class IocCore(Core):
                            ref.closed_loop.damping)
             + vector_ports("tau", n, "calculatedParameter", "s", "Delay compensated in mode {i}",
                            0.0)
+            + damping_ports()  # the structure set's damping model, declared last
         )
 
     def setup(self) -> None:

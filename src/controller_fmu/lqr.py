@@ -33,7 +33,14 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
-from structure_fmu.frame import N_FLOORS, Structure, drift_matrix, structure_ports, tendon_ports
+from structure_fmu.frame import (
+    N_FLOORS,
+    Structure,
+    damping_ports,
+    drift_matrix,
+    structure_ports,
+    tendon_ports,
+)
 from structure_fmu.ports import Core, Port, vector_ports
 
 from . import modal
@@ -236,6 +243,7 @@ class LqrControllerCore(Core):
             + vector_ports("tau", n, "calculatedParameter", "s",
                            "Delay compensated in mode {i} (0 for an uncontrolled mode)",
                            0.0)
+            + damping_ports()  # the structure set's damping model, declared last
         )
 
     def setup(self) -> None:

@@ -211,13 +211,21 @@ ZETA_TABLE_5_I = Structure().modal.damping.copy()
 
 
 def structure_ports() -> list[Port]:
-    """The structure parameter set shared by the Frame and the model-based controllers."""
+    """The structure parameter set shared by the Frame and the model-based controllers.
+
+    With :func:`damping_ports`, which the components declare after their other variables (so
+    that the value references of the variables declared before them did not move).
+    """
     return (matrix_ports("M", M_SI, "kg", "Mass matrix")
             + matrix_ports("K", K_SI, "N/m", "Stiffness matrix")
-            + matrix_ports("C", C_SI, "N.s/m", "Damping matrix (used when damping = 'matrix')")
-            + [Port("damping", "parameter", "", "Damping model: 'matrix' (C[i,j]) or 'modal' "
-                    "(C = M Phi diag(2 modal_damping[i] omega_i) Phi^T M)", "matrix",
-                    type="String")]
+            + matrix_ports("C", C_SI, "N.s/m", "Damping matrix (used when damping = 'matrix')"))
+
+
+def damping_ports() -> list[Port]:
+    """The damping model of the structure set: the matrix C, or modal damping ratios."""
+    return ([Port("damping", "parameter", "", "Damping model: 'matrix' (C[i,j]) or 'modal' "
+                  "(C = M Phi diag(2 modal_damping[i] omega_i) Phi^T M)", "matrix",
+                  type="String")]
             + vector_ports("modal_damping", N_FLOORS, "parameter", "1",
                            "Damping ratio of undamped mode {i}, fraction of critical, 0 <= "
                            "value < 1 (used when damping = 'modal')", ZETA_TABLE_5_I))
@@ -257,6 +265,7 @@ class FrameCore(Core):
                            modal.frequency_hz)
             + vector_ports("zeta", n, "calculatedParameter", "1", "Damping ratio of mode {i}",
                            modal.damping)
+            + damping_ports()
         )
 
     def setup(self) -> None:
