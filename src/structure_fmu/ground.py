@@ -2,6 +2,11 @@
 
 The report (Section 5.2) drives the table with the El Centro NS record scaled to 25 % and with
 banded white noise. Records are in g; the FMU output is m/s^2 (g0 = 9.80665 m/s^2).
+
+Optionally (``table_order`` > 0) the shaking table's limited tracking bandwidth: an analog
+Butterworth low-pass of that order and cutoff applied to the piecewise-linear signal, computed
+exactly at the signal's own sample instants (:func:`table_motion`); the output reads that
+filtered table by the same linear interpolation.
 """
 
 from __future__ import annotations
@@ -13,7 +18,9 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import scipy.linalg as sla
 
+from .butterworth import analog_ss
 from .ports import Core, Port
 from .units import G0
 
@@ -154,6 +161,45 @@ def banded_white_noise(f_low: float, f_high: float, rms: float, duration: float,
     return y * (rms / np.sqrt(np.mean(y**2)))
 
 
+TABLE_MAX_ORDER = 10
+TABLE_CUTOFF_DEFAULT = 20.0  # Hz; not from the report, which gives no table bandwidth
+
+
+def table_motion(t: np.ndarray, a: np.ndarray, order: int, cutoff_hz: float) -> np.ndarray:
+    """The analog Butterworth low-pass of ``order`` and ``cutoff_hz`` driven by the
+    piecewise-linear signal through (t_k, a_k), at the instants t_k, from rest at t_0.
+
+    Exact for that input (first-order hold): on [t_k, t_(k+1)] with step d the input is
+    a_k + (a_(k+1) - a_k) s / d, and one matrix exponential of the augmented system
+    [[A d, B d, 0], [0, 0, 1], [0, 0, 0]] (state [x, u, u_(k+1) - u_k], tau = s / d) gives
+    x_(k+1) = Phi x_k + (G0 - G1) a_k + G1 a_(k+1), computed once per distinct step. The
+    filter is the prototype of cutoff 1 rad/s with its time scaled by w_c = 2 pi cutoff
+    (A = w_c A_1, B = w_c B_1), which keeps the state space well scaled at any cutoff.
+    """
+    an, bn, cn, dn = analog_ss(int(order), 1.0 / (2.0 * np.pi))
+    wc = 2.0 * np.pi * float(cutoff_hz)
+    a_c, b_c, c_c = wc * an, wc * bn[:, 0], cn[0]
+    d_c = float(np.ravel(dn)[0])
+    n = a_c.shape[0]
+    steps, which = np.unique(np.diff(t), return_inverse=True)
+    maps = []
+    for d in steps:
+        aug = np.zeros((n + 2, n + 2))
+        aug[:n, :n] = a_c * d
+        aug[:n, n] = b_c * d
+        aug[n, n + 1] = 1.0
+        e = sla.expm(aug)
+        maps.append((e[:n, :n], e[:n, n] - e[:n, n + 1], e[:n, n + 1]))
+    x = np.zeros(n)
+    y = np.empty(len(a))
+    y[0] = d_c * a[0]
+    for k in range(len(a) - 1):
+        phi, g_now, g_next = maps[which[k]]
+        x = phi @ x + g_now * a[k] + g_next * a[k + 1]
+        y[k + 1] = c_c @ x + d_c * a[k + 1]
+    return y
+
+
 class GroundMotionCore(Core):
     """Ground acceleration from a record or from banded white noise."""
 
@@ -178,6 +224,11 @@ class GroundMotionCore(Core):
             Port("wn_dt", "parameter", "s", "White noise: sample interval", 0.001),
             Port("ag", "output", "m/s2", "Ground acceleration"),
             Port("duration", "calculatedParameter", "s", "Duration of the excitation", 0.0),
+            Port("table_order", "parameter", "", "Shaking table tracking: order of the analog "
+                 "Butterworth low-pass applied to the signal (0: off, the signal itself; at "
+                 f"most {TABLE_MAX_ORDER})", 0, type="Integer"),
+            Port("table_cutoff", "parameter", "Hz", "Shaking table tracking: cutoff (-3 dB) of "
+                 "that low-pass (used when table_order > 0)", TABLE_CUTOFF_DEFAULT),
         ]
 
     def setup(self) -> None:
@@ -195,6 +246,18 @@ class GroundMotionCore(Core):
             t, acc = rec.t, rec.ag * G0
         self._t = t * ts
         self._a = acc * float(p["scale"])
+        order, cutoff = p["table_order"], float(p["table_cutoff"])
+        if isinstance(order, bool) or int(order) != order or not 0 <= order <= TABLE_MAX_ORDER:
+            raise ValueError(f"table_order = {order!r}: must be an integer 0 <= table_order <= "
+                             f"{TABLE_MAX_ORDER} (0: no table filter)")
+        if int(order) > 0:
+            if not (math.isfinite(cutoff) and cutoff > 0):
+                raise ValueError(f"table_cutoff = {cutoff!r}: must be > 0 Hz when "
+                                 "table_order > 0")
+            self._a = table_motion(self._t, self._a, int(order), cutoff)
+        elif cutoff != TABLE_CUTOFF_DEFAULT:
+            raise ValueError(f"table_cutoff = {cutoff!r} has no effect with table_order = 0 "
+                             "(no table filter): also set table_order > 0")
         self._tl, self._al = self._t.tolist(), self._a.tolist()
         self._i = 0  # segment of the last query (queries move forward in time)
 
