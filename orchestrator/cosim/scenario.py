@@ -17,6 +17,7 @@ from typing import Any
 
 from orchestrator import paths
 from orchestrator.errors import MdofError
+from structure_fmu.structure import damping_conflict
 
 RESERVED = {"experiment", "delay", "guard", "record", "step_multiple"}
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
@@ -249,6 +250,10 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
                 raise MdofError(f"{where}: components.{cname}.period {period} s is not a "
                                 f"multiple of the step {step} s")
             comps[cname].step_multiple = m
+    for cname, comp in comps.items():  # the structure set's two damping models do not mix
+        why = damping_conflict(comp.parameters)
+        if why:
+            raise MdofError(f"{where}: components.{cname}: {why}")
 
     conns: list[Connection] = []
     for i, c in enumerate(data.get("connections", [])):

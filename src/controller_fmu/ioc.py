@@ -39,7 +39,14 @@ import numpy as np
 
 from fmu_kit.ports import Core, Port, vector_ports
 from fmu_kit.units import LB2_S2_PER_IN2
-from structure_fmu.structure import N_FLOORS, Structure, drift_matrix, structure_ports, tendon_ports
+from structure_fmu.structure import (
+    N_FLOORS,
+    Structure,
+    damping_ports,
+    drift_matrix,
+    structure_ports,
+    tendon_ports,
+)
 
 from .modal import (
     LoopModes,
@@ -220,6 +227,7 @@ class IocCore(Core):
                            ref.closed_loop.damping)
             + vector_ports("tau", n, "calculatedParameter", "s", "Delay compensated in mode {i}",
                            0.0)
+            + damping_ports()  # the structure set's damping model, declared last
         )
 
     def setup(self) -> None:

@@ -34,7 +34,14 @@ import numpy as np
 import scipy.linalg as sla
 
 from fmu_kit.ports import Core, Port, vector_ports
-from structure_fmu.structure import N_FLOORS, Structure, drift_matrix, structure_ports, tendon_ports
+from structure_fmu.structure import (
+    N_FLOORS,
+    Structure,
+    damping_ports,
+    drift_matrix,
+    structure_ports,
+    tendon_ports,
+)
 
 from . import modal
 from .phase_shift import compensation_delays, compensation_from, compensation_ports
@@ -228,6 +235,7 @@ class LqrControllerCore(Core):
             + vector_ports("tau", n, "calculatedParameter", "s",
                            "Delay compensated in mode {i} (0 for an uncontrolled mode)",
                            0.0)
+            + damping_ports()  # the structure set's damping model, declared last
         )
 
     def setup(self) -> None:

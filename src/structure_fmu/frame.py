@@ -17,7 +17,7 @@ import numpy as np
 
 from fmu_kit.ports import Core, Port, vector_from, vector_ports
 
-from .structure import N_FLOORS, Structure, drift_matrix, structure_ports
+from .structure import N_FLOORS, Structure, damping_ports, drift_matrix, structure_ports
 
 
 class FrameCore(Core):
@@ -48,6 +48,7 @@ class FrameCore(Core):
                            modal.frequency_hz)
             + vector_ports("zeta", n, "calculatedParameter", "1", "Damping ratio of mode {i}",
                            modal.damping)
+            + damping_ports()
         )
 
     def setup(self) -> None:
