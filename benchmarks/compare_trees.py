@@ -5,7 +5,8 @@
 Each run is a fresh subprocess whose imports come from one tree (its ``src/`` and its root on
 ``PYTHONPATH``, ahead of the installed package); the trees alternate, so a change of machine
 load hits both alike. Prints every run's stepping wall time (the master's own timer, after a
-warm-up run) and the medians' ratio. Both trees must be importable with this interpreter.
+warm-up run) and process CPU time (less sensitive to other load), and the medians' ratios.
+Both trees must be importable with this interpreter.
 """
 
 from __future__ import annotations
@@ -25,9 +26,12 @@ sys.path.insert(0, {bench!r})
 import orchestrator
 from bench_master import SCENARIO
 assert orchestrator.__file__.startswith({root!r}), orchestrator.__file__
+import time
 orchestrator.run(SCENARIO, ["experiment.stop=0.5"])
+c0 = time.process_time()
 r = orchestrator.run(SCENARIO)
-print(json.dumps({{"wall": r.wall_time_s, "steps": r.steps, "x3": r.peak("frame.x[3]")}}))
+cpu = time.process_time() - c0
+print(json.dumps({{"wall": r.wall_time_s, "cpu": cpu, "steps": r.steps, "x3": r.peak("frame.x[3]")}}))
 """
 
 
@@ -47,16 +51,18 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=5)
     a = ap.parse_args()
     trees = {"this": HERE, "other": a.other.resolve()}
-    walls: dict[str, list[float]] = {k: [] for k in trees}
+    got: dict[str, dict[str, list[float]]] = {k: {"wall": [], "cpu": []} for k in trees}
     for i in range(a.runs):
         for name, root in trees.items():
             r = one(root)
-            walls[name].append(r["wall"])
-            print(f"run {i + 1} {name:<5} {r['wall']:.3f} s  {r['steps']} steps  "
-                  f"x3 peak {r['x3']:.9g}", flush=True)
-    med = {k: statistics.median(v) for k, v in walls.items()}
-    print(f"medians: this {med['this']:.3f} s, other {med['other']:.3f} s; "
-          f"this / other = {med['this'] / med['other']:.3f}")
+            for m in ("wall", "cpu"):
+                got[name][m].append(r[m])
+            print(f"run {i + 1} {name:<5} wall {r['wall']:.3f} s  cpu {r['cpu']:.3f} s  "
+                  f"{r['steps']} steps  x3 peak {r['x3']:.9g}", flush=True)
+    for m in ("wall", "cpu"):
+        med = {k: statistics.median(v[m]) for k, v in got.items()}
+        print(f"median {m}: this {med['this']:.3f} s, other {med['other']:.3f} s; "
+              f"this / other = {med['this'] / med['other']:.3f}")
 
 
 if __name__ == "__main__":

@@ -9,11 +9,12 @@ from fmpy import simulate_fmu
 
 from fmu_kit.units import LB_PER_IN
 from structure_fmu.frame import FrameCore
+from structure_fmu.report_numbers import TABLE_5_I
 from structure_fmu.structure import C_REPORT, K_REPORT, M_REPORT, Structure
 
 from .util import steady_state_fit
 
-REPORT_HZ = np.array([2.24, 6.83, 11.53])  # Table 5-I, identified
+REPORT_HZ = np.array(TABLE_5_I["frequency_hz"])  # Table 5-I, identified
 
 
 def test_modal_properties_match_table_5_1():

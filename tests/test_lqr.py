@@ -68,8 +68,8 @@ def test_mode_one_alone():
     assert (_rel(g, ref["gain"]) < 0.07).all()
     cl = d.closed_loop
     z = 100 * cl.damping
-    print("zeta (%)", np.round(z, 2), "(Table 5-II 12.77 / 0.39 / 0.36)")
-    assert _rel(z[0], 12.77) < 0.06
+    print("zeta (%)", np.round(z, 2), "(Table 5-II", ref["damping_pct"], ")")
+    assert _rel(z[0], ref["damping_pct"][0]) < 0.06
     assert z[0] == pytest.approx(13.39, abs=0.01)  # the weighting restricted to mode 1
     # modes 2 and 3 as uncontrolled (Table 5-I: 0.39 / 0.36 %, 6.83 / 11.53 Hz identified)
     np.testing.assert_allclose(z[1:], 100 * S.modal.damping[1:], atol=0.005)
@@ -229,7 +229,7 @@ def test_mdof_design_json_and_text(capsys):
         assert len(out["frequency_hz"]) == 3
     assert main(["design", "lqr", "--delay", "0.035"]) == 0
     text = capsys.readouterr().out
-    assert "Table 5-II" in text and "0.1857" in text and "lb/in" in text
+    assert "Table 5-II" in text and f"{TABLE_5_II[3]['gain'][0]:.4f}" in text and "lb/in" in text
     assert "compensated loop stable; uncompensated UNSTABLE" in text
     assert main(["design", "lqr", "--modes", "1", "--delay", "0.035", "--measured", "1",
                  "--json"]) == 0

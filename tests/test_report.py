@@ -8,6 +8,7 @@ import re
 import pytest
 
 from orchestrator.study.report import DEMOS, EL_CENTRO, build_report
+from structure_fmu.report_numbers import TABLE_5_II
 
 
 @pytest.fixture(scope="module")
@@ -37,7 +38,7 @@ def test_report_json_has_exactly_the_documented_shape(report):
         assert isinstance(r["diverged"], bool) and isinstance(r["peak_force_n"], float)
     assert j["runs"]["uncontrolled"]["peak_force_n"] == 0.0
     assert j["modal"]["frequency_hz"][0] == pytest.approx(2.237, abs=1e-3)
-    assert j["lqr"]["3"]["gain"][0] == pytest.approx(0.1857, rel=0.01)
+    assert j["lqr"]["3"]["gain"][0] == pytest.approx(TABLE_5_II[3]["gain"][0], rel=0.01)
 
 
 def test_report_md_and_html_carry_every_figure(report):
