@@ -16,9 +16,12 @@ Co-simulation semantics of a core (the same as an FMI 2 co-simulation slave):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .description import Description
 
 CAUSALITIES = ("parameter", "calculatedParameter", "input", "output")
 
@@ -144,6 +147,19 @@ class Core:
     def advance(self, t: float, h: float, u: np.ndarray) -> None:
         """Advance the state from ``t`` to ``t + h`` with inputs ``u`` held."""
         raise NotImplementedError
+
+    def describe(self, h: float, stop: float | None = None) -> Description:
+        """This core's equations at its current parameters and state for the step ``h``
+        (:mod:`fmu_kit.description`); ``stop``: the last time a pre-drawn sequence must cover.
+
+        Raises
+        ------
+        NotDescribable
+            An element the format cannot express.
+        """
+        from .description import NotDescribable
+
+        raise NotDescribable(self.MODEL, "no description implemented")
 
     # -- provided -----------------------------------------------------------------------
     def step(self, t: float, h: float, u: np.ndarray) -> None:
