@@ -197,7 +197,7 @@ def test_phase_shift_restores_stability_of_the_exact_delayed_loop():
     assert comp.stable and (comp.damping > ideal.damping * 0.9).all()
 
 
-def test_sampling_holds_between_samples_and_rejects_a_non_multiple_step():
+def test_sampling_holds_between_samples_and_samples_inside_a_step():
     p = {"sample_period": 0.005}
     inp = np.array([1e-3, 0, 0, 0.05, 0, 0, 0.0])
     a = IocClosedLoopCore(p)
@@ -211,9 +211,10 @@ def test_sampling_holds_between_samples_and_rejects_a_non_multiple_step():
     np.testing.assert_allclose(outs, expect, rtol=1e-12)
     b = IocOpenClosedLoopCore(p)
     b.step(0.0, 0.003, inp)
-    b.step(0.003, 0.003, inp)  # t = 0.006: the sample at 0.005 was missed
-    with pytest.raises(ValueError, match="not a multiple"):
-        b.outputs(inp)
+    b.step(0.003, 0.003, inp)  # the sample at 0.005 falls inside: inputs held at 0.003
+    twin = IocOpenClosedLoopCore(p)
+    twin.step(0.0, 0.005, inp)
+    assert b.outputs(2 * inp)[0] == twin.outputs(inp)[0]  # held from 0.006 on, not fresh
 
 
 def test_units_of_q_over_r():

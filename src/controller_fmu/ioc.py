@@ -37,7 +37,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from fmu_kit.description import Description, Lti, Sampled
 from fmu_kit.ports import Core, Port, vector_ports
+from fmu_kit.sampling import SampleClock
 from fmu_kit.units import LB2_S2_PER_IN2
 from structure_fmu.structure import N_FLOORS, Structure, drift_matrix, structure_ports, tendon_ports
 
@@ -194,8 +196,8 @@ class IocCore(Core):
                Port("dt", "parameter", "s", "The time step Δt in the gain (dt/2) R^-1 B'E'QE",
                     DT_GAIN),
                Port("sample_period", "parameter", "s",
-                    "Controller sample period h, the step of the recursion (> 0; a multiple of "
-                    "the communication step)", 0.001)]
+                    "Controller sample period h, the step of the recursion (> 0; samples at "
+                    "start + j h whatever the communication step)", 0.001)]
             + option
             + compensation_ports(n)
             + vector_ports("drift", n, "input", "m", "Measured drift of story {i}")
@@ -250,8 +252,7 @@ class IocCore(Core):
         self.gk = float(self.gain @ self.k)
         self.p = np.zeros(2 * n)  # T d(t - h), eq. 2-11
         self.held = 0.0
-        self.t0 = self.t
-        self.j = 0  # index of the next sample instant t0 + j h
+        self.clock = SampleClock(self.t, self.period)  # instants t0 + j h (fmu_kit.sampling)
 
     # -- the law --------------------------------------------------------------------------
     def state(self, inp: np.ndarray) -> np.ndarray:
@@ -277,16 +278,43 @@ class IocCore(Core):
             return self.phi_h @ (self.state(inp) + 0.5 * h * forcing)
         return self.phi_h @ (self.p + h * forcing)
 
-    # -- co-simulation ----------------------------------------------------------------------
-    def _at_sample(self, t: float) -> bool:
-        ts = self.t0 + self.j * self.period
-        tol = 1e-9 * max(self.period, abs(ts))
-        if t > ts + tol:
-            raise ValueError(f"{self.MODEL}: sample_period {self.period:g} s is not a multiple "
-                             f"of the communication step (missed the sample at {ts:.9g} s, "
-                             f"now t = {t:.9g} s)")
-        return abs(t - ts) <= tol
+    def describe(self, h: float, stop: float | None = None) -> Description:
+        """A Sampled block (period ``sample_period``) around one Lti per sample: state p (the
+        recursion d, eq. 2-11a/b, driven by the designed or the sent command), output the
+        command sent; the closed loop has no state. The law is affine in (p, inputs), so the
+        solve for c is exact in matrix form."""
+        n = N_FLOORS
+        T = self.period
+        wm, wp = self.W_MEASURED, self.W_PREDICTED
+        s_in = np.zeros((2 * n, 2 * n + 1))  # z_measured = S inp, inp = [d, d', ag]
+        s_in[:n, :n] = self.e_inv
+        s_in[n:2 * n, n:2 * n] = self.e_inv
+        e_ag = np.zeros(2 * n + 1)
+        e_ag[-1] = 1.0
+        a_p = wp * np.eye(2 * n)  # a = a_p p + a_i inp
+        a_i = wm * s_in + wp * 0.5 * T * np.outer(self.w, e_ag)
+        l_p = -(self.gain @ a_p) / (1.0 + self.gk)  # c = l_p p + l_i inp
+        l_i = -(self.gain @ a_i) / (1.0 + self.gk)
+        zh_p, zh_i = a_p + np.outer(self.k, l_p), a_i + np.outer(self.k, l_i)  # z_hat
+        sent_p, sent_i = -self.gain_out @ zh_p, -self.gain_out @ zh_i
+        if wp:
+            r_p, r_i = (sent_p, sent_i) if self.sent_in_recursion else (l_p, l_i)
+            if self.measured_update:  # p+ = phi (S inp + T/2 (b_c c + w ag))
+                a = self.phi_h @ (0.5 * T * np.outer(self.b_c, r_p))
+                b = self.phi_h @ (s_in + 0.5 * T * (np.outer(self.b_c, r_i)
+                                                   + np.outer(self.w, e_ag)))
+            else:  # p+ = phi (p + T (b_c c + w ag))
+                a = self.phi_h @ (np.eye(2 * n) + T * np.outer(self.b_c, r_p))
+                b = self.phi_h @ (T * (np.outer(self.b_c, r_i) + np.outer(self.w, e_ag)))
+            law = Lti("law", self.input_names, self.output_names, a, b, sent_p[None, :],
+                      sent_i[None, :], self.p)
+        else:
+            law = Lti.gain("law", self.input_names, self.output_names, sent_i[None, :])
+        hold = Sampled("sampler", self.input_names, self.output_names, [law], T,
+                       self.clock.start, [self.held])
+        return Description(self.MODEL, h, self.t, self.input_names, self.output_names, [hold])
 
+    # -- co-simulation ----------------------------------------------------------------------
     def _law_at(self, t: float, u: np.ndarray) -> tuple[float, float, np.ndarray]:
         """:meth:`law`, computed once per sample instant and input (outputs, then advance)."""
         key = (t, u.tobytes())
@@ -295,17 +323,17 @@ class IocCore(Core):
         return self._law_val
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
-        if self._at_sample(self.t):
+        if self.clock.due(self.t):
             return np.array([self._law_at(self.t, u)[1]])
         return np.array([self.held])
 
     def advance(self, t: float, h: float, u: np.ndarray) -> None:
-        if not self._at_sample(t):
-            return
-        c, self.held, _ = self._law_at(t, u)
-        if self.W_PREDICTED:
-            self.p = self.recursion(u, self.held if self.sent_in_recursion else c)
-        self.j += 1
+        # fmu_kit.sampling: each instant in [t, t + h) is processed with the inputs held at t
+        for i in range(self.clock.take(t, h)):
+            c, self.held, _ = self._law_at(t, u) if i == 0 else self.law(u)
+            if self.W_PREDICTED:
+                self.p = self.recursion(u, self.held if self.sent_in_recursion else c)
+            self._law_key = None  # the state moved on: the cached law is stale
 
     def calculated(self) -> dict[str, Any]:
         d = self.design

@@ -33,7 +33,9 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
+from fmu_kit.description import Description, Lti, Sampled
 from fmu_kit.ports import Core, Port, vector_ports
+from fmu_kit.sampling import SampleClock
 from structure_fmu.structure import N_FLOORS, Structure, drift_matrix, structure_ports, tendon_ports
 
 from . import modal
@@ -246,20 +248,23 @@ class LqrControllerCore(Core):
         self.period = float(p["sample_period"])
         if self.period < 0:
             raise ValueError(f"sample_period must be >= 0, got {self.period}")
-        self._t0, self._j = self.t, 0  # next sample instant: t0 + j * sample_period
+        self.clock = SampleClock(self.t, self.period)  # fmu_kit.sampling: the one rule
         self.held = 0.0
 
-    def _due(self, t: float) -> bool:
-        return self.period == 0 or t >= self._t0 + (self._j - 1e-9) * self.period
+    def describe(self, h: float, stop: float | None = None) -> Description:
+        """A Sampled block (period ``sample_period``, 0: every point) around the static gain
+        -Gc on [drift, drift_velocity] (the compensated Riccati law, baked)."""
+        law = Lti.gain("law", self.input_names, self.output_names, self._k[None, :])
+        hold = Sampled("sampler", self.input_names, self.output_names, [law], self.period,
+                       self.clock.start, [self.held])
+        return Description(self.MODEL, h, self.t, self.input_names, self.output_names, [hold])
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
-        return np.array([self._k @ u if self._due(self.t) else self.held])
+        return np.array([self._k @ u if self.clock.due(self.t) else self.held])
 
     def advance(self, t: float, h: float, u: np.ndarray) -> None:
-        if self.period and self._due(t):
-            self.held = float(self._k @ u)
-            while self._due(t):
-                self._j += 1
+        if self.period and self.clock.take(t, h):
+            self.held = float(self._k @ u)  # every instant of the step sees the same held u
 
     def calculated(self) -> dict[str, Any]:
         d = self.design
