@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fmu_kit.description import Description, Lti
 from fmu_kit.ports import Core, Port, vector_from, vector_ports
 from structure_fmu.structure import N_FLOORS
 
@@ -29,6 +30,12 @@ class VelocityFeedbackCore(Core):
 
     def setup(self) -> None:
         self.g = vector_from(self.params, "g", N_FLOORS)
+
+    def describe(self, h: float, stop: float | None = None) -> Description:
+        """One static gain -g."""
+        lti = Lti.gain("gain", self.input_names, self.output_names, -self.g[None, :])
+        return Description(self.MODEL, h, self.t, self.input_names, self.output_names, [lti],
+                           {"g[i]": "gain.D"})
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
         return np.array([-self.g @ u])

@@ -12,6 +12,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.signal as sig
 
+from fmu_kit.description import Description, Lti
 from fmu_kit.lti import zoh
 from fmu_kit.ports import Core, Port, vector_ports
 
@@ -69,6 +70,16 @@ class _ButterworthCore(Core):
             self._ad, self._bd = zoh(self.a, self.b, h)
             self._h = h
         self.x = self._ad @ self.x + self._bd * u
+
+    def describe(self, h: float, stop: float | None = None) -> Description:
+        """One Lti, the exact ZOH of the analog filter per channel (block diagonal, state
+        channel by channel)."""
+        ad, bd = zoh(self.a, self.b, h)
+        eye = np.eye(self.CHANNELS)
+        lti = Lti("filter", self.input_names, self.output_names, np.kron(eye, ad),
+                  np.kron(eye, bd), np.kron(eye, self.c), np.kron(eye, self.d),
+                  self.x.T.ravel())
+        return Description(self.MODEL, h, self.t, self.input_names, self.output_names, [lti])
 
 
 class ButterworthCore(_ButterworthCore):

@@ -20,6 +20,7 @@ from collections import deque
 
 import numpy as np
 
+from fmu_kit.description import DelayLine, Description
 from fmu_kit.ports import Core, Port
 
 
@@ -47,6 +48,19 @@ class DelayCore(Core):
         self._y0 = float(self.params["y0"])
         self._buf: deque[float] | None = None
         self._h = 0.0
+
+    def describe(self, h: float, stop: float | None = None) -> Description:
+        """One DelayLine of delay / h steps (its current contents)."""
+        if self._buf is None:
+            n = round(self._delay / h)
+            if n < 1 or abs(n * h - self._delay) > 1e-9 * max(self._delay, h):
+                raise ValueError(f"delay {self._delay} s is not a positive multiple of the step "
+                                 f"{h} s")
+            init = [self._y0] * n
+        else:
+            init = list(self._buf)
+        line = DelayLine("line", "u", "y", len(init), init)
+        return Description(self.MODEL, h, self.t, ["u"], ["y"], [line], {"y0": "line.init"})
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
         return np.array([self._buf[0] if self._buf else self._y0])

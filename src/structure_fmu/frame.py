@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from fmu_kit.description import Description, Lti
 from fmu_kit.ports import Core, Port, vector_from, vector_ports
 
 from .structure import N_FLOORS, Structure, drift_matrix, structure_ports
@@ -74,6 +75,14 @@ class FrameCore(Core):
             self._abd = np.hstack(self.structure.discrete(h))  # z+ = [Ad Bd] [z; u]
             self._h = h
         self.z = self._abd @ np.concatenate((self.z, u))
+
+    def describe(self, h: float, stop: float | None = None) -> Description:
+        """One Lti: the exact ZOH (Ad, Bd) of the step h, outputs x, v, a, drift,
+        drift_velocity (a with feedthrough from ag and F), x0 the current state."""
+        ad, bd = self.structure.discrete(h)
+        lti = Lti("frame", self.input_names, self.output_names, ad, bd, self._cd[:, :ad.shape[0]],
+                  self._cd[:, ad.shape[0]:], self.z)
+        return Description(self.MODEL, h, self.t, self.input_names, self.output_names, [lti])
 
     def calculated(self) -> dict[str, Any]:
         m = self.structure.modal

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fmu_kit.description import Description, Table
 from fmu_kit.ports import Core, Port
 from fmu_kit.units import G0
 
@@ -195,6 +196,7 @@ class GroundMotionCore(Core):
         else:
             rec = load_record(str(p["record"]))
             t, acc = rec.t, rec.ag * G0
+        self._t_raw, self._a_raw = t, acc
         self._t = t * ts
         self._a = acc * float(p["scale"])
         self._tl, self._al = self._t.tolist(), self._a.tolist()
@@ -221,6 +223,15 @@ class GroundMotionCore(Core):
 
     def advance(self, t: float, h: float, u: np.ndarray) -> None:
         pass
+
+    def describe(self, h: float, stop: float | None = None) -> Description:
+        """One Table: the record (or the white noise drawn from its seed and band, its rms
+        included) in m/s^2, with ``scale`` and ``time_scale`` as the Table's scales."""
+        p = self.params
+        tab = Table("record", "ag", self._t_raw, self._a_raw, float(p["scale"]),
+                    float(p["time_scale"]))
+        return Description(self.MODEL, h, self.t, [], ["ag"], [tab],
+                           {"scale": "record.scale", "time_scale": "record.time_scale"})
 
     def calculated(self) -> dict[str, float]:
         return {"duration": float(self._t[-1])}

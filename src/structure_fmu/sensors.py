@@ -11,8 +11,11 @@ an unmeasured floor's channels read 0.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
+from fmu_kit.description import Description, Lti, NotDescribable, Sequence
 from fmu_kit.lti import lag_coefficient
 from fmu_kit.ports import Core, Port, vector_ports
 
@@ -74,10 +77,44 @@ class SensorsCore(Core):
         self.zv = np.zeros(n)  # differentiator state (filtered drift velocity)
         self._h = None
 
+    def describe(self, h: float, stop: float | None = None) -> Description:
+        """The differentiator's lag (an Lti on E v, when its bandwidth > 0), the pre-drawn
+        noise (a Sequence of unit normals, scaled by the rms values, up to ``stop``) and one
+        static gain: y = mask (S [x, v, a] + zv + noise)."""
+        n, blocks, extra = self.n, [], []
+        e, zero = self.e, np.zeros((self.n, self.n))
+        vs = [f"v[{i}]" for i in range(1, n + 1)]
+        d_extra = []
+        if self.bandwidth > 0:
+            c = lag_coefficient(self.bandwidth, h)
+            zv = [f"zv[{i}]" for i in range(1, n + 1)]
+            blocks.append(Lti("differentiator", vs, zv, c * np.eye(n), (1.0 - c) * e, np.eye(n),
+                              zero, self.zv))
+            extra += zv
+            d_extra.append(np.vstack([zero, np.eye(n), zero]))
+        if self.sigma.any():
+            if stop is None:
+                raise NotDescribable(self.MODEL, "sensor noise without a stop time (a Sequence "
+                                     "of pre-drawn samples needs its length: describe(h, stop))")
+            steps = max(0, round((float(stop) - self.t) / h))
+            rng = copy.deepcopy(self.rng)
+            draws = [self._unit]
+            draws += [rng.standard_normal(3 * n) for _ in range(steps)]
+            noise = [f"noise[{i}]" for i in range(1, 3 * n + 1)]
+            blocks.append(Sequence("noise", noise, np.array(draws), self.sigma))
+            extra += noise
+            d_extra.append(np.eye(3 * n))
+        d = np.hstack([self._s, *d_extra]) * self.mask[:, None]
+        blocks.append(Lti.gain("measure", self.input_names + extra, self.output_names, d))
+        return Description(self.MODEL, h, self.t, self.input_names, self.output_names, blocks,
+                           {"noise_drift, noise_velocity, noise_acceleration": "noise.scale",
+                            "measured[i]": "measure.D (rows)"})
+
     def _draw(self) -> np.ndarray:
         if not self.sigma.any():
             return self.noise if hasattr(self, "noise") else np.zeros(3 * self.n)
-        return self.sigma * self.rng.standard_normal(3 * self.n)
+        self._unit = self.rng.standard_normal(3 * self.n)  # the Sequence of describe()
+        return self.sigma * self._unit
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
         y = self._s @ u + self.noise

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fmu_kit.description import Clamp, Description, Lti, Trip
 from fmu_kit.lti import lag_coefficient
 from fmu_kit.ports import Core, Port
 
@@ -54,6 +55,29 @@ class ActiveTendonCore(Core):
         self.trip = bool(p["trip_on_limit"])
         self.s = 0.0
         self._h = None
+
+    def describe(self, h: float, stop: float | None = None) -> Description:
+        """Clamp the command to the stroke limit, the servo lag (or nothing when ideal), clamp
+        the stroke, gain 4 kc cos(alpha), clamp the force; a Trip on the command when
+        ``trip_on_limit`` (and a stroke limit is set)."""
+        sl, fl = self.stroke_limit, self.force_limit
+        blocks: list = [Clamp("cmd_limit", ["stroke_cmd"], ["cmd"], -sl, sl)]
+        if self.trip and np.isfinite(sl):
+            blocks.append(Trip("interlock", "stroke_cmd", sl, "stroke command beyond the "
+                               "stroke limit: interlock tripped"))
+        if self.bandwidth == 0:
+            blocks.append(Lti.gain("gain", ["cmd"], ["F_raw", "stroke"], [[self.gain], [1.0]]))
+        else:
+            c = lag_coefficient(self.bandwidth, h)
+            blocks += [Lti("servo", ["cmd"], ["s"], [[c]], [[1.0 - c]], [[1.0]], [[0.0]],
+                           [self.s]),
+                       Clamp("stroke_limit", ["s"], ["stroke"], -sl, sl),
+                       Lti.gain("gain", ["stroke"], ["F_raw"], [[self.gain]])]
+        blocks.append(Clamp("force_limit", ["F_raw"], ["F"], -fl, fl))
+        tunable = {"stroke_limit": "cmd_limit, stroke_limit (lo, hi), interlock.threshold",
+                   "force_limit": "force_limit (lo, hi)", "kc": "gain.D", "alpha": "gain.D"}
+        return Description(self.MODEL, h, self.t, self.input_names, self.output_names, blocks,
+                           tunable)
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
         s = _clip(float(u[0]) if self.bandwidth == 0 else self.s, self.stroke_limit)
