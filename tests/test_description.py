@@ -189,8 +189,8 @@ def test_a_large_step_over_several_sample_instants():
 
 # -- the sample-and-hold rule ---------------------------------------------------------------
 def _lqr_expected(period: float, h: float, u: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """y_k from the rule: the latest instant t_j <= t_k (within 1e-9) gives K u(floor(t_j/h))
-    if t_j is not a communication point... i.e. the input held at that instant."""
+    """y_k by the rule: K times the input held at the latest instant t_j <= t_k, i.e. the
+    input of the step whose hold covers t_j (u at t_j itself when t_j is a point)."""
     out = []
     for i in range(len(u)):
         t = i * h
@@ -251,7 +251,7 @@ def _run_ss(ss, w: np.ndarray) -> np.ndarray:
     return np.array(y)
 
 
-@pytest.mark.parametrize("key", ["Frame", "Butterworth6 order 5", "Delay", "VelocityFeedback",
+@pytest.mark.parametrize("key", ["Frame", "ActiveTendon", "Butterworth6 order 5", "Delay", "VelocityFeedback",
                                  "Sensors differentiator", "ActiveTendon servo limits",
                                  "LqrController", "IocOpenLoop 2-11a", "IocOpenClosedLoop"])
 def test_linearize_equals_the_evaluator_on_small_inputs(key):

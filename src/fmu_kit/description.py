@@ -282,9 +282,14 @@ class Description:
 
     @property
     def small_signal(self) -> bool:
-        """True if a Clamp or Trip exists (a linearization then holds for small signals)."""
-        return any(isinstance(b, Clamp | Trip) or (isinstance(b, Sampled) and any(
-            isinstance(c, Clamp) for c in b.blocks)) for b in self.blocks)
+        """True if a Trip or a Clamp with a finite bound exists (a linearization then holds
+        for small signals only)."""
+        def limits(b: Any) -> bool:
+            if isinstance(b, Clamp):
+                return bool(np.isfinite(b.lo).any() or np.isfinite(b.hi).any())
+            return isinstance(b, Trip) or (isinstance(b, Sampled) and any(map(limits, b.blocks)))
+
+        return any(limits(b) for b in self.blocks)
 
 
 def _order(blocks: list, inputs: list[str], where: str) -> list:
@@ -377,7 +382,7 @@ class _Graph:
                         raise IndexError(
                             f"{self.where}: Sequence {b.name} holds {b.values.shape[0]} "
                             f"communication points (steps 0..{b.values.shape[0] - 1}); step {k} "
-                            f"at t = {t:.9g} s is past its end: describe with a later stop")
+                            f"at t = {t:.9g} s is past its end: describe with a stop time beyond it")
                     y = b.scale * b.values[k]
             elif isinstance(b, DelayLine):
                 y = [self.buf[b.name][0]]
