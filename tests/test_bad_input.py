@@ -114,7 +114,7 @@ def test_bad_fmu_archives_are_refused(capsys, tmp_path, kind, fragment):
     assert not (tmp_path.parent / "evil.sh").exists()
 
 
-def test_failed_do_step_keeps_results_and_exits_2(tmp_path):
+def test_tripped_interlock_is_a_clean_reported_stop(tmp_path):
     text = UNC.replace("stop = 0.1", "stop = 3.0") + """
 [components.ground.parameters]
 scale = 0.25
@@ -129,11 +129,12 @@ to = "tendon.stroke_cmd"
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "orchestrator", "run", p, "--out", str(out)],
                        capture_output=True, text=True, timeout=300)
-    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.returncode == 0 and "Traceback" not in r.stderr
     line = r.stderr.strip().splitlines()[-1]
-    assert "tendon (ActiveTendon.fmu): fmi2DoStep at t = 1.318 s returned status discard" in line
+    assert "terminated by tendon at t = 1.318 s" in line and "interlock tripped" in line
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["error"] and summary["steps"] == 1318
+    assert summary["status"] == "terminated by tendon at t = 1.318 s"
+    assert summary["error"] is None and not summary["diverged"] and summary["steps"] == 1318
     rows = (out / "results.csv").read_text().splitlines()
     assert len(rows) == 1 + 1319
 

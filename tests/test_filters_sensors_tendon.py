@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
+from fmu_kit.ports import Terminate
 from structure_fmu.butterworth import ButterworthCore, phase_delay, response
 from structure_fmu.sensors import SensorsCore
 from structure_fmu.structure import Structure
@@ -87,5 +88,5 @@ def test_tendon_gain_lag_and_limits():
     y = lim.simulate(np.array([[0.01], [-0.01]]), 0.001)
     assert y[0, 1] == 0.002 and y[0, 0] == 1000.0 and y[1, 0] == -1000.0
     trip = ActiveTendonCore({"stroke_limit": 0.002, "trip_on_limit": True})
-    with pytest.raises(RuntimeError, match="interlock"):
+    with pytest.raises(Terminate, match="interlock"):
         trip.simulate(np.array([[0.01]]), 0.001)

@@ -154,16 +154,16 @@ def test_divergence_guard_stops_and_keeps_results():
     np.testing.assert_array_equal(g["frame.x[1]"], r["frame.x[1]"][:len(g.time)])
 
 
-def test_failed_step_keeps_partial_results():
+def test_tripped_interlock_ends_the_run_cleanly():
     d = {"experiment": {"stop": 5.0}, "components": {
         "ground": {"fmu": "GroundMotion", "parameters": {"scale": 0.25}},
         "tendon": {"fmu": "ActiveTendon",
                    "parameters": {"stroke_limit": 0.3, "trip_on_limit": True}}},
          "connections": [{"from": "ground.ag", "to": "tendon.stroke_cmd"}]}
     r = orchestrator.run(d)
-    assert r.error and not r.diverged
-    assert "tendon (ActiveTendon.fmu): fmi2DoStep at t = 1.318 s" in r.error
-    assert "discard" in r.error and "interlock" in r.error
+    assert r.ok and r.error is None and not r.diverged
+    assert r.status == "terminated by tendon at t = 1.318 s"
+    assert "interlock" in r.message
     assert len(r.time) == 1319 and r.time[-1] == pytest.approx(1.318)
 
 

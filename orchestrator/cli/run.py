@@ -37,7 +37,9 @@ def _run(p: argparse.ArgumentParser):
                  if n.split(".", 1)[-1][:2] in ("x[", "a[")}
         for n, v in peaks.items():
             print(f"  peak |{n}| = {v:.6g}")
-        if res.message:
+        if res.terminated:
+            print(f"mdof: {res.terminated}", file=sys.stderr)
+        elif res.message:
             print(f"mdof: {'diverged' if res.diverged else 'error'}: {res.message}",
                   file=sys.stderr)
             return 2 if res.error else 1

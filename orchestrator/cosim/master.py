@@ -165,7 +165,7 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
                      slots, a.inst, a.inst.CALLS[a.kind]))
     steppers = [(plan.instances[name].do_step, plan.instances[name].c, m, plan.instances[name])
                 for name, m in sch.steps]
-    error = None
+    error = terminated = None
     diverged = False
     j = 0
     wall0 = time.perf_counter()
@@ -183,14 +183,14 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
                     continue
                 if is_get:
                     st = fn(c, vrs, n, buf)
-                    if st > 1:
-                        raise _StepError(inst, what, st, t0 + k * h)
+                    if st:
+                        _status(inst, what, st, t0 + k * h)
                     vals[slots] = view
                 else:
                     take(slots, out=view)
                     st = fn(c, vrs, n, buf)
-                    if st > 1:
-                        raise _StepError(inst, what, st, t0 + k * h)
+                    if st:
+                        _status(inst, what, st, t0 + k * h)
             out = vals[:n_out]
             np.abs(out, out=absbuf)
             # fast path: everything within the smallest bound (a NaN fails it too)
@@ -220,30 +220,52 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
             for do_step, c, m, inst in steppers:
                 if m == 1 or k % m == 0:
                     st = do_step(c, t, m * h)
-                    if st > 1:
-                        raise _StepError(inst, inst.CALLS["step"], st, t)
+                    if st:
+                        _status(inst, inst.CALLS["step"], st, t)
             if not k & 255:
                 bar.update(k)
     except _StepError as exc:
-        error = str(exc)
+        reached = exc.terminated_at()
+        if reached is None:
+            error = str(exc)
+        else:
+            terminated = (f"terminated by {exc.inst.name} at t = {reached:.6g} s"
+                          + (f": {exc.log}" if exc.log else ""))
     finally:
         bar.close()
     wall = time.perf_counter() - wall0
     return Result(s, times[:j], data[:j], sch.record_names, steps=k, wall_time_s=wall,
                   diverged=diverged, error=None if diverged else error,
-                  message=error, fmus={n: {"path": str(i.path), "guid": i.md.guid,
-                                           "sha256": i.sha256}
-                                       for n, i in plan.instances.items()})
+                  message=error or terminated, terminated=terminated,
+                  warnings={n: {"returned": i.warnings, "logged": i.logged_warnings}
+                            for n, i in plan.instances.items()
+                            if i.warnings or i.logged_warnings},
+                  fmus={n: {"path": str(i.path), "guid": i.md.guid, "sha256": i.sha256}
+                        for n, i in plan.instances.items()})
+
+
+def _status(inst: Instance, what: str, status: int, t: float) -> None:
+    """A call at ``t`` returned ``status`` != ok: a warning is counted, anything worse raised."""
+    inst.note(status, what)
+    if status > 1:
+        raise _StepError(inst, what, status, t)
 
 
 class _StepError(Exception):
+    """An FMI call of the stepping loop returned discard, error or fatal."""
+
     def __init__(self, inst: Instance, what: str, status: int, t: float) -> None:
-        if status >= 3:
-            inst.failed = status == 4
-        log = inst.last_message()
+        self.inst, self.what, self.status, self.t = inst, what, status, t
+        self.log = inst.last_message()
         super().__init__(f"{inst.name} ({inst.path.name}): {what} at t = {t:.6g} s returned "
                          f"status {STATUS[status] if status < 6 else status}"
-                         + (f": {log}" if log else ""))
+                         + (f": {self.log}" if self.log else ""))
+
+    def terminated_at(self) -> float | None:
+        """A discarded step that was the FMU's request to end the run: the time it reached."""
+        if self.status != 2 or self.what != self.inst.CALLS["step"]:
+            return None
+        return self.inst.terminated_at(self.t)
 
 
 class _Progress:

@@ -50,10 +50,22 @@ class Result:
     error: str | None = None  # a failed FMU call (not divergence)
     message: str | None = None  # why the run stopped early, if it did
     fmus: dict[str, dict[str, str]] = field(default_factory=dict)
+    terminated: str | None = None  # "terminated by <component> at t = ...": a clean stop
+    warnings: dict[str, dict[str, int]] = field(default_factory=dict)  # per component
 
     @property
     def ok(self) -> bool:
+        """The run finished, or an FMU ended it cleanly (:attr:`terminated`)."""
         return not self.diverged and self.error is None
+
+    @property
+    def status(self) -> str:
+        """"finished", "terminated by <component> at t = <t> s", "diverged" or "error"."""
+        if self.diverged:
+            return "diverged"
+        if self.error is not None:
+            return "error"
+        return self.terminated.split(":", 1)[0] if self.terminated else "finished"
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
@@ -83,8 +95,9 @@ class Result:
                 variables[n] = {"peak": float(np.abs(col[k])), "t_peak": float(self.time[k]),
                                 "rms": float(np.sqrt(np.mean(col**2)))}
         simulated = float(self.time[-1] - self.time[0]) if len(self.time) else 0.0
-        return {"variables": variables, "diverged": self.diverged, "error": self.error,
-                "message": self.message, "steps": self.steps,
+        return {"variables": variables, "status": self.status, "diverged": self.diverged,
+                "error": self.error, "message": self.message,
+                "warnings": self.warnings, "steps": self.steps,
                 "wall_time_s": self.wall_time_s,
                 "realtime_factor": simulated / self.wall_time_s if self.wall_time_s else None}
 

@@ -8,11 +8,19 @@ An :class:`Instance` exposes scalar variables by name (FMI 3 array elements as `
 * the hot path, bound C-level callables with one signature for both standards:
   ``get_real(c, vrs, n, buf)``, ``set_real(c, vrs, n, buf)`` and ``do_step(c, t, h)``, each
   returning an FMI status (0 ok .. 4 fatal). :attr:`~Instance.CALLS` names the FMI functions
-  behind them, for messages.
+  behind them, for messages;
+* status: :meth:`~Instance.note` records what a call returned (warnings are counted, error and
+  fatal decide which calls remain allowed), :meth:`~Instance.terminated_at` answers whether a
+  discarded step was the FMU's request to end the simulation.
+
+After ``error`` only the calls the standards allow follow (FMI 2: get, reset, free; FMI 3:
+free, reset): :meth:`~Instance.free` then frees without terminating; after ``fatal`` no call
+follows at all.
 """
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +28,8 @@ from typing import Any, ClassVar
 
 from orchestrator.errors import MdofError
 from orchestrator.host.archive import Archive
+
+log = logging.getLogger("mdof")
 
 STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 
@@ -81,20 +91,49 @@ class Instance:
         self.path = archive.path
         self.dir, self.md, self.sha256 = archive.dir, archive.md, archive.sha256
         self.messages: list[str] = []
-        self.failed = False
+        #: "ok", "error" (only free may follow) or "fatal" (nothing may follow)
+        self.state = "ok"
+        self.instantiated = False
+        self.warnings = 0  # calls that returned warning
+        self.logged_warnings = 0  # messages the FMU logged with status warning
+
+    @property
+    def failed(self) -> bool:
+        """The instance returned error or fatal: it is not stepped any more."""
+        return self.state != "ok"
 
     def _log(self, status: int, message: Any) -> None:
         text = message.decode(errors="replace") if isinstance(message, bytes) else str(message)
         self.messages.append(f"[{STATUS[status] if 0 <= status < 6 else status}] {text}")
+        if status == 1:
+            self.logged_warnings += 1
+            log.warning("%s (%s): %s", self.name, self.path.name, text)
+
+    def note(self, status: int, what: str) -> None:
+        """Record the status an FMI call returned (warning counted; error, fatal: the state)."""
+        if status == 1:
+            self.warnings += 1
+            log.warning("%s (%s): %s returned warning%s", self.name, self.path.name, what,
+                        f": {self.last_message()}" if self.messages else "")
+        elif status == 3 and self.state == "ok":
+            self.state = "error"
+        elif status >= 4:
+            self.state = "fatal"
 
     def call(self, what: str, fn: Callable[[], Any]) -> Any:
         """Run an fmpy call; failures become MdofError naming the component and the FMU log."""
         try:
             return fn()
         except Exception as exc:
-            self.failed = True
+            status = getattr(exc, "status", 3)
+            self.note(status if isinstance(status, int) and status >= 3 else 3, what)
             raise MdofError(f"{self.name} ({self.path.name}): {what} failed: "
                             f"{self.last_message() or exc}") from None
+
+    def terminated_at(self, t: float) -> float | None:
+        """After a step from ``t`` returned discard: the time reached if the FMU asked to end
+        the simulation (FMI 2 ``fmi2Terminated``, FMI 3 ``terminateSimulation``), else None."""
+        return None
 
     def last_message(self) -> str:
         """The FMU's most telling log line: its last error, else its last message."""
@@ -136,7 +175,24 @@ class Instance:
         raise NotImplementedError
 
     def free(self) -> None:
-        """Terminate and free the instance (nothing after a fatal error)."""
+        """Terminate and free the instance: no terminate after error, nothing after fatal."""
+        if not self.instantiated or self.state == "fatal":
+            return
+        self.instantiated = False
+        if self.state == "ok":
+            try:
+                self._terminate()
+            except Exception:
+                pass
+        try:
+            self._free_instance()
+        except Exception:
+            pass
+
+    def _terminate(self) -> None:
+        raise NotImplementedError
+
+    def _free_instance(self) -> None:
         raise NotImplementedError
 
 

@@ -3,15 +3,22 @@
 from __future__ import annotations
 
 import ctypes
+import itertools
+import weakref
 from typing import Any
 
 from fmpy.fmi2 import (
     FMU2Slave,
+    fmi2Boolean,
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
+    fmi2LastSuccessfulTime,
+    fmi2Real,
+    fmi2Terminated,
 )
+from fmpy.logging import addLoggerProxy
 
 from orchestrator.host.archive import Archive, scrub_sys_path
 from orchestrator.host.base import Instance, Var
@@ -28,6 +35,33 @@ def _calloc(n, size):
 
 def _free(p):
     _libc.free(p)
+
+
+#: componentEnvironment -> instance, for the one process-wide logger below
+_BY_ENV: dict[int, weakref.ref] = {}
+_next_env = itertools.count(1)
+
+
+def _dispatch(env, _instance_name, status, _category, message) -> None:
+    inst = _BY_ENV.get(env or 0)
+    target = inst() if inst is not None else None
+    if target is not None:
+        target._log(status, message)
+
+
+#: fmpy's FMI 2 logger proxy (which formats the printf-style messages of C FMUs) keeps ONE
+#: process-wide pointer to the Python logger of the last callbacks it was given. Every instance
+#: therefore gives it this one callback, which lives as long as the process and routes each
+#: message by its componentEnvironment; an instance re-points the proxy at it when it is
+#: created and when it enters initialization (fmpy's own simulate_fmu re-points it elsewhere).
+_LOGGER = fmi2CallbackLoggerTYPE(_dispatch)
+
+
+def _repoint() -> None:
+    """Point fmpy's logger proxy at :data:`_LOGGER` (through a throwaway struct)."""
+    tmp = fmi2CallbackFunctions()
+    tmp.logger = _LOGGER
+    addLoggerProxy(ctypes.byref(tmp))
 
 
 class Instance2(Instance):
@@ -47,15 +81,17 @@ class Instance2(Instance):
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.dir,
                              modelIdentifier=md.coSimulation.modelIdentifier,
                              instanceName=name)
+        self._env = next(_next_env)
+        _BY_ENV[self._env] = weakref.ref(self)
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(
-            lambda env, inst, status, cat, msg: self._log(status, msg))
+        self._callbacks.logger = _LOGGER
+        self._callbacks.componentEnvironment = self._env
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_free)
-        # No fmpy logger proxy: it keeps one global target, so with several instances the
-        # messages of one would reach another's log. pythonfmu passes plain messages.
+        addLoggerProxy(ctypes.byref(self._callbacks))
         self.call("fmi2Instantiate",
                   lambda: self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True))
+        self.instantiated = True
         scrub_sys_path()  # pythonfmu prepends the resources folder per instance
         f = self.fmu._functions
         self.c = self.fmu.component
@@ -70,6 +106,7 @@ class Instance2(Instance):
         self.call(f"setting {name}", lambda: setter([v.vr], [value]))
 
     def enter_initialization(self, start: float) -> None:
+        _repoint()
         self.call("fmi2SetupExperiment", lambda: self.fmu.setupExperiment(startTime=start))
         self.call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
 
@@ -79,15 +116,25 @@ class Instance2(Instance):
     def reset(self) -> None:
         self.messages.clear()
         self.call("fmi2Reset", self.fmu.reset)
+        self.state = "ok"
         scrub_sys_path()
 
-    def free(self) -> None:
-        if not self.failed:  # after a fatal error pythonfmu's instance is gone: leave it
-            try:
-                self.fmu.terminate()
-            except Exception:
-                pass
-            try:
-                self.fmu.freeInstance()
-            except Exception:
-                pass
+    def terminated_at(self, t: float) -> float | None:
+        """``fmi2GetBooleanStatus(fmi2Terminated)``; if true, ``fmi2LastSuccessfulTime``."""
+        f = self.fmu._functions
+        flag, reached = fmi2Boolean(0), fmi2Real(t)
+        try:
+            if f["fmi2GetBooleanStatus"](self.c, fmi2Terminated, ctypes.byref(flag)) != 0 \
+                    or not flag.value:
+                return None
+            if f["fmi2GetRealStatus"](self.c, fmi2LastSuccessfulTime, ctypes.byref(reached)) != 0:
+                return t
+        except (KeyError, OSError):  # the function is missing or crashed in ctypes
+            return None
+        return float(reached.value)
+
+    def _terminate(self) -> None:
+        self.fmu.terminate()
+
+    def _free_instance(self) -> None:
+        self.fmu.freeInstance()

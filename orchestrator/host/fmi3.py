@@ -112,8 +112,11 @@ class Instance3(Instance):
         raw = FMU3Slave(guid=md.guid, unzipDirectory=self.dir,
                         modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         self.fmu = raw
+        # Co-simulation without event mode and without early return (docs/fmi3.md)
         self.call("fmi3InstantiateCoSimulation", lambda: raw.instantiate(
-            loggingOn=True, logMessage=lambda env, st, cat, msg: self._log(st, msg)))
+            loggingOn=True, eventModeUsed=False, earlyReturnAllowed=False,
+            logMessage=lambda env, st, cat, msg: self._log(st, msg)))
+        self.instantiated = True
         self._unpath()
         f = raw._functions
         self.c = raw.component
@@ -162,8 +165,23 @@ class Instance3(Instance):
         return self._set(c, io.fvrs, io.n_fvrs, io.values, io.n_values)
 
     def do_step(self, c: Any, t: float, h: float) -> int:
-        """fmi3DoStep from ``t`` by ``h`` (noSetFMUStatePriorToCurrentPoint = true)."""
-        return self._step(c, t, h, True, *self._step_refs)
+        """fmi3DoStep from ``t`` by ``h`` (noSetFMUStatePriorToCurrentPoint = true).
+
+        ``terminateSimulation`` with status ok or warning is returned as discard, so that the
+        master asks :meth:`terminated_at`; ``earlyReturn`` (which we do not allow) as error.
+        """
+        st = self._step(c, t, h, True, *self._step_refs)
+        if st <= 1 and (self._flags[1].value or self._flags[2].value):
+            if self._flags[1].value:
+                return 2
+            self._log(3, f"fmi3DoStep returned early at {self._last.value:.17g} although the "
+                         "instance was created with earlyReturnAllowed = false")
+            return 3
+        return st
+
+    def terminated_at(self, t: float) -> float | None:
+        """``terminateSimulation`` of the last fmi3DoStep: its ``lastSuccessfulTime``."""
+        return float(self._last.value) if self._flags[1].value else None
 
     # -- parameters and lifecycle ---------------------------------------------------------
     def set_parameter(self, name: str, value: Any, where: str) -> None:
@@ -190,18 +208,17 @@ class Instance3(Instance):
     def exit_initialization(self) -> None:
         self.call("fmi3ExitInitializationMode", self.fmu.exitInitializationMode)
 
-    def free(self) -> None:
-        if not self.failed:
-            for fn in (self.fmu.terminate, self.fmu.freeInstance):
-                try:
-                    fn()
-                except Exception:
-                    pass
+    def _terminate(self) -> None:
+        self.fmu.terminate()
+
+    def _free_instance(self) -> None:
+        self.fmu.freeInstance()
 
     def reset(self) -> None:
         """fmi3Reset; the shadow values go back to the start values."""
         self.messages.clear()
         self.call("fmi3Reset", self.fmu.reset)
+        self.state = "ok"
         self._shadow_py = list(self._starts)
         self._shadow[:] = [float(s) if isinstance(s, int | float) else 0.0 for s in self._starts]
         self._unpath()

@@ -16,7 +16,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .ports import Core, Port
+from .ports import Core, Port, Terminate
+
+#: Outcome of :meth:`CoreBinding._advance`
+STEP_OK, STEP_TERMINATE, STEP_REFUSED = 0, 1, 2
 
 
 def _span(idx: list[int]) -> slice | list[int]:
@@ -46,6 +49,8 @@ class CoreBinding:
         self._core: Core | None = None
         self._dirty = False  # outputs are stale: recompute on the next get
         self._u: np.ndarray | None = None  # cached input vector
+        self._verdict = STEP_OK  # outcome of the last refused step (see _advance)
+        self._last_time = 0.0  # time the core reached (fmi2LastSuccessfulTime)
         return ports
 
     def _start(self, t0: float, log: Callable[[str], None]) -> None:
@@ -61,17 +66,27 @@ class CoreBinding:
             self._vals[i] = calc[self._names[i]]
         self._refresh()
 
-    def _advance(self, t: float, h: float, log: Callable[[str], None]) -> bool:
-        """Step the core; a core refusing the step logs why and returns False."""
+    def _advance(self, t: float, h: float, log: Callable[[str], None],
+                 info: Callable[[str], None]) -> int:
+        """Step the core: :data:`STEP_OK`, or the core's request to terminate
+        (:class:`~fmu_kit.ports.Terminate`, logged with ``info``; :data:`STEP_TERMINATE`), or
+        its refusal (any other exception, logged with ``log``; :data:`STEP_REFUSED`). After a
+        request or a refusal the state stays at ``t`` (:attr:`_last_time`)."""
         try:
             core = self._core
             core.advance(t, h, self._input_vector())
             core.t = t + h
+        except Terminate as exc:
+            info(f"{self.CORE.MODEL}: terminating: {exc}")
+            self._verdict, self._last_time = STEP_TERMINATE, t
+            return STEP_TERMINATE
         except Exception as exc:
             log(f"{self.CORE.MODEL}: {exc}")
-            return False
+            self._verdict, self._last_time = STEP_REFUSED, t
+            return STEP_REFUSED
         self._dirty = True
-        return True
+        self._last_time = t + h
+        return STEP_OK
 
     def _check_settable(self, pos: int, name: str) -> None:
         """After initialization only inputs may be set."""

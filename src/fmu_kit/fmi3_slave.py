@@ -26,8 +26,9 @@ from typing import Any
 
 from pythonfmu3 import Fmi3Slave as _PythonFmu3Slave
 from pythonfmu3.enums import Fmi3Status
+from pythonfmu3.fmi3slave import Fmi3StepResult
 
-from .binding import CoreBinding
+from .binding import STEP_OK, STEP_TERMINATE, CoreBinding
 from .fmi3_vars import FMI3_TYPE, fmi3_variables
 
 _REGISTERED: set[str] = set()
@@ -93,17 +94,24 @@ class CoreSlave3(CoreBinding, _PythonFmu3Slave):
         # the core starts at t = 0 and takes the host's time from the first doStep.
         self._start(self._time, self._log_error)
 
-    def do_step(self, current_time: float, step_size: float) -> bool:
+    def do_step(self, current_time: float, step_size: float) -> bool | Fmi3StepResult:
         if self._first_step:
             self._core.t = float(current_time)
             self._first_step = False
-        if not self._advance(current_time, step_size, self._log_error):
-            return False  # a core refusing a step: discard, with its message
+        verdict = self._advance(current_time, step_size, self._log_error, self._log_info)
+        if verdict != STEP_OK:
+            # the core's request to terminate: Discard with terminateSimulation (the step is
+            # not taken, lastSuccessfulTime = t); a refusal: fmi3Error, with its message
+            return (Fmi3StepResult(Fmi3Status.discard, terminateSimulation=True)
+                    if verdict == STEP_TERMINATE else Fmi3StepResult(Fmi3Status.error))
         self._time = current_time + step_size
         return True
 
     def _log_error(self, msg: str) -> None:
         self.log(msg, Fmi3Status.error)
+
+    def _log_info(self, msg: str) -> None:
+        self.log(msg, Fmi3Status.ok)
 
     def terminate(self) -> None:
         pass

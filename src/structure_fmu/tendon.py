@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from fmu_kit.lti import lag_coefficient
-from fmu_kit.ports import Core, Port
+from fmu_kit.ports import Core, Port, Terminate
 
 from .structure import tendon_ports
 
@@ -35,8 +35,9 @@ class ActiveTendonCore(Core):
             Port("stroke_limit", "parameter", "m", "Stroke limit |stroke| (0: none)", 0.0),
             Port("force_limit", "parameter", "N", "Force limit |F| (0: none)", 0.0),
             Port("trip_on_limit", "parameter", "",
-                 "A command beyond the stroke limit fails the step (the servo interlock trips) "
-                 "instead of being clipped", False, type="Boolean"),
+                 "A command beyond the stroke limit trips the servo interlock: the FMU asks the "
+                 "master to end the simulation there, instead of clipping the command", False,
+                 type="Boolean"),
             Port("stroke_cmd", "input", "m", "Commanded actuator stroke"),
             Port("F", "output", "N", "Horizontal tendon force on floor 1",
                  depends=("stroke_cmd",)),
@@ -61,7 +62,7 @@ class ActiveTendonCore(Core):
 
     def advance(self, t: float, h: float, u: np.ndarray) -> None:
         if self.trip and abs(u[0]) > self.stroke_limit:
-            raise RuntimeError(f"stroke command {u[0]:.6g} m exceeds the stroke limit "
+            raise Terminate(f"stroke command {u[0]:.6g} m exceeds the stroke limit "
                                f"{self.stroke_limit:g} m at t = {t:.6g} s: interlock tripped")
         cmd = _clip(float(u[0]), self.stroke_limit)
         if self.bandwidth == 0:

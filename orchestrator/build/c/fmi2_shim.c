@@ -88,19 +88,22 @@
     X(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n,  \
                                      const fmi2Integer order[], fmi2Real v[]),                 \
       (c, vr, n, order, v))                                                                    \
-    X(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior),            \
-      (c, t, h, noSetPrior))                                                                   \
     X(fmi2CancelStep, (fmi2Component c), (c))                                                  \
     X(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (c, k, v))       \
-    X(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (c, k, v))     \
     X(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (c, k, v)) \
-    X(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (c, k, v)) \
     X(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (c, k, v))
+
+/* The functions the shim answers itself (STATUS below), calling pythonfmu's. */
+#define OWN(X)                                                                                 \
+    X(fmi2DoStep, , )                                                                          \
+    X(fmi2GetRealStatus, , )                                                                   \
+    X(fmi2GetBooleanStatus, , )
 
 /* pythonfmu's functions */
 static struct {
 #define FIELD(name, params, args) name##TYPE *name;
     FORWARDED(FIELD)
+    OWN(FIELD)
 #undef FIELD
     fmi2InstantiateTYPE *fmi2Instantiate;
     fmi2FreeInstanceTYPE *fmi2FreeInstance;
@@ -327,6 +330,7 @@ static int load_pythonfmu(char *err, size_t en) {
         return -1;                                                                             \
     }
     FORWARDED(LOAD)
+    OWN(LOAD)
     LOAD(fmi2Instantiate, , )
     LOAD(fmi2FreeInstance, , )
 #undef LOAD
@@ -388,3 +392,48 @@ void fmi2FreeInstance(fmi2Component c) {
     }
 FORWARDED(DEFINE)
 #undef DEFINE
+
+/* ---------------------------------------------------------------------------------------- */
+/* STATUS: what pythonfmu 0.7 cannot say. Its doStep knows OK and Discard only, and it answers */
+/* no fmi2Get*Status. Our adapter (src/fmu_kit/fmi2_slave.py) publishes the outcome of a step  */
+/* under two value references outside the modelDescription: VR_VERDICT (0 ok, 1 the model     */
+/* asked to terminate, 2 the model refused the step) and VR_LAST_TIME (the time reached).      */
+/* A Discard with verdict 2 becomes fmi2Error; fmi2Terminated and fmi2LastSuccessfulTime are   */
+/* answered from them. FMUs of other adapters do not answer VR_VERDICT: Discard stays.         */
+
+#define VR_VERDICT 0x7FFFFF00u
+#define VR_LAST_TIME 0x7FFFFF01u
+
+static int verdict(fmi2Component c) {
+    const fmi2ValueReference vr = VR_VERDICT;
+    fmi2Integer v = 0;
+    return P.fmi2GetInteger(c, &vr, 1, &v) == fmi2OK ? (int)v : 0;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
+    if (!loaded) return fmi2Error;
+    ensure_thread();
+    fmi2Status st = P.fmi2DoStep(c, t, h, noSetPrior);
+    if (st == fmi2Discard && verdict(c) == 2) return fmi2Error; /* a refusal is an error */
+    return st;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {
+    if (!loaded) return fmi2Error;
+    ensure_thread();
+    if (k == fmi2Terminated) {
+        *v = verdict(c) == 1 ? fmi2True : fmi2False;
+        return fmi2OK;
+    }
+    return P.fmi2GetBooleanStatus(c, k, v);
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind k, fmi2Real *v) {
+    if (!loaded) return fmi2Error;
+    ensure_thread();
+    if (k == fmi2LastSuccessfulTime) {
+        const fmi2ValueReference vr = VR_LAST_TIME;
+        return P.fmi2GetReal(c, &vr, 1, v);
+    }
+    return P.fmi2GetRealStatus(c, k, v);
+}
