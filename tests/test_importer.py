@@ -26,6 +26,7 @@ from fmpy.fmi2 import (
 
 import orchestrator
 from orchestrator import paths
+from orchestrator.errors import MdofError
 
 H = 0.125
 
@@ -162,3 +163,105 @@ def test_summary_counts_warnings(cfmu):
     assert s["status"] == "finished" and s["warnings"] == {}
     assert np.array_equal(r["a.y"], 1.0 + 2.0 * np.arange(9) * H)
     assert paths.fmu_dir()  # the fmus folder is not touched by a foreign FMU
+
+
+# ------------------------------------------------------------------ every variable type
+
+
+def test_fmi2_every_type_recorded_and_equal_to_fmpy(cfmu, tmp_path):
+    start = {"k": 3.0, "y0": 0.5, "i_step": 2, "e_par": 3, "s_par": "p,q"}
+    r = orchestrator.run({"experiment": {"stop": 1.0, "step": H},
+                          "components": {"a": {"fmu": str(cfmu("Types2")), "parameters": start}}})
+    assert r.ok
+    ref = fmpy.simulate_fmu(str(cfmu("Types2")), stop_time=1.0, output_interval=H,
+                            start_values=start)
+    for name in ref.dtype.names[1:]:
+        got = r[f"a.{name}"]
+        assert list(got) == list(ref[name]), name
+    assert r["a.counter"].dtype == np.int64 and r["a.toggle"].dtype == bool
+    assert list(r["a.s_echo"]) == ["p,q"] * 9
+    df = r.frame()
+    assert df["a.mode"].dtype == np.int64 and df["a.b_copy"].dtype == bool
+    out = r.write(tmp_path / "o")
+    rows = (out / "results.csv").read_text().splitlines()
+    head = rows[0].split(",")
+    first = dict(zip(head, rows[1].replace('"p,q"', "PQ").split(","), strict=True))
+    assert first["a.counter"] == "0" and first["a.toggle"] == "false" and first["a.mode"] == "3"
+    s = json.loads((out / "summary.json").read_text())
+    assert s["variables"]["a.counter"] == {"type": "Integer", "last": 16, "min": 0, "max": 16}
+
+
+def test_fmi3_every_type_exact_and_aliases(cfmu):
+    big = 2**62 + 5
+    r = orchestrator.run({"experiment": {"stop": 1.0, "step": H}, "components": {"a": {
+        "fmu": str(cfmu("Types3")),
+        "parameters": {"int64_par": big, "uint64_par": 2**64 - 3, "binary_par": "0a0b",
+                       "k": 3.0}}}})
+    assert r.ok, r.message
+    assert r["a.int64_out"].tolist() == [big] * 9  # through int64, not float64
+    assert r["a.uint64_out"].tolist() == [2**64 - 3] * 9
+    assert r["a.big_u64"].tolist() == [2**63 + 2**62 + i for i in range(9)]
+    assert list(r["a.counter_alias"]) == list(r["a.counter"]) == list(range(9))
+    assert r["a.binary_out"][0] == bytes.fromhex("0a0b")
+    assert list(r["a.y"]) == [1.0 + 3.0 * H * i for i in range(9)]
+    assert list(r["a.vec_out[3]"]) == [3.0 + 3 * i for i in range(9)]
+    ref = fmpy.simulate_fmu(str(cfmu("Types3")), stop_time=1.0, output_interval=H,
+                            start_values={"int64_par": big, "k": 3.0},
+                            output=["int64_out", "big_i64", "y", "counter"])
+    assert r.frame()["a.big_i64"].tolist() == ref["big_i64"].tolist()
+
+
+def test_fmi3_messages_name_fmi3_calls(cfmu):
+    r = orchestrator.run(one(cfmu("Types3"), error_at=0.5))
+    assert "fmi3DoStep at t = 0.375 s returned status error" in r.error
+
+
+def test_fmi3_terminate_simulation_is_a_clean_stop(cfmu, tmp_path):
+    r = orchestrator.run(one(cfmu("Types3"), terminate_at=0.5))
+    assert r.ok and r.status == "terminated by a at t = 0.5 s"
+    assert list(r.time) == [0.0, 0.125, 0.25, 0.375]
+
+
+def _pair(src: str, dst: str, fmu2: Path, fmu3: Path | None = None, **kw) -> dict:
+    return {"experiment": {"stop": 0.5, "step": H},
+            "components": {"a": {"fmu": str(fmu2)}, "b": {"fmu": str(fmu3 or fmu2)}},
+            "connections": [{"from": f"a.{src}", "to": f"b.{dst}", **kw}]}
+
+
+def test_typed_connections_and_lossless_conversions(cfmu):
+    t2, t3 = cfmu("Types2"), cfmu("Types3")
+    r = orchestrator.run(_pair("counter", "i_in", t2))  # Integer -> Integer, feedthrough
+    assert list(r["b.i_copy"]) == list(r["a.counter"]) == [0, 1, 2, 3, 4]
+    r = orchestrator.run(_pair("toggle", "b_in", t2))
+    assert list(r["b.b_copy"]) == list(r["a.toggle"])
+    r = orchestrator.run(_pair("mode", "e_in", t2))  # the same enumeration
+    assert list(r["b.e_copy"]) == list(r["a.mode"])
+    r = orchestrator.run(_pair("counter", "u", t2))  # Integer -> Real: exact
+    assert list(r["b.u_copy"]) == [0.0, 1.0, 2.0, 3.0, 4.0]
+    r = orchestrator.run(_pair("counter", "i_in", t3, t2))  # FMI 3 Int32 -> FMI 2 Integer
+    assert list(r["b.i_copy"]) == [0, 1, 2, 3, 4]
+    r = orchestrator.run(_pair("uint16_out", "u", t3, t2))  # UInt16 -> Real
+    assert list(r["b.u_copy"]) == [1.0] * 5
+
+
+@pytest.mark.parametrize("src, dst, fragment", [
+    ("y", "i_in", "Real to Integer would lose information"),
+    ("counter", "b_in", "Integer to Boolean"),
+    ("s_echo", "u", "String to Real"),
+    ("mode", "i_in", None),  # an enumeration into a wide enough Integer: allowed
+])
+def test_lossy_connections_are_refused(cfmu, src, dst, fragment):
+    if fragment is None:
+        assert orchestrator.run(_pair(src, dst, cfmu("Types2"))).ok
+        return
+    with pytest.raises(MdofError, match=fragment):
+        orchestrator.run(_pair(src, dst, cfmu("Types2")))
+    with pytest.raises(MdofError, match="Int64 values do not all fit into Integer"):
+        orchestrator.run(_pair("big_i64", "i_in", cfmu("Types3"), cfmu("Types2")))
+
+
+def test_no_float_output_does_not_crash_the_guard(cfmu):
+    r = orchestrator.run({"experiment": {"stop": 0.5, "step": H},
+                          "components": {"a": {"fmu": str(cfmu("Types2"))}},
+                          "record": ["a.counter", "a.toggle"]})
+    assert r.ok and list(r["a.counter"]) == [0, 1, 2, 3, 4]

@@ -24,7 +24,7 @@ from orchestrator.cosim.results import Result
 from orchestrator.cosim.schedule import Schedule, make_schedule
 from orchestrator.errors import MdofError
 from orchestrator.host.archive import file_sha256, load
-from orchestrator.host.base import STATUS, Instance
+from orchestrator.host.base import DTYPE, STATUS, Instance
 from orchestrator.host.fmi2 import Instance2
 from orchestrator.host.fmi3 import Instance3
 
@@ -41,6 +41,7 @@ class _Action:
     view: np.ndarray
     idx: np.ndarray  # get: slots in the value vector; set: sources
     n: int
+    store: str = "float"  # the value store ``idx`` indexes (schedule.Transfer.store)
 
 
 @dataclass
@@ -105,11 +106,37 @@ def _bind(schedule: Schedule, insts: dict[str, Instance]) -> list[_Action]:
     for tr in schedule.transfers:
         inst = insts[tr.comp]
         n = len(tr.names)
-        vrs = (ctypes.c_uint * n)(*[inst.vars[v].vr for v in tr.names])
-        buf = (ctypes.c_double * n)()
-        actions.append(_Action(tr.kind, inst, tr.multiple, vrs, buf, np.ctypeslib.as_array(buf),
-                               np.array(tr.slots), n))
+        if inst.vars[tr.names[0]].type in ("Real", "Float64"):  # the value vector's type
+            vrs = (ctypes.c_uint * n)(*[inst.vars[v].vr for v in tr.names])
+            buf = (ctypes.c_double * n)()
+            view = np.ctypeslib.as_array(buf)
+            a = _Action(tr.kind, inst, tr.multiple, vrs, buf, view, np.array(tr.slots), n)
+        else:
+            call, _, vrs, n, buf, view = inst.typed_io(tr.kind, list(tr.names), tr.to_store)
+            a = _Action(tr.kind, inst, tr.multiple, vrs, buf, view, np.array(tr.slots), n,
+                        tr.to_store)
+            a.call = call
+        if tr.kind == "set" and tr.store != tr.to_store:  # a lossless converting connection
+            a = _converting(a, tr.store)
+        actions.append(a)
     return actions
+
+
+def _converting(a: _Action, store: str) -> _Action:
+    """A set whose sources are in another store: take them there, convert into the buffer."""
+    src = np.empty(a.n, dtype=DTYPE[store])
+    dst = a.view
+    call = getattr(a, "call", None) or a.inst.set_real
+
+    def convert(c, vrs, n, buf):
+        dst[:] = src
+        return call(c, vrs, n, buf)
+
+    convert.fmi_name = getattr(call, "fmi_name", None) or a.inst.CALLS["set"]
+
+    b = _Action(a.kind, a.inst, a.multiple, a.vrs, a.buf, src, a.idx, a.n, store)
+    b.call = convert
+    return b
 
 
 def _plan(s: sc.Scenario, insts: dict[str, Instance]) -> Plan:
@@ -154,15 +181,25 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
     d0 = int(delayed_n[0]) if nd else 0
     s0 = int(delayed_src[0]) if nd else 0
     okbuf = np.empty(n_out, dtype=bool)
-    # per action: (is_get, multiple, fmi function, component, vrs, n, buffer, view, slots)
+    guard = n_out > 0  # the guard checks floating-point outputs only
+    stores = {"float": vals}
+    for st, size in (sch.typed_sizes or {}).items():
+        stores[st] = np.zeros(size, dtype=DTYPE[st]) if st != "object" else np.full(size, None)
+    typed = {name: np.zeros(n_rec, dtype=DTYPE[st]) if st != "object" else np.full(n_rec, None)
+             for name, _, st, _ in sch.typed_records}
+    trec = [(typed[name], stores[st], slot) for name, _, st, slot in sch.typed_records]
+    # per action: (is_get, multiple, fmi function, component, vrs, n, buffer, view, slots,
+    # instance, FMI function name, store, store.take)
     acts = []
     for a in plan.actions:
         slots = a.idx
         if a.kind == "get" and np.array_equal(slots, np.arange(slots[0], slots[0] + a.n)):
             slots = slice(int(slots[0]), int(slots[0]) + a.n)
-        fn = a.inst.get_real if a.kind == "get" else a.inst.set_real
+        fn = getattr(a, "call", None) or (a.inst.get_real if a.kind == "get" else a.inst.set_real)
+        what = getattr(fn, "fmi_name", None) or a.inst.CALLS[a.kind]
+        store = stores[a.store]
         acts.append((a.kind == "get", a.multiple, fn, a.inst.c, a.vrs, a.n, a.buf, a.view,
-                     slots, a.inst, a.inst.CALLS[a.kind]))
+                     slots, a.inst, what, store, store.take))
     steppers = [(plan.instances[name].do_step, plan.instances[name].c, m, plan.instances[name])
                 for name, m in sch.steps]
     error = terminated = None
@@ -178,14 +215,14 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
                 vals[n_out] = ring[0, (k - d0) % ring_len]
             elif nd:
                 vals[n_out:] = ring[rows, (k - delayed_n) % ring_len]
-            for is_get, m, fn, c, vrs, n, buf, view, slots, inst, what in acts:
+            for is_get, m, fn, c, vrs, n, buf, view, slots, inst, what, store, take in acts:
                 if m != 1 and k % m:
                     continue
                 if is_get:
                     st = fn(c, vrs, n, buf)
                     if st:
                         _status(inst, what, st, t0 + k * h)
-                    vals[slots] = view
+                    store[slots] = view
                 else:
                     take(slots, out=view)
                     st = fn(c, vrs, n, buf)
@@ -194,8 +231,8 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
             out = vals[:n_out]
             np.abs(out, out=absbuf)
             # fast path: everything within the smallest bound (a NaN fails it too)
-            if not absbuf.max() <= min_bound and not np.less_equal(absbuf, bounds,
-                                                                   out=okbuf).all():
+            if guard and not absbuf.max() <= min_bound and not np.less_equal(
+                    absbuf, bounds, out=okbuf).all():
                 bad = int(np.flatnonzero(~okbuf)[0])
                 why = ("is not finite" if not np.isfinite(out[bad])
                        else f"exceeds the bound {bounds[bad]:g}")
@@ -204,11 +241,15 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
                 diverged = True
                 times[j] = t0 + k * h
                 data[j] = out if rec_all else vals[rec_idx]
+                for col, st_arr, slot in trec:
+                    col[j] = st_arr[slot]
                 j += 1
                 break
             if k % rec_every == 0:
                 times[j] = t0 + k * h
                 data[j] = out if rec_all else vals[rec_idx]
+                for col, st_arr, slot in trec:
+                    col[j] = st_arr[slot]
                 j += 1
             if nd == 1:
                 ring[0, k % ring_len] = vals[s0]
@@ -241,7 +282,10 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
                             for n, i in plan.instances.items()
                             if i.warnings or i.logged_warnings},
                   fmus={n: {"path": str(i.path), "guid": i.md.guid, "sha256": i.sha256}
-                        for n, i in plan.instances.items()})
+                        for n, i in plan.instances.items()},
+                  typed={n: col[:j] for n, col in typed.items()},
+                  types={n: t for n, t, _, _ in sch.typed_records},
+                  columns=list(sch.columns))
 
 
 def _status(inst: Instance, what: str, status: int, t: float) -> None:

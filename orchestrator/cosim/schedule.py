@@ -27,7 +27,7 @@ import numpy as np
 
 from orchestrator.cosim import scenario as sc
 from orchestrator.errors import MdofError
-from orchestrator.host.base import Var
+from orchestrator.host.base import Var, conversion, store_of
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,8 @@ class Transfer:
     names: tuple[str, ...]
     slots: tuple[int, ...]  # get: where the outputs go; set: where each input's value comes from
     multiple: int  # done only at steps k divisible by the component's step multiple
+    store: str = "float"  # the value store of ``slots`` (get: the outputs'; set: the sources')
+    to_store: str = "float"  # set: the inputs' own store (differs for a converting connection)
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,11 @@ class Schedule:
     record_idx: np.ndarray  # value slot of each recorded variable
     bounds: np.ndarray  # divergence bound of each output slot
     steps: tuple[tuple[str, int], ...]  # (component, step multiple), in scenario order
+    #: values other than float64: the size of each store ("int", "uint", "bool", "object")
+    typed_sizes: dict[str, int] | None = None
+    #: recorded non-float64 variables: (name, FMI type, store, slot)
+    typed_records: tuple[tuple[str, str, str, int], ...] = ()
+    columns: tuple[str, ...] = ()  # every recorded variable, in record order
 
 
 def _checked_feeds(s: sc.Scenario, vars_: dict[str, dict[str, Var]]
@@ -70,10 +77,13 @@ def _checked_feeds(s: sc.Scenario, vars_: dict[str, dict[str, Var]]
             raise MdofError(f"{where}: {c.dst}.{c.dst_var} is a {dst.causality}, not an input"
                             + (" (an output connected to an output)"
                                if dst.causality == "output" else ""))
-        if src.type != dst.type:
-            raise MdofError(f"{where}: type mismatch: {src.type} output to {dst.type} input")
-        if src.type != "Real":
-            raise MdofError(f"{where}: only Real connections are supported, got {src.type}")
+        why = conversion(src, dst)
+        if why is not None:
+            raise MdofError(f"{where}: type mismatch: {src.type} output to {dst.type} input "
+                            f"({why})")
+        if c.delay > 0 and store_of(src) != "float":
+            raise MdofError(f"{where}: a delay on a {src.type} connection is not supported "
+                            "(only floating-point signals are delayed)")
         feeds[(c.dst, c.dst_var)] = c
     return feeds
 
@@ -91,7 +101,7 @@ def _wanted(s: sc.Scenario, vars_: dict[str, dict[str, Var]],
     wanted: dict[str, list[str]] = {n: [] for n in vars_}
     if s.record is None:
         for n, vs in vars_.items():
-            wanted[n] = [v.name for v in vs.values() if v.causality == "output" and v.type == "Real"]
+            wanted[n] = [v.name for v in vs.values() if v.causality == "output"]
     else:
         for r in s.record:
             comp, _, var = r.partition(".")
@@ -143,21 +153,31 @@ def _order(s: sc.Scenario, vars_: dict[str, dict[str, Var]], wanted: dict[str, l
 
     # Kahn's algorithm over (kind, component) groups: a group whose remaining nodes are all
     # ready goes first (one call covers it); otherwise the largest ready part of a group.
+    # one batch moves values of one FMI type between one store and one component
+    def kind_of(k):
+        v = vars_[k[1]][k[2]]
+        if k[0] == "out":
+            return k[0], k[1], v.type
+        c = feeds[(k[1], k[2])]
+        src = vars_[c.src][c.src_var]
+        return k[0], k[1], (v.type, store_of(src) if c.delay == 0 else "float")
+
+    gkey = {k: kind_of(k) for k in indeg}
     ready = [k for k, d in indeg.items() if d == 0]
-    left: dict[tuple[str, str], int] = {}
+    left: dict[tuple, int] = {}
     for k in indeg:
-        left[k[:2]] = left.get(k[:2], 0) + 1
+        left[gkey[k]] = left.get(gkey[k], 0) + 1
     comp_order = {n: i for i, n in enumerate(vars_)}
     order: list[tuple[str, str, list[str]]] = []
     done = 0
     while ready:
-        count: dict[tuple[str, str], int] = {}
+        count: dict[tuple, int] = {}
         for k in ready:
-            count[k[:2]] = count.get(k[:2], 0) + 1
+            count[gkey[k]] = count.get(gkey[k], 0) + 1
         group = min(count, key=lambda g: (count[g] < left[g], -count[g] if count[g] < left[g]
-                                          else 0, g[0] != "out", comp_order[g[1]]))
-        batch = [k for k in ready if k[:2] == group]
-        ready = [k for k in ready if k[:2] != group]
+                                          else 0, g[0] != "out", comp_order[g[1]], str(g[2])))
+        batch = [k for k in ready if gkey[k] == group]
+        ready = [k for k in ready if gkey[k] != group]
         left[group] -= len(batch)
         order.append((group[0], group[1], [k[2] for k in batch]))
         done += len(batch)
@@ -188,37 +208,71 @@ def make_schedule(s: sc.Scenario, vars_: dict[str, dict[str, Var]]) -> Schedule:
     """The plan of scenario ``s`` for components with variables ``vars_`` (scenario order)."""
     feeds = _checked_feeds(s, vars_)
     wanted = _wanted(s, vars_, feeds)
-    slots: dict[str, int] = {}
+    slots: dict[str, int] = {}  # float64 outputs: the value vector
+    tslots: dict[str, int] = {}  # other outputs: a slot in their store
+    sizes: dict[str, int] = {}
+    store = {f"{n}.{v.name}": store_of(v) for n, vs in vars_.items() for v in vs.values()
+             if f"{n}.{v.name}" in {f"{n}.{w}" for w in wanted[n]}}
     for n in vars_:
         for var in wanted[n]:
-            slots.setdefault(f"{n}.{var}", len(slots))
+            key = f"{n}.{var}"
+            st = store_of(vars_[n][var])
+            if st == "float":
+                slots.setdefault(key, len(slots))
+            elif key not in tslots:
+                tslots[key] = sizes.get(st, 0)
+                sizes[st] = tslots[key] + 1
     n_out = len(slots)
 
     # delayed connections get slots after the outputs
     delayed = [c for c in s.connections if c.delay > 0]
     dslot = {(c.dst, c.dst_var): n_out + i for i, c in enumerate(delayed)}
     source_slot = {}
+    source_store = {}
     for c in s.connections:
         key = (c.dst, c.dst_var)
-        source_slot[key] = dslot[key] if c.delay > 0 else slots[f"{c.src}.{c.src_var}"]
+        src = f"{c.src}.{c.src_var}"
+        source_store[key] = store[src] if c.delay == 0 else "float"
+        source_slot[key] = (dslot[key] if c.delay > 0 else
+                            slots[src] if store[src] == "float" else tslots[src])
 
-    transfers = tuple(
-        Transfer("get" if kind == "out" else "set", comp, tuple(names),
-                 tuple(slots[f"{comp}.{v}"] if kind == "out" else source_slot[(comp, v)]
-                       for v in names), s.components[comp].step_multiple)
-        for kind, comp, names in _order(s, vars_, wanted, feeds))
+    transfers = []
+    for kind, comp, names in _order(s, vars_, wanted, feeds):
+        if kind == "out":
+            st = store_of(vars_[comp][names[0]])
+            idx = tuple((slots if st == "float" else tslots)[f"{comp}.{v}"] for v in names)
+            transfers.append(Transfer("get", comp, tuple(names), idx,
+                                      s.components[comp].step_multiple, st, st))
+        else:
+            transfers.append(Transfer("set", comp, tuple(names),
+                                      tuple(source_slot[(comp, v)] for v in names),
+                                      s.components[comp].step_multiple,
+                                      source_store[(comp, names[0])],
+                                      store_of(vars_[comp][names[0]])))
 
     # records: outputs, or connected inputs (their source value)
-    rec_names = list(slots) if s.record is None else list(s.record)
-    rec_idx = []
+    rec_names = ([*slots, *tslots] if s.record is None else list(s.record))
+    rec_idx, typed_rec, float_names = [], [], []
     for r in rec_names:
         comp, _, var = r.partition(".")
-        rec_idx.append(slots[r] if r in slots else source_slot[(comp, var)])
+        v = vars_[comp][var]
+        if r in slots or r in tslots:
+            st, slot = store[r], (slots if store[r] == "float" else tslots)[r]
+        else:
+            st, slot = source_store[(comp, var)], source_slot[(comp, var)]
+        if st == "float":
+            rec_idx.append(slot)
+            float_names.append(r)
+        else:
+            typed_rec.append((r, v.type, st, slot))
+    if s.record is None:  # default order: float64 columns first, as they are read
+        rec_names = [*float_names, *[t[0] for t in typed_rec]]
     h = s.step
     return Schedule(
-        transfers, list(slots), n_out,
+        tuple(transfers), list(slots), n_out,
         np.array([slots[f"{c.src}.{c.src_var}"] for c in delayed], dtype=int),
         np.array([sc.multiple_of(c.delay, h) for c in delayed], dtype=int),
         np.array([float(vars_[c.dst][c.dst_var].start or 0.0) for c in delayed]),
-        rec_names, np.array(rec_idx, dtype=int), _bounds(s, slots),
-        tuple((name, comp.step_multiple) for name, comp in s.components.items()))
+        float_names, np.array(rec_idx, dtype=int), _bounds(s, slots),
+        tuple((name, comp.step_multiple) for name, comp in s.components.items()),
+        sizes, tuple(typed_rec), tuple(rec_names))

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
+import numpy as np
+
 from orchestrator.errors import MdofError
 from orchestrator.host.archive import Archive
 
@@ -41,28 +43,110 @@ class Var:
     comp: str
     name: str
     vr: int
-    type: str  # the master's type name: Real, Integer, Boolean or String
+    type: str  # the FMI type: Real, Integer, Boolean, String, Enumeration (FMI 2); Float64 ..
     causality: str
     start: Any
     depends: list[str] | None  # inputs an output depends on; None: undeclared (all)
+    unit: str | None = None
+    items: tuple[tuple[str, int], ...] = ()  # an Enumeration's (name, value) items
 
 
-def coerce(value: Any, typ: str) -> Any:
-    """A scenario value as the Python value of FMI type ``typ``; TypeError if it is not one."""
-    if typ == "Real":
+#: integer types: (minimum, maximum); FMI 2 Integer and Enumeration are 32-bit, FMI 3
+#: Enumeration 64-bit
+INT_RANGE = {
+    "Int8": (-2**7, 2**7 - 1), "UInt8": (0, 2**8 - 1), "Int16": (-2**15, 2**15 - 1),
+    "UInt16": (0, 2**16 - 1), "Int32": (-2**31, 2**31 - 1), "UInt32": (0, 2**32 - 1),
+    "Int64": (-2**63, 2**63 - 1), "UInt64": (0, 2**64 - 1), "Integer": (-2**31, 2**31 - 1),
+}
+#: floating-point types: bits of mantissa (integers up to 2**bits are exact)
+FLOAT_BITS = {"Real": 53, "Float64": 53, "Float32": 24}
+#: the master's value store of each type: float64, int64, uint64, bool or object
+STORE = {**dict.fromkeys(FLOAT_BITS, "float"), **dict.fromkeys(INT_RANGE, "int"),
+         "UInt64": "uint", "Enumeration": "int", "Boolean": "bool", "String": "object",
+         "Binary": "object"}
+DTYPE = {"float": "float64", "int": "int64", "uint": "uint64", "bool": "bool", "object": "object"}
+
+
+def store_of(v: Var) -> str:
+    """The value store of variable ``v`` (see :data:`STORE`); MdofError if unsupported."""
+    try:
+        return STORE[v.type]
+    except KeyError:
+        raise MdofError(f"{v.comp}.{v.name}: FMI type {v.type} is not supported") from None
+
+
+def _range(v: Var) -> tuple[int, int]:
+    if v.type == "Enumeration":
+        vals = [x for _, x in v.items] or [0]
+        return min(vals), max(vals)
+    return INT_RANGE[v.type]
+
+
+def conversion(src: Var, dst: Var) -> str | None:
+    """Why a connection ``src -> dst`` is refused (None: same type, or a lossless conversion).
+
+    Allowed: equal types (FMI 2 Real = FMI 3 Float64, Integer = Int32); an integer type into a
+    wider integer type; an integer type into a floating-point type whose mantissa holds it
+    exactly (up to 16 bits into Float32, 32 bits into Float64); Float32 into Float64; an
+    Enumeration into an Enumeration with the same items, or into an integer type holding all
+    its values. Everything else (narrowing, float to integer, Boolean, String and Binary to any
+    other type) would lose information and is refused.
+    """
+    a, b = src.type, dst.type
+    same = {"Real": "Float64", "Integer": "Int32"}
+    if same.get(a, a) == same.get(b, b) and a != "Enumeration":
+        return None
+    if a == "Enumeration" and b == "Enumeration":
+        return None if src.items == dst.items else "the enumerations have different items"
+    if a in INT_RANGE or a == "Enumeration":
+        lo, hi = _range(src)
+        if b in INT_RANGE:
+            blo, bhi = INT_RANGE[b]
+            if blo <= lo and hi <= bhi:
+                return None
+            return f"{a} values do not all fit into {b}"
+        if b in FLOAT_BITS:
+            if max(abs(lo), abs(hi)) <= 2 ** FLOAT_BITS[b]:
+                return None
+            return f"{a} values beyond 2^{FLOAT_BITS[b]} are not exact in {b}"
+    if a == "Float32" and b in ("Float64", "Real"):
+        return None
+    return f"{a} to {b} would lose information"
+
+
+def coerce(value: Any, typ: str, items: tuple[tuple[str, int], ...] = ()) -> Any:
+    """A scenario value as the Python value of FMI type ``typ``; TypeError or ValueError if it
+    is not one (an integer out of its type's range, an unknown enumeration item)."""
+    if typ in FLOAT_BITS:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise TypeError
         return float(value)
-    if typ == "Integer":
+    if typ in INT_RANGE or typ == "Enumeration":
+        if typ == "Enumeration" and isinstance(value, str):
+            for name, v in items:
+                if name == value:
+                    return v
+            raise ValueError
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
-                return int(value)
-            raise TypeError
+                value = int(value)
+            else:
+                raise TypeError
+        lo, hi = INT_RANGE.get(typ, (-2**63, 2**63 - 1))
+        if not lo <= value <= hi or (typ == "Enumeration" and items
+                                     and value not in [v for _, v in items]):
+            raise ValueError
         return value
     if typ == "Boolean":
         if not isinstance(value, bool):
             raise TypeError
         return value
+    if typ == "Binary":
+        if isinstance(value, bytes):
+            return value
+        if not isinstance(value, str):
+            raise TypeError
+        return bytes.fromhex(value)
     if isinstance(value, Path):
         return str(value)
     if not isinstance(value, str):
@@ -154,9 +238,18 @@ class Instance:
         if v.causality not in ("parameter", "input"):
             raise MdofError(f"{where}: {self.name}.{name} is a {v.causality}, not a parameter")
         try:
-            return v, coerce(value, v.type)
+            return v, coerce(value, v.type, v.items)
         except (TypeError, ValueError):
-            raise MdofError(f"{where}: {self.name}.{name} is {v.type}, got {value!r}") from None
+            what = v.type + (f" ({', '.join(n for n, _ in v.items)})" if v.items else "")
+            raise MdofError(f"{where}: {self.name}.{name} is {what}, got {value!r}") from None
+
+    def typed_io(self, kind: str, names: list[str], store: str
+                 ) -> tuple[Callable[..., int], Any, Any, int, Any, np.ndarray]:
+        """A get or set of non-float64 variables ``names`` for the stepping loop:
+        (call, c, vrs, n, buf, view) like the Real path, ``view`` a numpy array of the store's
+        dtype; ``call(c, vrs, n, buf)`` moves values between ``view`` and the FMU and returns
+        its status; ``call.fmi_name`` names the FMI function (for messages)."""
+        raise NotImplementedError
 
     # -- to implement -----------------------------------------------------------------------
     def set_parameter(self, name: str, value: Any, where: str) -> None:
@@ -197,9 +290,11 @@ class Instance:
 
 
 def fmt(v: object, typ: str) -> str:
-    """A value as modelDescription/SSP attribute text of FMI 2 type ``typ``."""
-    if typ == "Real":
+    """A value as modelDescription/SSP attribute text of FMI type ``typ``."""
+    if typ in FLOAT_BITS:
         return f"{float(v):.17g}"
     if typ == "Boolean":
         return "true" if v else "false"
-    return str(int(v)) if typ == "Integer" else str(v)
+    if typ == "Binary":
+        return v.hex() if isinstance(v, bytes) else str(v)
+    return str(int(v)) if typ in INT_RANGE or typ == "Enumeration" else str(v)

@@ -7,6 +7,8 @@ import itertools
 import weakref
 from typing import Any
 
+import numpy as np
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2Boolean,
@@ -21,7 +23,7 @@ from fmpy.fmi2 import (
 from fmpy.logging import addLoggerProxy
 
 from orchestrator.host.archive import Archive, scrub_sys_path
-from orchestrator.host.base import Instance, Var
+from orchestrator.host.base import DTYPE, Instance, Var
 
 _libc = ctypes.CDLL(None)
 _libc.calloc.restype = ctypes.c_void_p
@@ -64,6 +66,24 @@ def _repoint() -> None:
     addLoggerProxy(ctypes.byref(tmp))
 
 
+def _items(v: Any) -> tuple[tuple[str, int], ...]:
+    dt = getattr(v, "declaredType", None)
+    return tuple((it.name, int(it.value)) for it in getattr(dt, "items", None) or ())
+
+
+def _start(v: Any) -> Any:
+    """The start value of a model variable in its Python type (fmpy keeps text)."""
+    if v.start is None:
+        return None
+    if v.type == "Real":
+        return float(v.start)
+    if v.type in ("Integer", "Enumeration"):
+        return int(v.start)
+    if v.type == "Boolean":
+        return v.start in (True, "true", "1")
+    return v.start
+
+
 class Instance2(Instance):
     """One FMI 2.0 FMU instance."""
 
@@ -77,7 +97,9 @@ class Instance2(Instance):
             deps[u.variable.name] = (None if u.dependencies is None
                                      else [d.name for d in u.dependencies])
         self.vars = {v.name: Var(name, v.name, v.valueReference, v.type, v.causality,
-                                 v.start, deps.get(v.name)) for v in md.modelVariables}
+                                 _start(v), deps.get(v.name), v.unit or getattr(
+                                     v.declaredType, "unit", None), _items(v))
+                     for v in md.modelVariables}
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.dir,
                              modelIdentifier=md.coSimulation.modelIdentifier,
                              instanceName=name)
@@ -102,8 +124,39 @@ class Instance2(Instance):
     def set_parameter(self, name: str, value: Any, where: str) -> None:
         v, value = self._settable(name, value, where)
         setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
-                  "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}[v.type]
+                  "Enumeration": self.fmu.setInteger, "Boolean": self.fmu.setBoolean,
+                  "String": self.fmu.setString}[v.type]
         self.call(f"setting {name}", lambda: setter([v.vr], [value]))
+
+    def typed_io(self, kind: str, names: list[str], store: str
+                 ) -> tuple[Any, Any, Any, int, Any, np.ndarray]:
+        """Integer, Enumeration, Boolean and String variables through fmpy's typed calls."""
+        vs = [self.vars[n] for n in names]
+        typ = {"Enumeration": "Integer"}.get(vs[0].type, vs[0].type)
+        vrs = [v.vr for v in vs]
+        view = np.empty(len(vs), dtype=DTYPE[store])
+        if kind == "get":
+            getter = getattr(self.fmu, f"get{typ}")
+            decode = typ == "String"
+
+            def call(c, _vrs, _n, _buf):
+                try:
+                    vals = getter(vrs)
+                except FMICallException as exc:
+                    return exc.status
+                view[:] = [x.decode() for x in vals] if decode else vals
+                return 0
+        else:
+            setter = getattr(self.fmu, f"set{typ}")
+
+            def call(c, _vrs, _n, _buf):
+                try:
+                    setter(vrs, view.tolist())
+                except FMICallException as exc:
+                    return exc.status
+                return 0
+        call.fmi_name = f"fmi2{kind.title()}{typ}"
+        return call, self.c, vrs, len(vrs), None, view
 
     def enter_initialization(self, start: float) -> None:
         _repoint()

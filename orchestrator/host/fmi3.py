@@ -24,26 +24,35 @@ import ctypes
 from typing import Any, NamedTuple
 
 import numpy as np
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
 
 from fmu_kit.fmi3_vars import element_names
 from orchestrator.errors import MdofError
 from orchestrator.host.archive import Archive, scrub_sys_path
-from orchestrator.host.base import Instance, Var
+from orchestrator.host.base import DTYPE, Instance, Var
 
-#: FMI 3 type -> the master's (FMI 2) type name; other FMI 3 types are not supported.
-TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean", "String": "String"}
+#: FMI 3 types the master exchanges (Clock is not supported)
+TYPES = ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64",
+         "UInt64", "Boolean", "String", "Binary", "Enumeration")
 
 
 def _parse_start(text: Any, typ: str, n: int) -> list[Any]:
     if text is None:
         return [None] * n
-    if typ == "String":
-        return [str(text)] * n
-    parts = str(text).split()
-    conv = {"Real": float, "Integer": int, "Boolean": lambda s: s in ("true", "1")}[typ]
-    vals = [conv(p) for p in parts]
+    if typ in ("String", "Binary"):
+        vals = [str(text)]
+    else:
+        conv = (float if typ.startswith("Float") else
+                (lambda s: s in ("true", "1")) if typ == "Boolean" else int)
+        vals = [conv(p) for p in str(text).split()]
+    if typ == "Binary":
+        vals = [bytes.fromhex(v) for v in vals]
     return vals * n if len(vals) == 1 and n > 1 else vals
+
+
+#: fmpy's method suffix of an FMI 3 type (an Enumeration is an Int64)
+_FMPY_TYPE = {"Enumeration": "Int64"}
 
 
 class _Io(NamedTuple):
@@ -77,35 +86,53 @@ class Instance3(Instance):
         for u in md.outputs:
             deps[u.variable.name] = (None if u.dependencies is None
                                      else [d.name for d in u.dependencies])
+        sizes = {v.valueReference: v.start for v in md.modelVariables
+                 if v.causality == "structuralParameter"}
+        shapes: dict[str, tuple[int, ...]] = {}
         for v in md.modelVariables:
             if v.causality == "independent":
                 continue
             if v.type not in TYPES:
                 raise MdofError(f"{path}: variable {v.name}: FMI 3 type {v.type} is not supported")
-            if any(d.start is None for d in v.dimensions):
-                raise MdofError(f"{path}: variable {v.name}: structural-parameter dimensions are "
-                                "not supported")
-            typ = TYPES[v.type]
-            shape = tuple(int(d.start) for d in v.dimensions)
+            shape = []
+            for d in v.dimensions:
+                size = d.start if d.start is not None else sizes.get(d.valueReference)
+                if size is None:
+                    raise MdofError(f"{path}: variable {v.name}: a dimension with no size")
+                shape.append(int(size))
+            shape = tuple(shape)
+            shapes[v.name] = shape
             names = element_names(v.name, shape)
+            if v.valueReference in self._var_elems:  # an <Alias>: fmpy gives it the same vr
+                for n, k in zip(names, self._var_elems[v.valueReference], strict=True):
+                    orig = next(x for x in self.vars.values() if x.vr == k)
+                    self.vars[n] = Var(name, n, k, orig.type, v.causality, orig.start,
+                                       deps.get(v.name, orig.depends), orig.unit, orig.items)
+                continue
+            typ = v.type
             starts = _parse_start(v.start, typ, len(names))
             self._var_type[v.valueReference] = typ
             self._var_elems[v.valueReference] = []
+            unit = v.unit or getattr(v.declaredType, "unit", None)
+            items = tuple((it.name, int(it.value))
+                          for it in getattr(v.declaredType, "items", None) or ())
             for j, n in enumerate(names):
                 self._var_elems[v.valueReference].append(len(elems))
                 dep = deps.get(v.name)
-                self.vars[n] = Var(name, n, len(elems), typ, v.causality, starts[j], dep)
+                self.vars[n] = Var(name, n, len(elems), typ, v.causality, starts[j], dep, unit,
+                                   items)
                 elems.append((v, v.valueReference, j))
         # an output's dependencies name input arrays: expand them to element names
-        arrays = {v.name: v for v in md.modelVariables}
         for var in self.vars.values():
             if var.depends is not None:
                 var.depends = [n for d in var.depends for n in
-                               element_names(d, tuple(int(x.start) for x in arrays[d].dimensions))]
+                               element_names(d, shapes.get(d, ()))]
         self._elem_vr = [e[1] for e in elems]
-        self._starts = [self.vars[n].start for n in self.vars]
+        self._starts = [None] * len(elems)
+        for var in self.vars.values():
+            self._starts[var.vr] = var.start
         self._shadow_py: list[Any] = list(self._starts)
-        self._shadow = np.array([float(s) if isinstance(s, int | float) else 0.0
+        self._shadow = np.array([float(s) if isinstance(s, float) else 0.0
                                  for s in self._starts])
         self._plans: dict[int, _Io] = {}
         self._pythonfmu3 = "pythonfmu3" in (md.generationTool or "").lower()
@@ -188,13 +215,48 @@ class Instance3(Instance):
         v, value = self._settable(name, value, where)
         k = v.vr
         self._shadow_py[k] = value
-        if v.type == "Real":
+        if v.type == "Float64":
             self._shadow[k] = value
         fvr = self._elem_vr[k]
         values = [self._shadow_py[j] for j in self._var_elems[fvr]]
-        setter = {"Real": self.fmu.setFloat64, "Integer": self.fmu.setInt32,
-                  "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}[v.type]
-        self.call(f"setting {name}", lambda: setter([fvr], values))
+        setter = getattr(self.fmu, f"set{_FMPY_TYPE.get(v.type, v.type)}")
+        self.call(f"fmi3Set{_FMPY_TYPE.get(v.type, v.type)} of {name}",
+                  lambda: setter([fvr], values))
+
+    def typed_io(self, kind: str, names: list[str], store: str
+                 ) -> tuple[Any, Any, Any, int, Any, np.ndarray]:
+        """Variables of one FMI 3 type other than Float64: whole arrays through fmpy's typed
+        calls, elements picked (get) or updated in the Python shadow (set)."""
+        elements = [self.vars[n].vr for n in names]
+        typ = _FMPY_TYPE.get(self.vars[names[0]].type, self.vars[names[0]].type)
+        fvrs = self._variables_of(elements)
+        whole = [k for vr in fvrs for k in self._var_elems[vr]]
+        pick = [whole.index(k) for k in elements]
+        view = np.empty(len(elements), dtype=DTYPE[store])
+        if kind == "get":
+            getter = getattr(self.fmu, f"get{typ}")
+
+            def call(c, _vrs, _n, _buf):
+                try:
+                    vals = getter(fvrs, len(whole))
+                except FMICallException as exc:
+                    return exc.status
+                view[:] = [vals[i] for i in pick]
+                return 0
+        else:
+            setter = getattr(self.fmu, f"set{typ}")
+            shadow = self._shadow_py
+
+            def call(c, _vrs, _n, _buf):
+                for k, x in zip(elements, view.tolist(), strict=True):
+                    shadow[k] = x
+                try:
+                    setter(fvrs, [shadow[k] for k in whole])
+                except FMICallException as exc:
+                    return exc.status
+                return 0
+        call.fmi_name = f"fmi3{kind.title()}{typ}"
+        return call, self.c, elements, len(elements), None, view
 
     def enter_initialization(self, start: float) -> None:
         if start != 0.0 and self._pythonfmu3:
@@ -220,5 +282,5 @@ class Instance3(Instance):
         self.call("fmi3Reset", self.fmu.reset)
         self.state = "ok"
         self._shadow_py = list(self._starts)
-        self._shadow[:] = [float(s) if isinstance(s, int | float) else 0.0 for s in self._starts]
+        self._shadow[:] = [float(s) if isinstance(s, float) else 0.0 for s in self._starts]
         self._unpath()
