@@ -3,18 +3,27 @@
 from __future__ import annotations
 
 import ctypes
+import itertools
+import weakref
 from typing import Any
 
+import numpy as np
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
+    fmi2Boolean,
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
     fmi2CallbackFunctions,
     fmi2CallbackLoggerTYPE,
+    fmi2LastSuccessfulTime,
+    fmi2Real,
+    fmi2Terminated,
 )
+from fmpy.logging import addLoggerProxy
 
 from orchestrator.host.archive import Archive, scrub_sys_path
-from orchestrator.host.base import Instance, Var
+from orchestrator.host.base import DTYPE, Instance, Var
 
 _libc = ctypes.CDLL(None)
 _libc.calloc.restype = ctypes.c_void_p
@@ -30,6 +39,51 @@ def _free(p):
     _libc.free(p)
 
 
+#: componentEnvironment -> instance, for the one process-wide logger below
+_BY_ENV: dict[int, weakref.ref] = {}
+_next_env = itertools.count(1)
+
+
+def _dispatch(env, _instance_name, status, _category, message) -> None:
+    inst = _BY_ENV.get(env or 0)
+    target = inst() if inst is not None else None
+    if target is not None:
+        target._log(status, message)
+
+
+#: fmpy's FMI 2 logger proxy (which formats the printf-style messages of C FMUs) keeps ONE
+#: process-wide pointer to the Python logger of the last callbacks it was given. Every instance
+#: therefore gives it this one callback, which lives as long as the process and routes each
+#: message by its componentEnvironment; an instance re-points the proxy at it when it is
+#: created and when it enters initialization (fmpy's own simulate_fmu re-points it elsewhere).
+_LOGGER = fmi2CallbackLoggerTYPE(_dispatch)
+
+
+def _repoint() -> None:
+    """Point fmpy's logger proxy at :data:`_LOGGER` (through a throwaway struct)."""
+    tmp = fmi2CallbackFunctions()
+    tmp.logger = _LOGGER
+    addLoggerProxy(ctypes.byref(tmp))
+
+
+def _items(v: Any) -> tuple[tuple[str, int], ...]:
+    dt = getattr(v, "declaredType", None)
+    return tuple((it.name, int(it.value)) for it in getattr(dt, "items", None) or ())
+
+
+def _start(v: Any) -> Any:
+    """The start value of a model variable in its Python type (fmpy keeps text)."""
+    if v.start is None:
+        return None
+    if v.type == "Real":
+        return float(v.start)
+    if v.type in ("Integer", "Enumeration"):
+        return int(v.start)
+    if v.type == "Boolean":
+        return v.start in (True, "true", "1")
+    return v.start
+
+
 class Instance2(Instance):
     """One FMI 2.0 FMU instance."""
 
@@ -43,19 +97,23 @@ class Instance2(Instance):
             deps[u.variable.name] = (None if u.dependencies is None
                                      else [d.name for d in u.dependencies])
         self.vars = {v.name: Var(name, v.name, v.valueReference, v.type, v.causality,
-                                 v.start, deps.get(v.name)) for v in md.modelVariables}
+                                 _start(v), deps.get(v.name), v.unit or getattr(
+                                     v.declaredType, "unit", None), _items(v))
+                     for v in md.modelVariables}
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.dir,
                              modelIdentifier=md.coSimulation.modelIdentifier,
                              instanceName=name)
+        self._env = next(_next_env)
+        _BY_ENV[self._env] = weakref.ref(self)
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(
-            lambda env, inst, status, cat, msg: self._log(status, msg))
+        self._callbacks.logger = _LOGGER
+        self._callbacks.componentEnvironment = self._env
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_free)
-        # No fmpy logger proxy: it keeps one global target, so with several instances the
-        # messages of one would reach another's log. pythonfmu passes plain messages.
+        addLoggerProxy(ctypes.byref(self._callbacks))
         self.call("fmi2Instantiate",
                   lambda: self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True))
+        self.instantiated = True
         scrub_sys_path()  # pythonfmu prepends the resources folder per instance
         f = self.fmu._functions
         self.c = self.fmu.component
@@ -66,10 +124,42 @@ class Instance2(Instance):
     def set_parameter(self, name: str, value: Any, where: str) -> None:
         v, value = self._settable(name, value, where)
         setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
-                  "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}[v.type]
+                  "Enumeration": self.fmu.setInteger, "Boolean": self.fmu.setBoolean,
+                  "String": self.fmu.setString}[v.type]
         self.call(f"setting {name}", lambda: setter([v.vr], [value]))
 
+    def typed_io(self, kind: str, names: list[str], store: str
+                 ) -> tuple[Any, Any, Any, int, Any, np.ndarray]:
+        """Integer, Enumeration, Boolean and String variables through fmpy's typed calls."""
+        vs = [self.vars[n] for n in names]
+        typ = {"Enumeration": "Integer"}.get(vs[0].type, vs[0].type)
+        vrs = [v.vr for v in vs]
+        view = np.empty(len(vs), dtype=DTYPE[store])
+        if kind == "get":
+            getter = getattr(self.fmu, f"get{typ}")
+            decode = typ == "String"
+
+            def call(c, _vrs, _n, _buf):
+                try:
+                    vals = getter(vrs)
+                except FMICallException as exc:
+                    return exc.status
+                view[:] = [x.decode() for x in vals] if decode else vals
+                return 0
+        else:
+            setter = getattr(self.fmu, f"set{typ}")
+
+            def call(c, _vrs, _n, _buf):
+                try:
+                    setter(vrs, view.tolist())
+                except FMICallException as exc:
+                    return exc.status
+                return 0
+        call.fmi_name = f"fmi2{kind.title()}{typ}"
+        return call, self.c, vrs, len(vrs), None, view
+
     def enter_initialization(self, start: float) -> None:
+        _repoint()
         self.call("fmi2SetupExperiment", lambda: self.fmu.setupExperiment(startTime=start))
         self.call("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
 
@@ -79,15 +169,25 @@ class Instance2(Instance):
     def reset(self) -> None:
         self.messages.clear()
         self.call("fmi2Reset", self.fmu.reset)
+        self.state = "ok"
         scrub_sys_path()
 
-    def free(self) -> None:
-        if not self.failed:  # after a fatal error pythonfmu's instance is gone: leave it
-            try:
-                self.fmu.terminate()
-            except Exception:
-                pass
-            try:
-                self.fmu.freeInstance()
-            except Exception:
-                pass
+    def terminated_at(self, t: float) -> float | None:
+        """``fmi2GetBooleanStatus(fmi2Terminated)``; if true, ``fmi2LastSuccessfulTime``."""
+        f = self.fmu._functions
+        flag, reached = fmi2Boolean(0), fmi2Real(t)
+        try:
+            if f["fmi2GetBooleanStatus"](self.c, fmi2Terminated, ctypes.byref(flag)) != 0 \
+                    or not flag.value:
+                return None
+            if f["fmi2GetRealStatus"](self.c, fmi2LastSuccessfulTime, ctypes.byref(reached)) != 0:
+                return t
+        except (KeyError, OSError):  # the function is missing or crashed in ctypes
+            return None
+        return float(reached.value)
+
+    def _terminate(self) -> None:
+        self.fmu.terminate()
+
+    def _free_instance(self) -> None:
+        self.fmu.freeInstance()
