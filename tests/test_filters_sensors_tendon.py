@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-from fmu_kit.ports import Terminate
+from fmu_kit.terminate import Terminate
 from structure_fmu.butterworth import ButterworthCore, phase_delay, response
 from structure_fmu.sensors import SensorsCore
 from structure_fmu.structure import Structure

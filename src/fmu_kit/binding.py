@@ -16,7 +16,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from .ports import Core, Port, Terminate
+from .ports import Core, Port
+from .terminate import Terminate
 
 #: Outcome of :meth:`CoreBinding._advance`
 STEP_OK, STEP_TERMINATE, STEP_REFUSED = 0, 1, 2

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from .sampling import TOL, SampleClock
+from .terminate import Terminate
 
 
 class NotDescribable(Exception):
@@ -48,8 +49,8 @@ class NotDescribable(Exception):
         self.model, self.element = model, element
 
 
-class TripError(RuntimeError):
-    """A :class:`Trip` fired: the host is asked to stop (the step fails)."""
+class TripError(Terminate):
+    """A :class:`Trip` fired: the host is asked to stop (a request to terminate, as the core's)."""
 
 
 @dataclass(eq=False)

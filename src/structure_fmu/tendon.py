@@ -12,7 +12,8 @@ import numpy as np
 
 from fmu_kit.description import Clamp, Description, Lti, Trip
 from fmu_kit.lti import lag_coefficient
-from fmu_kit.ports import Core, Port, Terminate
+from fmu_kit.ports import Core, Port
+from fmu_kit.terminate import Terminate
 
 from .structure import tendon_ports
 
