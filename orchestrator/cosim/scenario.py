@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from orchestrator import paths
+from orchestrator.cosim import parameter_sets
 from orchestrator.errors import MdofError
 from structure_fmu.structure import damping_conflict
 
@@ -196,9 +197,10 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
             data = merge(_read(parent)[0], data)
     else:
         data, base, name = _read(ref)
+    where = name
+    parameter_sets.expand(data, base, where)  # [parameter_sets.X] file = ...: the file's values
     for o in overrides or []:
         apply_override(data, o)
-    where = name
     exp = data.get("experiment", {})
     start = _number(exp, "start", f"{where}: experiment", 0.0)
     stop = _number(exp, "stop", f"{where}: experiment", 10.0)

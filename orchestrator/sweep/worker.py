@@ -108,6 +108,7 @@ def run_task(task: dict[str, Any], blobs: dict[str, bytes]) -> dict[str, Any]:
                    run_time_s=res.wall_time_s)
         for name, v in res.summary()["variables"].items():
             row[f"peak:{name}"] = v["peak"]
+            row[f"rms:{name}"] = v["rms"]
         if task.get("outputs"):
             row["_outputs"] = {"time": res.time, "names": res.names, "data": res.data}
     except MdofError as exc:

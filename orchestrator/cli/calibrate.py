@@ -1,0 +1,45 @@
+"""``mdof calibrate``: fit scenario parameters to measured peaks and rms values."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from orchestrator.cli.registry import command
+
+
+@command("calibrate", "model updating: fit parameters to measured peaks/rms (docs/calibration.md)")
+def _calibrate(p: argparse.ArgumentParser):
+    p.add_argument("scenario", help="shipped scenario name or TOML path")
+    p.add_argument("--targets", required=True, metavar="FILE",
+                   help="CSV variable,metric,value,weight (metric peak or rms, SI); a shipped "
+                        "name such as table-5-iii-uncontrolled also works")
+    p.add_argument("--fit", dest="fits", action="append", default=[], metavar="PARAM=LO:HI",
+                   help="a fitted parameter by its --set name and bounds (optionally :START); "
+                        "repeat for several")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="override applied to every run (docs/scenarios.md)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="Dask worker processes for the runs (default 1: in this process)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask cluster")
+    p.add_argument("--max-evaluations", type=int, default=40,
+                   help="the optimizer's limit of residual evaluations (default 40)")
+    p.add_argument("--out", help="output folder (default: results/calibrate-<scenario>-<time>)")
+    p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+
+    def run(a):
+        from orchestrator.cosim.results import default_out
+        from orchestrator.study.calibration import TARGETS, calibrate
+
+        targets = Path(a.targets)
+        if not targets.is_file() and (TARGETS / f"{a.targets}.csv").is_file():
+            targets = TARGETS / f"{a.targets}.csv"
+        out = Path(a.out) if a.out else default_out(f"calibrate-{Path(a.scenario).stem}")
+        cal = calibrate(a.scenario, targets, a.fits, a.sets, workers=a.workers, out=out,
+                        progress=not a.no_progress, max_evaluations=a.max_evaluations,
+                        scheduler=a.scheduler)
+        print(cal.summary())
+        print(f"\ncalibration.json, convergence.png and parameter-set-*.toml in {out}")
+        return 0
+
+    return run
