@@ -21,7 +21,12 @@ def test_report_json_has_exactly_the_documented_shape(report):
     out, data = report
     j = json.loads((out / "report.json").read_text())
     assert j == json.loads(json.dumps(data))
-    assert set(j) == {"modal", "lqr", "runs"}
+    assert set(j) == {"modal", "lqr", "runs", "model_against_measurement"}
+    m = j["model_against_measurement"]
+    assert set(m) == {"uncontrolled", "reductions", "summary"}
+    assert set(m["reductions"]) == {"open", "open-closed", "closed"}
+    assert set(m["uncontrolled"]["a[1]"]) == {"report", "nominal", "nominal_diff_pct", "calibrated",
+                                              "calibrated_diff_pct"}
     assert set(j["modal"]) == {"frequency_hz", "damping_pct"}
     assert all(len(v) == 3 for v in j["modal"].values())
     assert set(j["lqr"]) == {"3", "1"}
@@ -45,7 +50,7 @@ def test_report_md_and_html_carry_every_figure(report):
     md = (out / "report.md").read_text()
     for fig in ["5-5", "5-8", "5-11", "5-12", "5-15", "5-18", "5-19", "5-22"]:
         assert f"Fig. {fig}" in md or f"Figs. {fig}" in md, fig
-    for table in ("Table 5-I", "Table 5-II", "Table 5-III"):
+    for table in ("Table 5-I", "Table 5-II", "Table 5-III", "## Model against measurement"):
         assert table in md
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
     assert len(images) >= 11 and all((out / i).is_file() for i in images)

@@ -34,6 +34,7 @@ from orchestrator.analysis.design import design_report
 from orchestrator.analysis.frf import acceleration_frfs, find_peaks_in_bands
 from orchestrator.cosim import scenario as sc
 from orchestrator.errors import MdofError
+from orchestrator.study import measurement
 from orchestrator.study.ioc_study import FIG_QR, plot_study, run_study, study_points
 from orchestrator.sweep import engine as sw
 from structure_fmu.report_numbers import TABLE_5_I, TABLE_5_II, TABLE_5_III
@@ -414,14 +415,16 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
             print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", file=sys.stderr, flush=True)
 
     jobs = ([(n, (), lbl) for n, lbl in EL_CENTRO] + [(n, o, lbl) for n, o, lbl, _ in DEMOS]
-            + [(n, o, lbl) for n, o, lbl in WHITE_NOISE])
+            + [(n, o, lbl) for n, o, lbl in WHITE_NOISE]
+            + measurement.jobs())  # the shipped calibrated frame, not re-calibrated here
     short = () if stop is None else (f"experiment.stop={stop!r}",)
     jobs = [(n, (*o, *short), lbl) for n, o, lbl in jobs]
     say(f"running {len(jobs)} scenarios on {workers} processes")
     runs = run_all(jobs, workers, out / "runs")
     ec = runs[:len(EL_CENTRO)]
     demos = runs[len(EL_CENTRO):len(EL_CENTRO) + len(DEMOS)]
-    wn = runs[len(EL_CENTRO) + len(DEMOS):]
+    wn = runs[len(EL_CENTRO) + len(DEMOS):len(EL_CENTRO) + len(DEMOS) + len(WHITE_NOISE)]
+    calibrated = {r.name: r for r in runs[len(EL_CENTRO) + len(DEMOS) + len(WHITE_NOISE):]}
     say("Fig. 5-11 parameter study")
     points = (study_points(qr=FIG_QR[:5], beta=[0.0, 0.5, 1.0]) if stop is None
               else study_points(qr=[5e4], beta=[0.5], sets=short))
@@ -459,6 +462,7 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
 
 
     delayed = design_report(3, delay=0.035)
+    against = measurement.compare(by, calibrated)
     md = [
         "# NCEER-88-0025 reproduced: active tendon control of a 3-story frame",
         "",
@@ -483,6 +487,8 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
         "", peaks_table(ec), "",
         "Efficiencies (mean reductions) and peak tendon force in % of the 6250 lb weight:",
         "", efficiency_table(ec), "",
+        "## Model against measurement",
+        "", measurement.markdown(against), "",
         "## Figures",
         f"![Figs. 5-8 to 5-10: floor accelerations, classical algorithms]({figs['acc_classical']})",
         f"![Figs. 5-19 to 5-21: floor relative displacements, classical algorithms]"
@@ -508,7 +514,7 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
     text = "\n".join(md) + "\n"
     (out / "report.md").write_text(text)
     (out / "report.html").write_text(_html(text, out))
-    data = {"modal": modal, "lqr": lqr,
+    data = {"modal": modal, "lqr": lqr, "model_against_measurement": against,
             "runs": {r.name: run_json(r) for r in ec + [d for d in demos
                                                          if d.name not in by]}}
     (out / "report.json").write_text(json.dumps(data, indent=2))
