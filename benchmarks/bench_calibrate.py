@@ -18,6 +18,7 @@ import os
 import time
 
 from orchestrator.study.calibration import TARGETS, calibrate
+from orchestrator.sweep.batch import Batch
 
 SETS = ["frame.damping=modal"]
 FITS = ["frame.modal_damping[1]=0.002:0.2",
@@ -45,6 +46,14 @@ def main() -> None:
               f"{l0:5.1f} / {l1:5.1f}      {fv}")
     if len(rows) == 2:
         print(f"speedup {rows[0][4] / rows[1][4]:.2f}x (1 -> {rows[1][0]} workers)")
+    if any(r[0] > 1 for r in rows):
+        t0 = time.perf_counter()
+        with Batch(max(r[0] for r in rows)) as b:
+            t1 = time.perf_counter()
+            b.run([("uncontrolled", ["experiment.stop=0.01"])] * b.workers)
+            t2 = time.perf_counter()
+        print(f"of which cluster start {t1 - t0:.1f} s, first batch (worker imports, FMU "
+              f"instances) {t2 - t1:.1f} s, stop {time.perf_counter() - t2:.1f} s")
 
 
 if __name__ == "__main__":

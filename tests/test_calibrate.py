@@ -250,3 +250,19 @@ def test_batch_on_two_workers_equals_in_process(fmu_dir):
     for a, c in zip(here, there, strict=True):
         assert a["status"] == c["status"] == "ok"
         assert a["rms:frame.a[1]"] == c["rms:frame.a[1]"] and a["peak:frame.x[3]"] == c["peak:frame.x[3]"]
+
+
+def test_the_command_writes_its_files_and_summary(capsys, tmp_path, fmu_dir):
+    short = ["experiment.stop=1.0", "ground.wn_duration=1.0", "frame.damping=modal"]
+    truth = master.run(SCENARIO, [*short, "frame.modal_damping[2]=0.01"]).summary()["variables"]
+    t = _write_targets(tmp_path / "t.csv", [cal.Target(v, "rms", truth[v]["rms"])
+                                            for v in ("frame.a[1]", "frame.a[2]", "frame.a[3]")])
+    args = [x for s_ in short for x in ("--set", s_)]
+    rc = main(["calibrate", SCENARIO, "--targets", str(t), "--fit",
+               "frame.modal_damping[2]=0.001:0.2", *args, "--out", str(tmp_path / "out")])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert "calibrate: eval   1" in cap.err  # the progress lines
+    assert "frame.modal_damping[2] = 0.01" in cap.out and "well identified" in cap.out
+    d = json.loads((tmp_path / "out" / "calibration.json").read_text())
+    assert d["fitted"]["frame.modal_damping[2]"] == pytest.approx(0.01, rel=1e-3)
