@@ -81,3 +81,29 @@ def as_fmi3(s: Scenario) -> Scenario:
         if comp.fmu in models:
             comp.fmu = f"{FMI3_PREFIX}{comp.fmu}"
     return out
+
+
+def core_of(ref: str, base: Path | None = None):
+    """The core class a scenario's ``fmu`` entry is built from, or None for a foreign FMU.
+
+    A model name (``Frame``, ``fmi3:Frame``) names its core; a path to a ``.fmu`` counts as
+    ours only when its modelDescription names a model of this source tree and carries the GUID
+    (FMI 2) or instantiation token (FMI 3) the current source gives that model: anything else
+    (another tool's FMU, a stale or edited build) has no description to compose.
+    """
+    cores = {c.MODEL: c for c in all_cores()}
+    model = ref[len(FMI3_PREFIX):] if ref.startswith(FMI3_PREFIX) else ref
+    if Path(ref).suffix.lower() != ".fmu" and "/" not in ref:
+        return cores.get(model)
+    path = resolve_fmu(ref, base)
+    core = cores.get(md_attribute(path, "modelName") or "")
+    if core is None:
+        return None
+    for attr, contents in (("guid", fmi2.fmu_contents), ("instantiationToken", fmi3.fmu3_contents)):
+        tag = md_attribute(path, attr)
+        if tag is not None:
+            try:
+                return core if contents(core)[0] == tag else None
+            except MdofError:
+                return None
+    return None
