@@ -392,7 +392,8 @@ def _core_ports(p: Part):
     return core_of(p.model).ports()
 
 
-def white_noise_rms(cl: Composed, parts: dict[str, Part]) -> dict[str, Any] | None:
+def white_noise_rms(cl: Composed, parts: dict[str, Part],
+                    record: tuple[float, float] | None = None) -> dict[str, Any] | None:
     """Steady-state rms of every output under the scenario's white-noise inputs, or None.
 
     The discrete Lyapunov equation of the (lifted) loop gives the state covariance for the
@@ -400,7 +401,9 @@ def white_noise_rms(cl: Composed, parts: dict[str, Part]) -> dict[str, Any] | No
     C S C' + D W D', averaged over the period. For a banded ground motion the response to the
     density outside the band, S0 times the integral of |H(f)|^2 over [0, f_l] and
     [f_h, 1/(2h)], is subtracted (single-rate loops; in a multi-rate loop the full-band value
-    is given and marked).
+    is given and marked). With ``record`` = (start, stop) of a run, also the steady-state rms
+    for the record itself and the ensemble scatter of a record that long
+    (:func:`_record_rms`).
     """
     w, info = _noise_inputs(cl, parts)
     if not w.any():
@@ -440,8 +443,56 @@ def white_noise_rms(cl: Composed, parts: dict[str, Part]) -> dict[str, Any] | No
                 out_band += (wx[:, None] * np.abs(hz) ** 2).sum(axis=0)
             var -= v["density"] * out_band
             corrected = True
-    return {"rms": {n: float(np.sqrt(max(v, 0.0))) for n, v in zip(cl.outputs, var, strict=True)},
-            "inputs": info, "out_of_band_removed": corrected}
+    out = {"rms": {n: float(np.sqrt(max(v, 0.0))) for n, v in zip(cl.outputs, var, strict=True)},
+           "inputs": info, "out_of_band_removed": corrected}
+    if record is not None and cl.period == 1:
+        out.update(_record_rms(cl, parts, info, var, record))
+    return out
+
+
+def _record_rms(cl: Composed, parts: dict[str, Part], info: dict[str, Any], var: np.ndarray,
+                span: tuple[float, float]) -> dict[str, Any]:
+    """The steady-state rms for the banded record itself, and the scatter a record of that
+    length has about the ensemble value.
+
+    The white-noise record is drawn by an FFT mask over its own length, so over a run of the
+    same length it is exactly periodic: the steady-state response is Y_j = H(f_j) X_j at its
+    DFT bins, and its mean square is sum |Y_j|^2 / n^2 (the response from rest differs by the
+    initial transient only). The ensemble rms of a record of length T scatters by about
+    0.5 sqrt(int S_y(f)^2 df / T) / sigma_y^2 (a Gaussian process' sample variance).
+    """
+    a, b, c, d = cl.phases[0]
+    rec = np.zeros(len(cl.outputs))
+    scatter = np.zeros(len(cl.outputs))
+    t0, t1 = span
+    n = int(round((t1 - t0) / cl.h)) + 1
+    tk = t0 + cl.h * np.arange(n)
+    for name, v in info.items():
+        if "band_hz" not in v:
+            continue
+        comp, sig = name.split(".", 1)
+        tab = next(bk for bk in parts[comp].desc.blocks if isinstance(bk, Table)
+                   and bk.output == sig)
+        x = np.interp(tk, tab.times * tab.time_scale, tab.values * tab.scale, left=0.0,
+                      right=0.0)
+        xf = np.fft.fft(x)
+        j = cl.inputs.index(name)
+        frf = _schur_frf(a, b[:, j:j + 1], c, d[:, j:j + 1])
+        big = np.flatnonzero(np.abs(xf) > 1e-9 * np.abs(xf).max())
+        half = big[big <= n // 2]
+        hz = np.array([frf(np.exp(2j * np.pi * k / n))[:, 0] for k in half])
+        wk = np.where((half == 0) | (2 * half == n), 1.0, 2.0)  # the mirrored bins
+        rec += (wk[:, None] * np.abs(hz * xf[half, None]) ** 2).sum(axis=0) / n ** 2
+        fk = half / (n * cl.h)
+        inband = (fk >= v["band_hz"][0]) & (fk <= v["band_hz"][1])
+        sy = v["density"] * np.abs(hz[inband]) ** 2  # one-sided output density
+        scatter += (sy ** 2).sum(axis=0) / (n * cl.h)  # df = 1 / T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = 0.5 * np.sqrt(scatter / (n * cl.h)) / np.where(var > 0, var, np.nan)
+    return {"record_rms": {k: float(np.sqrt(v)) for k, v in zip(cl.outputs, rec, strict=True)},
+            "record_span_s": [t0, t1],
+            "ensemble_scatter": {k: (None if not np.isfinite(v) else float(v))
+                                 for k, v in zip(cl.outputs, rel, strict=True)}}
 
 
 # -- everything -----------------------------------------------------------------------------
@@ -475,7 +526,7 @@ def analyze(s: sc.Scenario, parts: dict[str, Part] | None = None, margins: bool 
             cm[label] = {**gain_margins(s, parts, label), **phase_margin(s, parts, label)}
         out["classical_margins"] = cm
     if rms:
-        out["rms"] = white_noise_rms(cl, parts)
+        out["rms"] = white_noise_rms(cl, parts, (s.start, s.stop))
     return out
 
 
@@ -550,3 +601,31 @@ def plot_stability_map(scans: dict[str, DelayScan], path: Path, title: str = "")
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def preflight(s: sc.Scenario) -> dict[str, Any]:
+    """The predicted verdict of a scenario before ``mdof run`` starts it (poles only).
+
+    Returns
+    -------
+    dict
+        ``stable`` (None when the loop cannot be composed, ``reason`` then says why),
+        ``spectral_radius``, ``fastest`` ({origin, rate_per_s}), ``small_signal``, and
+        ``warning``: one line when the loop is known to be unstable, else None.
+    """
+    try:
+        parts = make_parts(s)
+        cl = compose(s, parts)
+        lm = loop_modes(cl, parts)
+    except MdofError as exc:
+        return {"stable": None, "reason": str(exc), "warning": None}
+    origin, rate = lm.fastest()
+    out = {"stable": lm.stable, "spectral_radius": lm.spectral_radius,
+           "fastest": {"origin": origin, "rate_per_s": rate}, "small_signal": cl.small_signal,
+           "warning": None}
+    if not lm.stable:
+        kind = " (small-signal)" if cl.small_signal else ""
+        out["warning"] = (f"mdof: warning: {s.name} is predicted unstable{kind}: {origin} grows "
+                          f"at {rate:+.3f} 1/s (spectral radius {lm.spectral_radius:.6f}); "
+                          "running as asked")
+    return out

@@ -6,11 +6,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from orchestrator.cli import build, design, run, ssp, study, sweep
+from orchestrator.cli import analyze, build, design, run, ssp, study, sweep
 from orchestrator.cli.registry import COMMANDS
 from orchestrator.errors import MdofError
 
-_MODULES = (build, design, run, ssp, study, sweep)  # imported for their registrations
+_MODULES = (analyze, build, design, run, ssp, study, sweep)  # imported for their registrations
 DESCRIPTION = ("FMI co-simulation of the NCEER-88-0025 active tendon laboratory: build the FMUs, "
                "run scenarios and the report's experiment set, sweeps and studies.")
 

@@ -23,13 +23,18 @@ def _run(p: argparse.ArgumentParser):
     def run(a):
         if a.scenario is None:
             return _report(a)
+        from orchestrator.analysis.stability import preflight
         from orchestrator.cosim.master import run as run_scenario
         from orchestrator.cosim.results import default_out
         from orchestrator.cosim.scenario import load
 
         s = load(a.scenario, a.sets)
+        pre = preflight(s)
+        if pre["warning"]:
+            print(pre["warning"], file=sys.stderr, flush=True)
         res = run_scenario(s, progress=False if a.no_progress else None)
         out = res.write(Path(a.out) if a.out else default_out(s.name))
+        _add_verdicts(out / "summary.json", pre, res)
         summ = res.summary()
         print(f"{s.name}: {res.steps} steps in {res.wall_time_s:.2f} s "
               f"(realtime factor {summ['realtime_factor'] or 0:.1f}); results in {out}")
@@ -44,6 +49,19 @@ def _run(p: argparse.ArgumentParser):
         return 0
 
     return run
+
+
+def _add_verdicts(path: Path, pre: dict, res) -> None:
+    """summary.json's ``stability``: the predicted verdict (mdof analyze) beside the run's."""
+    summ = json.loads(path.read_text())
+    summ["stability"] = {"predicted": None if pre["stable"] is None else
+                         ("stable" if pre["stable"] else "unstable"),
+                         "predicted_fastest": pre.get("fastest"),
+                         "predicted_spectral_radius": pre.get("spectral_radius"),
+                         "simulated": "diverged" if res.diverged else
+                         ("failed" if res.error else "finished"),
+                         **({"reason": pre["reason"]} if pre.get("reason") else {})}
+    path.write_text(json.dumps(summ, indent=2))
 
 
 def _report(a) -> int:
