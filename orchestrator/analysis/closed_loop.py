@@ -104,12 +104,19 @@ class Part:
     def open_loop_poles(self) -> np.ndarray:
         """Continuous-equivalent poles s of the component alone (its own states; -inf for a
         pole at z = 0)."""
+        z = self.open_loop_z()
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.log(z) / (self.pieces[0].h * len(self.pieces))
+        return np.where(z == 0, -np.inf, s)
+
+    def open_loop_z(self, steps: int | None = None) -> np.ndarray:
+        """Eigenvalues of the component's map over ``steps`` base steps (default: its period;
+        a multiple of it)."""
         a = lift(self.pieces)[0]
         if not a.size:
             return np.zeros(0, dtype=complex)
         z = np.linalg.eigvals(a).astype(complex)
-        with np.errstate(divide="ignore"):
-            return np.log(z) / (self.pieces[0].h * len(self.pieces))
+        return z if steps is None else z ** (steps // self.period_base_steps)
 
 
 def _typed(port_type: str, value: Any, base: Path | None) -> Any:

@@ -124,8 +124,8 @@ def loop_modes(cl: Composed, parts: dict[str, Part]) -> LoopModes:
     # origins: one-to-one with the open-loop poles, mapped to the period P h
     ol, labels = [], []
     for n, p in parts.items():
-        o = p.open_loop_poles()
-        ol += list(np.exp(o * cl.dt))
+        o = p.open_loop_z(cl.period)
+        ol += list(o)
         labels += [f"{n} ({p.model})"] * len(o)
     n_extra = len(mu) - len(ol)
     extra = [lab for lab in cl.origin if lab.startswith(("hold ", "delay "))]
@@ -191,7 +191,8 @@ class DelayScan:
                 start = i
             if start is not None and (not ok or i == len(st) - 1):
                 end = i if ok else i - 1
-                out.append((float(self.delays_s[start]), float(self.delays_s[end])))
+                out.append((round(float(self.delays_s[start]), 12),
+                            round(float(self.delays_s[end]), 12)))
                 start = None
         return out
 
