@@ -52,7 +52,7 @@ def _free(name: str, sets: list[str], stop: float) -> tuple[np.ndarray, np.ndarr
     """Free vibration of a scenario (ground motion off, initial displacement X0): (t, [q, q'])
     with q the modal coordinates Phi^T M x."""
     s = sc.load(name, [*sets, "ground.scale=0", f"experiment.stop={stop}",
-                       *[f"frame.x0[{i + 1}]={X0[i]!r}" for i in range(3)]])
+                       *[f"frame.x0[{i + 1}]={float(X0[i])!r}" for i in range(3)]])
     s.bound, s.bounds = 1e300, {}
     df = master.run(s).frame()
     x = df[[f"frame.x[{i}]" for i in (1, 2, 3)]].to_numpy()
