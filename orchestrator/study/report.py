@@ -22,6 +22,7 @@ import re
 import shutil
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,7 @@ from orchestrator.analysis.frf import acceleration_frfs, find_peaks_in_bands
 from orchestrator.cosim import scenario as sc
 from orchestrator.errors import MdofError
 from orchestrator.study.ioc_study import FIG_QR, plot_study, run_study, study_points
+from orchestrator.study.stability_section import stability_section
 from orchestrator.sweep import engine as sw
 from structure_fmu.report_numbers import TABLE_5_I, TABLE_5_II, TABLE_5_III
 from structure_fmu.structure import WEIGHT_LB, Structure
@@ -418,7 +420,10 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
     short = () if stop is None else (f"experiment.stop={stop!r}",)
     jobs = [(n, (*o, *short), lbl) for n, o, lbl in jobs]
     say(f"running {len(jobs)} scenarios on {workers} processes")
-    runs = run_all(jobs, workers, out / "runs")
+    with ThreadPoolExecutor(1) as pool:  # the analysis needs no run: beside the runs
+        stability = pool.submit(stability_section, out)
+        runs = run_all(jobs, workers, out / "runs")
+        stability_md = stability.result()
     ec = runs[:len(EL_CENTRO)]
     demos = runs[len(EL_CENTRO):len(EL_CENTRO) + len(DEMOS)]
     wn = runs[len(EL_CENTRO) + len(DEMOS):]
@@ -497,6 +502,7 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
         "", frf_i_tab, "",
         "![Fig. 5-11: efficiency against Q/R and beta](fig5_11.png)",
         "",
+        stability_md,
         "## Stability demonstrations",
         "| demonstration | scenario | verdict (this model) | report |", "|---|---|---|---|",
         *demo_md, "",

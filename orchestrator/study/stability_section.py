@@ -1,0 +1,53 @@
+"""The report's closed-loop analysis section: the stability map (damping of modes 1-3 against
+the delay on the controlled connection) and the delay margins of the shipped controlled
+scenarios, computed by :mod:`orchestrator.analysis.stability` before any run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from orchestrator.analysis import stability as st
+from orchestrator.analysis.closed_loop import make_parts
+from orchestrator.cosim import scenario as sc
+
+#: panels of the stability map: label -> (scenario, overrides)
+MAP = {"LQR 3 modes, compensated 35 ms": ("lqr-3modes-35ms", ()),
+       "LQR 3 modes, uncompensated": ("lqr-3modes-35ms-uncompensated", ()),
+       "IOC closed loop, compensated 35 ms": ("ioc-closed-35ms", ()),
+       "IOC closed loop, uncompensated": ("ioc-closed-35ms", ("controller.delay=0",))}
+
+
+def stability_section(out: Path) -> str:
+    """Write ``stability_map.png`` into ``out``; the section's markdown."""
+    scans = {}
+    for label, (name, sets) in MAP.items():
+        s = sc.load(name, list(sets))
+        parts = make_parts(s)
+        scans[label] = st.delay_scan(s, parts, st.controlled_connection(s, parts))
+    st.plot_stability_map(scans, out / "stability_map.png",
+                          "closed-loop damping against the loop delay (mdof analyze)")
+    rows = ["| scenario | verdict | least-decaying pole (1/s) | delayed connection | nominal "
+            "(ms) | stable interval around it (ms) | every stable interval in 0-150 ms |",
+            "|---|---|---|---|---|---|---|"]
+    names = [n for n in sc.list_scenarios()
+             if not n.startswith("uncontrolled") and not n.endswith("whitenoise")]
+    for name in names:
+        s = sc.load(name)
+        parts = make_parts(s)
+        r = st.analyze(s, parts, margins=False, classical=False, rms=False)
+        for label, scan in st.delay_margins(s, parts).items():
+            m = scan.margin()
+            here = (f"{1e3 * m['stable_from_s']:.0f} - {1e3 * m['stable_to_s']:.0f}"
+                    if m["stable_from_s"] is not None else "unstable")
+            every = ", ".join(f"{1e3 * a:.0f} - {1e3 * b:.0f}" for a, b in
+                              m["stable_intervals_s"]) or "none"
+            rows.append(f"| `{name}` | {'stable' if r['stable'] else 'UNSTABLE'} | "
+                        f"{r['fastest']['origin']}: {r['fastest']['rate_per_s']:+.3f} | "
+                        f"`{label}` | {1e3 * m['delay_s']:.0f} | {here} | {every} |")
+    return "\n".join([
+        "## Closed-loop analysis (`mdof analyze`, before the runs)",
+        "Each scenario's components composed into one discrete loop (docs/analysis.md); one "
+        "connection's delay varied over 0-150 ms in 1 ms steps, the compensation kept as "
+        "designed. Section 4's argument in one picture: compensation moves the stable band "
+        "of delays to contain the loop's 35 ms, and has a lower end too (over-compensation).",
+        "", "![stability map](stability_map.png)", "", *rows, ""])
