@@ -290,8 +290,12 @@ class GroundMotionCore(Core):
 
     def describe(self, h: float, stop: float | None = None) -> Description:
         """One Table: the record (or the white noise drawn from its seed and band, its rms
-        included) in m/s^2, with ``scale`` and ``time_scale`` as the Table's scales."""
+        included) in m/s^2, with ``scale`` and ``time_scale`` as the Table's scales; with the
+        table filter (``table_order`` > 0) the filtered signal itself, scales baked."""
         p = self.params
+        if int(p["table_order"]) > 0:  # the table's tracking filter: scale and time enter it
+            tab = Table("record", "ag", self._t, self._a)
+            return Description(self.MODEL, h, self.t, [], ["ag"], [tab])
         tab = Table("record", "ag", self._t_raw, self._a_raw, float(p["scale"]),
                     float(p["time_scale"]))
         return Description(self.MODEL, h, self.t, [], ["ag"], [tab],

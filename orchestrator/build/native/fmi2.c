@@ -1,0 +1,314 @@
+/* FMI 2.0 co-simulation plumbing of the mdof native runtime (one translation unit:
+ * the runtime and the generated model data are included). FMI2_FUNCTION_PREFIX renames
+ * the exported functions for static linking. */
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "mdof_runtime.c"
+#include "model_data.c"
+
+static int mdof_port_index(mdof_inst *in, int vr, const char *what) {
+    if (vr < 0 || vr >= in->m->n_ports) {
+        mdof_log(in, MDOF_ERROR, "%s: no variable with this value reference (%d)", what, vr);
+        return -1;
+    }
+    return vr;
+}
+
+typedef struct {
+    mdof_inst *rt;
+    fmi2CallbackFunctions cb;
+    fmi2Boolean logging;
+} inst2;
+
+static void mdof_log2(void *env, int status, const char *message) {
+    inst2 *c = (inst2 *)env;
+    if (c->cb.logger)
+        c->cb.logger(c->cb.componentEnvironment, c->rt ? c->rt->name : "", (fmi2Status)status,
+                     status >= MDOF_ERROR ? "logStatusError" : "logStatusWarning", "%s",
+                     message);
+}
+
+static void fail2(const fmi2CallbackFunctions *cb, fmi2String name, const char *message) {
+    if (cb && cb->logger)
+        cb->logger(cb->componentEnvironment, name ? name : "", fmi2Error, "logStatusError",
+                   "%s", message);
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    (void)nCategories; (void)categories;
+    if (!c) return fmi2Error;
+    ((inst2 *)c)->logging = loggingOn;
+    return fmi2OK;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn) {
+    inst2 *c;
+    (void)fmuResourceLocation; (void)visible;
+    if (fmuType != fmi2CoSimulation) {
+        fail2(functions, instanceName, "this native FMU supports co-simulation only");
+        return NULL;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, MDOF_MODEL.token) != 0) {
+        fail2(functions, instanceName, "GUID mismatch: the modelDescription and the binary "
+              "come from different exports");
+        return NULL;
+    }
+    c = (inst2 *)calloc(1, sizeof *c);
+    if (!c) return NULL;
+    if (functions) c->cb = *functions;
+    c->logging = loggingOn;
+    c->rt = mdof_new(&MDOF_MODEL, instanceName ? instanceName : "", mdof_log2, c);
+    if (!c->rt) { free(c); return NULL; }
+    return c;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    if (!c) return;
+    mdof_free_inst(((inst2 *)c)->rt);
+    free(c);
+}
+
+#define RT (((inst2 *)c)->rt)
+#define CHECK if (!c) return fmi2Error
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
+    CHECK;
+    RT->start = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    CHECK;
+    RT->phase = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    CHECK;
+    return (fmi2Status)mdof_exit_init(RT);
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    CHECK;
+    RT->phase = 3;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    CHECK;
+    memset(RT->mem, 0, mdof_state_size(RT) * sizeof(double));
+    mdof_load_defaults(RT);
+    return fmi2OK;
+}
+
+static fmi2Status get2(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       int type, fmi2Real *r, fmi2Integer *iv, fmi2Boolean *b) {
+    size_t k;
+    CHECK;
+    for (k = 0; k < nvr; k++) {
+        int i = mdof_port_index(RT, (int)vr[k], "get");
+        double v;
+        if (i < 0) return fmi2Error;
+        if (MDOF_MODEL.ports[i].type != type) {
+            mdof_log(RT, MDOF_ERROR, "%s: get with the wrong type", MDOF_MODEL.ports[i].name);
+            return fmi2Error;
+        }
+        if (mdof_get_value(RT, i, &v)) return fmi2Error;
+        if (r) r[k] = v;
+        else if (iv) iv[k] = (fmi2Integer)v;
+        else b[k] = v != 0 ? fmi2True : fmi2False;
+    }
+    return fmi2OK;
+}
+
+static fmi2Status set2(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, int type,
+                       const fmi2Real *r, const fmi2Integer *iv, const fmi2Boolean *b) {
+    size_t k;
+    CHECK;
+    for (k = 0; k < nvr; k++) {
+        int i = mdof_port_index(RT, (int)vr[k], "set");
+        double v;
+        if (i < 0) return fmi2Error;
+        if (MDOF_MODEL.ports[i].type != type) {
+            mdof_log(RT, MDOF_ERROR, "%s: set with the wrong type", MDOF_MODEL.ports[i].name);
+            return fmi2Error;
+        }
+        v = r ? r[k] : iv ? (double)iv[k] : (b[k] ? 1.0 : 0.0);
+        if (mdof_set_value(RT, i, v)) return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[]) {
+    return get2(c, vr, nvr, MDOF_REAL, value, NULL, NULL);
+}
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[]) {
+    return get2(c, vr, nvr, MDOF_INTEGER, NULL, value, NULL);
+}
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[]) {
+    return get2(c, vr, nvr, MDOF_BOOLEAN, NULL, NULL, value);
+}
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[]) {
+    size_t k;
+    CHECK;
+    for (k = 0; k < nvr; k++) {
+        int i = mdof_port_index(RT, (int)vr[k], "get");
+        if (i < 0 || MDOF_MODEL.ports[i].type != MDOF_STRING) return fmi2Error;
+        value[k] = RT->ps[i];
+    }
+    return fmi2OK;
+}
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[]) {
+    return set2(c, vr, nvr, MDOF_REAL, value, NULL, NULL);
+}
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[]) {
+    return set2(c, vr, nvr, MDOF_INTEGER, NULL, value, NULL);
+}
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[]) {
+    return set2(c, vr, nvr, MDOF_BOOLEAN, NULL, NULL, value);
+}
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[]) {
+    size_t k;
+    CHECK;
+    for (k = 0; k < nvr; k++) {
+        int i = mdof_port_index(RT, (int)vr[k], "set");
+        if (i < 0 || mdof_set_string(RT, i, value[k])) return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+/* FMU state: a copy of the state vector (header, signals, block states) */
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) {
+    size_t n;
+    CHECK;
+    n = mdof_state_size(RT);
+    if (!*s) *s = malloc((n + 1) * sizeof(double));
+    if (!*s) return fmi2Error;
+    ((double *)*s)[0] = (double)RT->phase;
+    memcpy((double *)*s + 1, RT->mem, n * sizeof(double));
+    return fmi2OK;
+}
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
+    CHECK;
+    if (!s) return fmi2Error;
+    RT->phase = (int)((double *)s)[0];
+    memcpy(RT->mem, (double *)s + 1, mdof_state_size(RT) * sizeof(double));
+    RT->mem[2] = 1;
+    return fmi2OK;
+}
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
+    CHECK;
+    if (s) { free(*s); *s = NULL; }
+    return fmi2OK;
+}
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *size) {
+    (void)s;
+    CHECK;
+    *size = (mdof_state_size(RT) + 1) * sizeof(double);
+    return fmi2OK;
+}
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte data[],
+                                 size_t size) {
+    CHECK;
+    if (!s || size < (mdof_state_size(RT) + 1) * sizeof(double)) return fmi2Error;
+    memcpy(data, s, (mdof_state_size(RT) + 1) * sizeof(double));
+    return fmi2OK;
+}
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte data[], size_t size,
+                                   fmi2FMUstate *s) {
+    size_t n;
+    CHECK;
+    n = (mdof_state_size(RT) + 1) * sizeof(double);
+    if (size != n) {
+        mdof_log(RT, MDOF_ERROR, "%s: serialized FMU state of the wrong size",
+                 MDOF_MODEL.identifier);
+        return fmi2Error;
+    }
+    if (!*s) *s = malloc(n);
+    if (!*s) return fmi2Error;
+    memcpy(*s, data, n);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[],
+                                        size_t nu, const fmi2ValueReference z[], size_t nz,
+                                        const fmi2Real dv[], fmi2Real dz[]) {
+    (void)u; (void)nu; (void)z; (void)nz; (void)dv; (void)dz;
+    CHECK;
+    mdof_log(RT, MDOF_ERROR, "%s: no directional derivatives (providesDirectionalDerivative "
+             "is false)", MDOF_MODEL.identifier);
+    return fmi2Error;
+}
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[]) {
+    (void)vr; (void)nvr; (void)order; (void)value;
+    CHECK;
+    mdof_log(RT, MDOF_ERROR, "%s: canInterpolateInputs is false", MDOF_MODEL.identifier);
+    return fmi2Error;
+}
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[],
+                                        fmi2Real value[]) {
+    (void)vr; (void)nvr; (void)order; (void)value;
+    CHECK;
+    mdof_log(RT, MDOF_ERROR, "%s: maxOutputDerivativeOrder is 0", MDOF_MODEL.identifier);
+    return fmi2Error;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
+    (void)noSetPrior;
+    CHECK;
+    return (fmi2Status)mdof_step(RT, t, h);
+}
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    CHECK;
+    return fmi2Error;  /* doStep never returns fmi2Pending */
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    (void)s; (void)value;
+    CHECK;
+    return fmi2Discard;
+}
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    CHECK;
+    if (s == fmi2LastSuccessfulTime) { *value = RT->mem[0]; return fmi2OK; }
+    return fmi2Discard;
+}
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    (void)s; (void)value;
+    CHECK;
+    return fmi2Discard;
+}
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    CHECK;
+    if (s == fmi2Terminated) { *value = RT->mem[3] != 0 ? fmi2True : fmi2False; return fmi2OK; }
+    return fmi2Discard;
+}
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    (void)s; (void)value;
+    CHECK;
+    return fmi2Discard;
+}
