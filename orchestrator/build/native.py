@@ -74,6 +74,7 @@ TYPES = {"Real": 1, "Integer": 2, "Boolean": 3, "String": 4}
 SET, NEG, RATIO = 1, 2, 3
 FIXED, NO_ZERO, NO_NEGATIVE = 1, 2, 4
 REFERENCE = "documentation/reference.csv"
+KEY_MEMBER = "documentation/export.txt"
 
 
 def native_dir() -> Path:
@@ -235,6 +236,11 @@ class Export:
     flags: dict[str, int]
     rules: list[Rule]
     reexport: str
+    shown: dict[str, str] = field(default_factory=dict)  # String values as written
+
+    def value(self, name: str) -> Any:
+        """A parameter's exported value as the FMU declares it."""
+        return self.shown.get(name, self.params[name])
 
     @property
     def model(self) -> str:
@@ -401,8 +407,16 @@ def make_export(core: type[Core], params: dict[str, Any] | None = None, h: float
     except (ValueError, KeyError, TypeError) as exc:
         raise MdofError(f"--native: {core.MODEL}: {exc}") from None
     flags, rules = _probe(core, full, h, start, stop, flat, calc)
-    return Export(core, full, h, start, stop, desc, flat, calc, flags, rules,
-                  reexport or "mdof build --native --scenario SCENARIO")
+    ex = Export(core, full, h, start, stop, desc, flat, calc, flags, rules,
+                reexport or "mdof build --native --scenario SCENARIO")
+    # a String naming a file is shown by its file name: the data is in the FMU, and the
+    # archive holds no absolute path (the runtime compares file names)
+    for p in core.ports():
+        if p.type == "String" and p.causality == "parameter":
+            v = str(full[p.name])
+            if ("/" in v or "\\" in v) and Path(v).is_file():
+                ex.shown[p.name] = Path(v).name
+    return ex
 
 
 # -- generated C ------------------------------------------------------------------------------
@@ -441,7 +455,7 @@ def model_data(ex: Export, token: str) -> str:
     port_items = []
     for p in ports:
         if p.causality == "parameter":
-            value = ex.params[p.name]
+            value = ex.value(p.name)
         elif p.causality == "calculatedParameter":
             value = ex.calc[p.name]
         else:
@@ -518,7 +532,7 @@ def md2(ex: Export, guid: str) -> bytes:
     for sv in root.find("ModelVariables"):
         p = ports[sv.get("name")]
         if p.causality == "parameter":
-            sv[0].set("start", _fmt(ex.params[p.name], p.type))
+            sv[0].set("start", _fmt(ex.value(p.name), p.type))
     indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8") + b"\n"
 
@@ -537,7 +551,7 @@ def md3(ex: Export, token: str) -> bytes:
         p = v.first
         if p.causality != "parameter":
             continue
-        vals = [ex.params[q.name] for q in v.ports]
+        vals = [ex.value(q.name) for q in v.ports]
         if p.type == "String":
             el.find("Start").set("value", str(vals[0]))
         else:
@@ -678,6 +692,8 @@ def native_contents(ex: Export, version: int) -> tuple[str, dict[str, bytes]]:
     if version == 3:
         files["sources/buildDescription.xml"] = build_description3(ex.model).encode()
     files[REFERENCE] = ref
+    files[KEY_MEMBER] = (f"export key {export_key(ex.core, ex.params, ex.h, ex.start, ex.stop)}\n"
+                         f"re-export: {ex.reexport}\n").encode()
     plat = {"linux64": "x86_64-linux", "win64": "x86_64-windows"}
     for platform, cc in compilers().items():
         lib = compile_sources(src, main, platform, cc)
@@ -703,8 +719,55 @@ def build_all_native(dest: Path | None = None, only: Iterable[str] | None = None
     dest = Path(dest) if dest else native_dir()
     out: list[Path] = []
     for core in select_cores(only):
-        ex = make_export(core, reexport=f"mdof build --native --scenario SCENARIO (or mdof run "
-                                        f"--native); the default export is mdof build --native "
-                                        f"{core.MODEL}")
-        out += build_native(ex, dest, dest / "fmi3")
+        out += ensure_native(core, None, None, None, None, dest / f"{core.MODEL}.fmu",
+                             dest / "fmi3" / f"{core.MODEL}.fmu",
+                             "mdof build --native --scenario SCENARIO (or mdof run --native)")
     return out
+
+
+def export_key(core: type[Core], params: dict[str, Any], h: float, start: float,
+               stop: float) -> str:
+    """What an export depends on: the core's carried sources, the runtime and this builder,
+    the parameters (a file parameter by its content), the step and the experiment."""
+    from orchestrator.build.closure import carried_files
+
+    d = hashlib.sha256(repr((core.MODEL, h, start, stop)).encode())
+    for rel, f in carried_files([core.__module__]):
+        d.update(rel.encode() + b"\0" + f.read_bytes())
+    for f in sorted(SOURCES.iterdir()):
+        d.update(f.name.encode() + b"\0" + f.read_bytes())
+    d.update(Path(__file__).read_bytes())
+    for k in sorted(params):
+        v = params[k]
+        d.update(f"{k}={v!r}".encode())
+        if isinstance(v, str) and ("/" in v or "\\" in v) and Path(v).is_file():
+            d.update(Path(v).read_bytes())
+    return d.hexdigest()[:24]
+
+
+def _key_of(fmu: Path) -> str | None:
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            return z.read(KEY_MEMBER).decode().split()[2]
+    except (OSError, KeyError, IndexError, zipfile.BadZipFile):
+        return None
+
+
+def ensure_native(core: type[Core], params: dict[str, Any] | None, h: float | None,
+                  start: float | None, stop: float | None, out2: Path, out3: Path,
+                  reexport: str | None = None) -> tuple[Path, Path]:
+    """The FMI 2 and FMI 3 native FMUs ``out2`` / ``out3`` of ``core`` at these parameters,
+    built unless they exist with the same export key."""
+    t0, t1, h0 = core.DEFAULT_EXPERIMENT
+    h, start, stop = (float(h0 if h is None else h), float(t0 if start is None else start),
+                      float(t1 if stop is None else stop))
+    full = {p.name: p.start for p in core.ports() if p.causality == "parameter"}
+    full.update(params or {})
+    key = export_key(core, full, h, start, stop)
+    if _key_of(out2) == key and _key_of(out3) == key:
+        return out2, out3
+    ex = make_export(core, params, h, start, stop, reexport)
+    return (write_archive(native_contents(ex, 2)[1], out2),
+            write_archive(native_contents(ex, 3)[1], out3))

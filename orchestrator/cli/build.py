@@ -49,9 +49,58 @@ def _shim() -> str:
     return describe()
 
 
-@command("build", "build every FMU into fmus/")
+@command("build", "build every FMU into fmus/ (--native: C FMUs into fmus/native/)")
 def _build(p: argparse.ArgumentParser):
-    return _builder(p, "fmus/", _build_fmi2, "FMUs", _shim)
+    p.add_argument("--native", action="store_true",
+                   help="native FMI 2.0 and 3.0 FMUs (libc and libm only, docs/native.md) into "
+                        "fmus/native/ and fmus/native/fmi3/")
+    p.add_argument("--scenario", help="with --native: every component of this scenario at its "
+                                      "resolved parameters and step, into fmus/native/<name>/")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   help="with --scenario: overrides, as for mdof run")
+    plain = _builder(p, "fmus/", _build_fmi2, "FMUs", _shim)
+
+    def run(a):
+        if not a.native:
+            if a.scenario or a.sets:
+                raise MdofError("--scenario and --set need --native")
+            return plain(a)
+        t0 = time.perf_counter()
+        if a.scenario:
+            out = _build_native_scenario(a.scenario, a.sets, a.dest)
+        else:
+            from orchestrator.build.native import build_all_native
+
+            try:
+                out = build_all_native(a.dest, a.models or None)
+            except KeyError as exc:
+                raise MdofError(str(exc.args[0])) from None
+        for f in out:
+            print(f"built {f}")
+        print(f"{len(out)} native FMUs in {time.perf_counter() - t0:.1f} s; they need only libc "
+              "and libm (docs/native.md); in a scenario name them native:MODEL")
+        return 0
+
+    return run
+
+
+def _build_native_scenario(scenario: str, sets: list[str], dest: str | None) -> list[Path]:
+    from orchestrator.build.native import native_dir
+    from orchestrator.cosim.resolve import _model_of, native_fmu
+    from orchestrator.cosim.scenario import load
+
+    s = load(scenario, sets)
+    folder = Path(dest) if dest else native_dir() / s.name
+    out = []
+    for name, comp in s.components.items():
+        model = _model_of(comp.fmu)
+        if model is None:
+            print(f"mdof: {name}: {comp.fmu} is not a model of this source tree: skipped",
+                  file=sys.stderr)
+            continue
+        out.append(native_fmu(s, name, model, comp.parameters, comp.step_multiple, False, folder))
+        out.append(folder / "fmi3" / f"{name}.fmu")
+    return out
 
 
 @command("build3", "build every FMU as FMI 3.0 into fmus/fmi3/")

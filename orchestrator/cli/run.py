@@ -19,6 +19,9 @@ def _run(p: argparse.ArgumentParser):
                         "comp.step_multiple=N, SET.param=V (see docs/scenarios.md)")
     p.add_argument("--out", help="output folder (default: results/<scenario>-<time>)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--native", action="store_true",
+                   help="every component as a native FMU specialized to its parameters and step "
+                        "(docs/native.md)")
 
     def run(a):
         if a.scenario is None:
@@ -28,6 +31,10 @@ def _run(p: argparse.ArgumentParser):
         from orchestrator.cosim.scenario import load
 
         s = load(a.scenario, a.sets)
+        if a.native:
+            from orchestrator.cosim.resolve import as_native
+
+            s = as_native(s)
         res = run_scenario(s, progress=False if a.no_progress else None)
         out = res.write(Path(a.out) if a.out else default_out(s.name))
         summ = res.summary()
@@ -53,7 +60,7 @@ def _report(a) -> int:
     out = Path(a.out) if a.out else Path("results")
     if a.sets:
         raise MdofError("--set needs a scenario: mdof run SCENARIO --set KEY=VALUE")
-    build_report(out, progress=not a.no_progress)
+    build_report(out, progress=not a.no_progress, native=a.native)
     print(f"report: {out / 'report.md'} (also report.html, report.json)")
     return 0
 

@@ -5,6 +5,9 @@ The only module of the co-simulation layer that reaches :mod:`orchestrator.build
 * ``Frame``: the FMI 2.0 build in the fmus folder (``mdof build``), rebuilt when missing or
   stale (its GUID differs from what the current source gives);
 * ``fmi3:Frame``: the FMI 3.0 build in fmus/fmi3 (``mdof build3``), the same way;
+* ``native:Frame`` / ``native3:Frame``: the native FMI 2.0 / 3.0 build at the default
+  parameters and step in fmus/native (``mdof build --native``, :mod:`orchestrator.build.native`);
+  :func:`as_native` specializes every component of a scenario instead;
 * anything else: a path to a ``.fmu`` file, relative to the scenario's folder.
 """
 
@@ -21,6 +24,8 @@ from orchestrator.errors import MdofError
 from orchestrator.host.archive import md_attribute
 
 FMI3_PREFIX = "fmi3:"
+NATIVE_PREFIX = "native:"
+NATIVE3_PREFIX = "native3:"
 _FRESH: set[tuple[str, str]] = set()  # (standard, model) checked against the source already
 
 
@@ -44,8 +49,25 @@ def _built(model: str, fmi3_build: bool) -> Path | None:
     return built
 
 
+def _native_default(model: str, fmi3_build: bool) -> Path:
+    from orchestrator.build import native
+
+    core = {c.MODEL: c for c in all_cores()}.get(model)
+    if core is None:
+        raise MdofError(f"unknown native model {model!r}; known: "
+                        f"{', '.join(c.MODEL for c in all_cores())}")
+    dest = native.native_dir()
+    out = native.ensure_native(core, None, None, None, None, dest / f"{model}.fmu",
+                               dest / "fmi3" / f"{model}.fmu",
+                               "mdof build --native --scenario SCENARIO (or mdof run --native)")
+    return out[1] if fmi3_build else out[0]
+
+
 def resolve_fmu(ref: str, base: Path | None = None) -> Path:
     """The FMU file of a scenario's ``fmu`` entry (see the module docstring)."""
+    for prefix, three in ((NATIVE_PREFIX, False), (NATIVE3_PREFIX, True)):
+        if ref.startswith(prefix):
+            return _native_default(ref[len(prefix):], three)
     if ref.startswith(FMI3_PREFIX):
         model = ref[len(FMI3_PREFIX):]
         built = _built(model, True)
@@ -80,4 +102,54 @@ def as_fmi3(s: Scenario) -> Scenario:
     for comp in out.components.values():
         if comp.fmu in models:
             comp.fmu = f"{FMI3_PREFIX}{comp.fmu}"
+    return out
+
+
+def _model_of(ref: str) -> str | None:
+    models = {c.MODEL for c in all_cores()}
+    for prefix in (FMI3_PREFIX, NATIVE_PREFIX, NATIVE3_PREFIX, ""):
+        if ref.startswith(prefix) and ref[len(prefix):] in models:
+            return ref[len(prefix):]
+    return None
+
+
+def native_fmu(s: Scenario, name: str, model: str, params: dict, multiple: int = 1,
+               fmi3_build: bool = False, dest: Path | None = None) -> Path:
+    """The native FMU of ``model`` specialized to ``params`` (file parameters resolved against
+    the scenario's folder) at the step ``multiple`` x h of scenario ``s``; built into
+    ``dest`` (default: a folder per export key under fmus/native/specialized) unless there."""
+    from orchestrator.build import native
+    from orchestrator.cosim.scenario import file_parameter
+
+    core = {c.MODEL: c for c in all_cores()}[model]
+    types = {p.name: p.type for p in core.ports()}
+    full = {}
+    for k, v in params.items():
+        if types.get(k) == "String":
+            f = file_parameter(v, s.base_dir)
+            v = str(f) if f is not None else v
+        full[k] = v
+    h = s.step * multiple
+    reexport = f"mdof build --native --scenario {s.name} (with your --set overrides)"
+    if dest is None:
+        allp = {p.name: p.start for p in core.ports() if p.causality == "parameter"}
+        allp.update(full)
+        key = native.export_key(core, allp, h, s.start, s.stop)
+        dest = native.native_dir() / "specialized" / key
+    out2, out3 = native.ensure_native(core, full, h, s.start, s.stop, dest / f"{name}.fmu",
+                                      dest / "fmi3" / f"{name}.fmu", reexport)
+    return out3 if fmi3_build else out2
+
+
+def as_native(s: Scenario, fmi3_build: bool = False, dest: Path | None = None) -> Scenario:
+    """A copy of scenario ``s`` whose components built from this source tree are native FMUs
+    specialized to their resolved parameters and communication step (``mdof run --native``).
+    FMUs given by path are kept."""
+    out = copy.deepcopy(s)
+    for name, comp in out.components.items():
+        model = _model_of(comp.fmu)
+        if model is None:
+            continue
+        comp.fmu = str(native_fmu(s, name, model, comp.parameters, comp.step_multiple,
+                                  fmi3_build, dest))
     return out

@@ -398,8 +398,19 @@ def run_json(r: Run) -> dict[str, Any]:
             "peak_force_n": 0.0 if math.isnan(f) else f, "diverged": r.diverged}
 
 
+def native_overrides(name: str, overrides: tuple[str, ...]) -> tuple[str, ...]:
+    """``comp.fmu=...`` overrides that swap every component of a scenario for its native FMU
+    specialized to the scenario (:func:`orchestrator.cosim.resolve.as_native`)."""
+    from orchestrator.cosim.resolve import as_native
+
+    s = sc.load(name, list(overrides))
+    ns = as_native(s)
+    return tuple(f"{c}.fmu={ns.components[c].fmu}" for c in s.components
+                 if ns.components[c].fmu != s.components[c].fmu)
+
+
 def build_report(out: Path, workers: int = 2, progress: bool = True,
-                 stop: float | None = None) -> dict[str, Any]:
+                 stop: float | None = None, native: bool = False) -> dict[str, Any]:
     """Run the experiment set and write report.md, report.html, report.json and PNGs.
 
     ``stop`` shortens every run (and the study) to that many seconds: a quick check of the
@@ -417,6 +428,9 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
             + [(n, o, lbl) for n, o, lbl in WHITE_NOISE])
     short = () if stop is None else (f"experiment.stop={stop!r}",)
     jobs = [(n, (*o, *short), lbl) for n, o, lbl in jobs]
+    if native:  # the 14 runs on native FMUs; the Fig. 5-11 study stays on the pythonfmu FMUs
+        say("exporting the native FMUs of every run")
+        jobs = [(n, (*o, *native_overrides(n, o)), lbl) for n, o, lbl in jobs]
     say(f"running {len(jobs)} scenarios on {workers} processes")
     runs = run_all(jobs, workers, out / "runs")
     ec = runs[:len(EL_CENTRO)]
