@@ -292,16 +292,19 @@ def _probe(core: type[Core], params: dict[str, Any], h: float, start: float, sto
     flags: dict[str, int] = {}
     rules: list[Rule] = []
 
-    def run(name: str, q: Any) -> tuple[Flat, dict[str, Any]] | None:
+    def run_many(changes: dict[str, Any]) -> tuple[Flat, dict[str, Any]] | None:
         try:
             with warnings.catch_warnings(), np.errstate(all="ignore"):
                 warnings.simplefilter("ignore")
-                _, f, c = _describe(core, {**params, name: q}, h, start, stop)
+                _, f, c = _describe(core, {**params, **changes}, h, start, stop)
         except Exception:
             return None
         if f.structure() != base.structure() or not f.same_data(base):
             return None
         return f, c
+
+    def run(name: str, q: Any) -> tuple[Flat, dict[str, Any]] | None:
+        return run_many({name: q})
 
     def values(f: Flat, c: dict[str, Any]) -> list[float]:
         return [*f.pool, *(float(c[n]) for n in calc_names)]
@@ -339,7 +342,45 @@ def _probe(core: type[Core], params: dict[str, Any], h: float, start: float, sto
                 rules += found
                 continue
         flags[p.name] = FIXED
+    # parameters interact (trip_on_limit acts only with a stroke limit): change every tunable
+    # one at once and check that the rules still predict the description; if not, the
+    # parameters without rules are fixed, then all
+    for attempt in range(2):
+        tunable = [p for p in ports if p.causality == "parameter" and not flags[p.name] & FIXED]
+        if not tunable or _joint_ok(run_many, values, tunable, params, rules, v_base,
+                                    len(base.pool), calc_names, index):
+            break
+        with_rules = {r.port for r in rules}
+        for p in tunable:
+            if attempt == 1 or index[p.name] not in with_rules:
+                flags[p.name] = FIXED
+        rules = [r for r in rules if not flags[ports[r.port].name] & FIXED]
     return flags, rules
+
+
+def _rule_value(r: Rule, q: float) -> float:
+    if r.kind == RATIO:
+        return r.v0 * q / r.p0
+    if r.zero_inf and q == 0:
+        return -math.inf if r.kind == NEG else math.inf
+    return -q if r.kind == NEG else q
+
+
+def _joint_ok(run_many: Any, values: Any, tunable: list, params: dict[str, Any],
+              rules: list[Rule], v_base: list[float], n_pool: int, calc_names: list[str],
+              index: dict[str, int]) -> bool:
+    changes = {p.name: _probe_values(params[p.name], p.type)[0] for p in tunable}
+    r = run_many(changes)
+    if r is None:
+        return False
+    got = values(*r)
+    want = list(v_base)
+    names = [p.name for p in tunable]
+    for rule in rules:
+        q = float(changes[names[[index[n] for n in names].index(rule.port)]])
+        want[_slot(rule, n_pool, calc_names, index)] = _rule_value(rule, q)
+    return all(g == w or abs(g - w) <= 1e-12 * max(abs(g), abs(w)) for g, w in zip(got, want,
+                                                                                   strict=True))
 
 
 def _at_zero(r: Rule, v: float) -> bool:

@@ -6,6 +6,13 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#ifdef FMI2_FUNCTION_PREFIX
+/* the prefix, also with headers whose fmi2FullName ignores it (fmpy's copy) */
+#undef fmi2FullName
+#define mdof_paste(a, b) a##b
+#define mdof_paste2(a, b) mdof_paste(a, b)
+#define fmi2FullName(name) mdof_paste2(FMI2_FUNCTION_PREFIX, name)
+#endif
 #include "mdof_runtime.c"
 #include "model_data.c"
 
@@ -23,18 +30,26 @@ typedef struct {
     fmi2Boolean logging;
 } inst2;
 
+/* the message is passed as the format, '%' doubled: hosts that format it and hosts that
+ * print it as it is (a ctypes logger cannot read varargs) both show the text */
 static void mdof_log2(void *env, int status, const char *message) {
     inst2 *c = (inst2 *)env;
+    char buf[1300];
+    size_t i, j = 0;
+    for (i = 0; message[i] && j + 2 < sizeof buf; i++) {
+        if (message[i] == '%') buf[j++] = '%';
+        buf[j++] = message[i];
+    }
+    buf[j] = 0;
     if (c->cb.logger)
         c->cb.logger(c->cb.componentEnvironment, c->rt ? c->rt->name : "", (fmi2Status)status,
-                     status >= MDOF_ERROR ? "logStatusError" : "logStatusWarning", "%s",
-                     message);
+                     status >= MDOF_ERROR ? "logStatusError" : "logStatusWarning", buf);
 }
 
 static void fail2(const fmi2CallbackFunctions *cb, fmi2String name, const char *message) {
     if (cb && cb->logger)
         cb->logger(cb->componentEnvironment, name ? name : "", fmi2Error, "logStatusError",
-                   "%s", message);
+                   message);
 }
 
 const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
