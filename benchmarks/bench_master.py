@@ -1,8 +1,11 @@
 """Master speed and memory: `uncontrolled` plus a delayed feedback loop, 6 FMUs, 31.18 s at 1 ms.
 
-Prints the master's wall time and per-step cost and, in the same run, a plain numpy loop of
-the same discrete system (same matrices, same order of operations), their ratio (target
-<= 8x) and the master's peak memory (target <= 300 MB, measured in a fresh subprocess).
+Prints the master's wall time and per-step cost with the pythonfmu FMUs and with the native
+FMUs (docs/native.md) and, in the same run, a plain numpy loop of the same discrete system
+(same matrices, same order of operations), the ratios (targets <= 8x pythonfmu, <= 3x native),
+the native loop's breakdown (FMI calls per step and their cost through ctypes, the master's
+own bookkeeping, libcosim on the same FMUs, each FMU's doStep in a C host) and the master's
+peak memory (target <= 300 MB, measured in a fresh subprocess).
 
     python benchmarks/bench_master.py
 """
@@ -34,11 +37,16 @@ SCENARIO = {
 }
 
 
-def master_run() -> tuple[float, int, dict]:
+def master_run(native: bool = False) -> tuple[float, int, dict]:
     import orchestrator
+    from orchestrator.cosim.resolve import as_native
+    from orchestrator.cosim.scenario import load
 
-    orchestrator.run(SCENARIO, ["experiment.stop=0.5"])  # warm: build, extract, import
-    r = orchestrator.run(SCENARIO)
+    s = load(SCENARIO)
+    if native:
+        s = as_native(s)  # specialized native FMUs (exported once, cached)
+    orchestrator.run(s, ["experiment.stop=0.5"])  # warm: build, extract, import
+    r = orchestrator.run(s)
     assert r.ok, r.message
     return r.wall_time_s, r.steps, {"x3_peak": r.peak("frame.x[3]"), "n_fmus": len(r.fmus)}
 
@@ -86,6 +94,87 @@ def numpy_loop() -> tuple[float, int, float]:
     return wall, n, float(np.abs(x3).max())
 
 
+def native_breakdown(steps: int) -> dict:
+    """The native loop's costs: one fmi2GetReal through ctypes (no model work), a doStep of
+    each FMU through ctypes, the same loop in libcosim, each FMU's doStep in a C host."""
+    import ctypes
+    import shutil
+    from pathlib import Path
+
+    import orchestrator.cosim.master as m
+    from orchestrator.cosim.resolve import as_native
+    from orchestrator.cosim.scenario import load
+
+    out: dict = {}
+    s = as_native(load(SCENARIO))
+    plan = m.build_plan(s)
+    try:
+        a = plan.actions[0]
+        i = a.inst
+        n = 50000
+        t0 = time.perf_counter()
+        for _ in range(n):
+            i.get_real(i.c, a.vrs, a.n, a.buf)
+        out["get_us"] = 1e6 * (time.perf_counter() - t0) / n
+        out["calls_per_step"] = len(plan.actions) + len(plan.instances)
+        steps_us = {}
+        for name, inst in plan.instances.items():
+            t0 = time.perf_counter()
+            for k in range(n):
+                inst.do_step(inst.c, k * 1e-3, 1e-3)
+            steps_us[name] = 1e6 * (time.perf_counter() - t0) / n
+        out["doStep_ctypes_us"] = steps_us
+    finally:
+        for inst in plan.instances.values():
+            inst.free()
+    try:  # libcosim: the same six FMUs and connections, no delay (libcosim has none), 1 ms
+        from libcosimpy.CosimExecution import CosimExecution
+        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+        from libcosimpy.CosimSlave import CosimLocalSlave
+
+        log_output_level(CosimLogLevel.ERROR)
+        ex = CosimExecution.from_step_size(step_size=int(1e6))
+        idx, vrs = {}, {}
+        for name, comp in s.components.items():
+            idx[name] = ex.add_local_slave(CosimLocalSlave(fmu_path=comp.fmu, instance_name=name))
+            vrs[name] = {v.name.decode(): v.reference for v in ex.slave_variables(idx[name])}
+        for c in s.connections:
+            ex.connect_real_variables(idx[c.src], vrs[c.src][c.src_var], idx[c.dst],
+                                      vrs[c.dst][c.dst_var])
+        t0 = time.perf_counter()
+        assert ex.simulate_until(int(round(steps * 1e-3 * 1e9)))
+        out["libcosim_s"] = time.perf_counter() - t0
+    except ImportError:
+        out["libcosim_s"] = None
+    cc = shutil.which("gcc")
+    if cc:  # each FMU's doStep in the C host of tests/c_host (two instances + half again)
+        import subprocess
+        import tempfile
+
+        import fmpy
+        from fmpy import read_model_description
+
+        root = Path(__file__).resolve().parents[1]
+        tmp = Path(tempfile.mkdtemp())
+        exe = tmp / "host"
+        subprocess.run([cc, "-O2", "-o", str(exe), str(root / "tests/c_host/native_host.c"),
+                        "-I", str(Path(fmpy.__file__).parent / "c-code"), "-ldl", "-lm"],
+                       check=True)
+        c_us = {}
+        for name, comp in s.components.items():
+            md = read_model_description(comp.fmu)
+            d = Path(fmpy.extract(comp.fmu, unzipdir=str(tmp / name)))
+            so = d / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+            ins = ",".join(f"{v.valueReference}:1" for v in md.modelVariables
+                           if v.causality == "input") or "-"
+            t0 = time.perf_counter()
+            subprocess.run([str(exe), str(steps), "0.001", "2", str(so), md.guid, ins, "-"],
+                           check=True, capture_output=True)
+            c_us[name] = 1e6 * (time.perf_counter() - t0) / (2.5 * steps)
+        out["doStep_c_host_us"] = c_us
+    return out
+
+
 def fmi_call_floor() -> tuple[float, int]:
     """Cost of one fmi2GetReal through pythonfmu's binary (1 variable, no model work) and the
     number of FMI calls the master makes per step for SCENARIO."""
@@ -117,7 +206,9 @@ def peak_memory_mb() -> float:
 
 def main() -> None:
     wall_m, steps, info = master_run()
+    wall_v, _, info_v = master_run(native=True)
     wall_n, _, x3 = numpy_loop()
+    nb = native_breakdown(steps)
     mem = peak_memory_mb()
     per_call, calls = fmi_call_floor()
     ratio = wall_m / wall_n
@@ -129,8 +220,28 @@ def main() -> None:
     print(f"FMI floor  : {calls} FMI calls/step x {1e6 * per_call:.2f} us per empty call through "
           f"pythonfmu = {1e6 * calls * per_call:.1f} us/step "
           f"({calls * per_call * steps / wall_n:.1f}x the numpy loop before any model work)")
+    print(f"native     : {wall_v:7.3f} s = {1e6 * wall_v / steps:6.1f} us/step (peak |x3| "
+          f"{info_v['x3_peak']:.6g} m): {wall_v / wall_n:5.2f}x the numpy loop (target <= 3x)")
+    calls_us = nb["calls_per_step"] * nb["get_us"]
+    step_us = sum(nb["doStep_ctypes_us"].values())
+    print(f"  FMI calls: {nb['calls_per_step']}/step x {nb['get_us']:.2f} us (ctypes, native) = "
+          f"{calls_us:.1f} us/step; doStep through ctypes per FMU (us): "
+          + ", ".join(f"{k} {v:.2f}" for k, v in nb["doStep_ctypes_us"].items()))
+    book = 1e6 * wall_v / steps - calls_us
+    print(f"  master's own bookkeeping (native per-step cost minus the FMI calls): {book:.1f} "
+          "us/step")
+    if nb.get("doStep_c_host_us"):
+        c_sum = sum(nb["doStep_c_host_us"].values())
+        print("  doStep in a C host (us, incl. set/get of the inputs): "
+              + ", ".join(f"{k} {v:.3f}" for k, v in nb["doStep_c_host_us"].items())
+              + f"; sum {c_sum:.2f} us/step: a compiled stepping path would take about "
+                f"{c_sum * steps / 1e6:.3f} s = {c_sum * steps / 1e6 / wall_n:.2f}x the numpy loop")
+    if nb.get("libcosim_s") is not None:
+        print(f"  libcosim, the same native FMUs (no loop delay): {nb['libcosim_s']:.3f} s = "
+              f"{1e6 * nb['libcosim_s'] / steps:.1f} us/step")
     print(f"peak memory: {mem:6.1f} MB (master process, target <= 300 MB)")
-    print(json.dumps({"master_s": wall_m, "numpy_s": wall_n, "ratio": ratio, "peak_mb": mem,
+    print(json.dumps({"master_s": wall_m, "native_s": wall_v, "native_ratio": wall_v / wall_n,
+                      "native": nb, "numpy_s": wall_n, "ratio": ratio, "peak_mb": mem,
                       "fmi_call_us": 1e6 * per_call, "fmi_calls_per_step": calls,
                       "self_maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 

@@ -446,3 +446,36 @@ def test_win64_under_wine(built, tmp_path):
     assert w.keys() == lx.keys() and len(w) == 4 * len(MODELS)
     for k in lx:
         assert np.allclose(w[k], lx[k], rtol=1e-12, atol=0), k
+
+
+def test_native_ssp_portable_in_fmpy_and_libcosim(built, tmp_path, monkeypatch):
+    """``export-ssp --native``: no absolute path anywhere; runs in fmpy's simulate_ssp and in
+    libcosim from another working directory, equal to the pythonfmu SSP in the same host."""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    from orchestrator.interop.ssp import export_ssp
+
+    sets = ["experiment.stop=1.0"]
+    nat = export_ssp("lqr-3modes-35ms", tmp_path / "n.ssp", sets, native=True).path
+    py = export_ssp("lqr-3modes-35ms", tmp_path / "p.ssp", sets).path
+    with zipfile.ZipFile(nat) as z:
+        for n in z.namelist():
+            data = z.read(n)
+            members = [data]
+            if n.endswith(".fmu"):
+                inner = zipfile.ZipFile(io.BytesIO(data))
+                members = [inner.read(m) for m in inner.namelist() if not m.startswith("binaries/")]
+            for d in members:
+                for root in (str(Path.home()), "/work/", "/tmp/", str(tmp_path)):
+                    assert root.encode() not in d, (n, root)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    rn = simulate_ssp(str(nat), stop_time=1.0, step_size=1e-3)
+    rp = simulate_ssp(str(py), stop_time=1.0, step_size=1e-3)
+    x = "frame.x[3]"
+    assert np.abs(rn[x] - rp[x]).max() <= TOL * np.abs(rp[x]).max()
+    from libcosimpy.CosimExecution import CosimExecution
+
+    ex = CosimExecution.from_ssp_file(str(nat))
+    assert ex.simulate_until(int(1e9))

@@ -254,24 +254,12 @@ def _describe(core: type[Core], params: dict[str, Any], h: float, start: float,
     return desc, flatten(desc), inst.calculated()
 
 
-def _matches(kind: int, v0: float, p0: float, q: float, v: float) -> bool:
-    if kind == SET:
-        return v == q
-    if kind == NEG:
-        return v == -q
-    if p0 == 0:
+def _close(v: float, want: float) -> bool:
+    if v == want:
+        return True
+    if not (math.isfinite(v) and math.isfinite(want)):
         return False
-    want = v0 * q / p0
     return abs(v - want) <= 1e-12 * max(abs(v), abs(want))
-
-
-def _fits(kind: int, v0: float, p0: float, zero_inf: bool) -> bool:
-    """The rule reproduces the exported value itself."""
-    if kind == RATIO:
-        return p0 != 0 and math.isfinite(v0) and v0 != 0
-    if zero_inf:
-        return p0 != 0 or v0 == (math.inf if kind == SET else -math.inf)
-    return v0 == (p0 if kind == SET else -p0)
 
 
 def _probe_values(p0: Any, typ: str) -> list[Any]:
@@ -379,14 +367,11 @@ def _joint_ok(run_many: Any, values: Any, tunable: list, params: dict[str, Any],
     for rule in rules:
         q = float(changes[names[[index[n] for n in names].index(rule.port)]])
         want[_slot(rule, n_pool, calc_names, index)] = _rule_value(rule, q)
-    return all(g == w or abs(g - w) <= 1e-12 * max(abs(g), abs(w)) for g, w in zip(got, want,
-                                                                                   strict=True))
+    return all(_close(g, w) for g, w in zip(got, want, strict=True))
 
 
 def _at_zero(r: Rule, v: float) -> bool:
-    if r.zero_inf:
-        return v == (-math.inf if r.kind == NEG else math.inf)
-    return _matches(r.kind, r.v0, r.p0, 0.0, v)
+    return _close(v, _rule_value(r, 0.0))
 
 
 def _slot(r: Rule, n_pool: int, calc_names: list[str], index: dict[str, int]) -> int:
@@ -398,22 +383,20 @@ def _slot(r: Rule, n_pool: int, calc_names: list[str], index: dict[str, int]) ->
 
 def _rules_of(port: int, p0: float, v0: list[float], probes: list[tuple[float, list[float]]],
               n_pool: int, calc_ports: list[int]) -> list[Rule] | None:
-    """The rules that explain every probe, or None."""
+    """The rules that explain every probe and the exported value, or None."""
     changed = [i for i in range(len(v0)) if any(v[i] != v0[i] for _, v in probes)]
     out = []
     for i in changed:
         target = i if i < n_pool else -1 - calc_ports[i - n_pool]
-        for kind in (SET, NEG, RATIO):
-            for zero_inf in (False, True):
-                if kind == RATIO and zero_inf:
-                    continue
-                if all(_matches(kind, v0[i], p0, q, v[i]) for q, v in probes) and \
-                        _fits(kind, v0[i], p0, zero_inf):
-                    out.append(Rule(port, kind, target, zero_inf, v0[i], p0))
-                    break
-            else:
+        for kind, zero_inf in ((SET, False), (NEG, False), (SET, True), (NEG, True),
+                               (RATIO, False)):
+            if kind == RATIO and (p0 == 0 or not math.isfinite(v0[i]) or v0[i] == 0):
                 continue
-            break
+            r = Rule(port, kind, target, zero_inf, v0[i], p0)
+            if _close(v0[i], _rule_value(r, p0)) and all(_close(v[i], _rule_value(r, q))
+                                                         for q, v in probes):
+                out.append(r)
+                break
         else:
             return None
     return out

@@ -86,14 +86,14 @@ def _build(p: argparse.ArgumentParser):
 
 def _build_native_scenario(scenario: str, sets: list[str], dest: str | None) -> list[Path]:
     from orchestrator.build.native import native_dir
-    from orchestrator.cosim.resolve import _model_of, native_fmu
+    from orchestrator.cosim.resolve import model_of, native_fmu
     from orchestrator.cosim.scenario import load
 
     s = load(scenario, sets)
     folder = Path(dest) if dest else native_dir() / s.name
     out = []
     for name, comp in s.components.items():
-        model = _model_of(comp.fmu)
+        model = model_of(comp.fmu)
         if model is None:
             print(f"mdof: {name}: {comp.fmu} is not a model of this source tree: skipped",
                   file=sys.stderr)

@@ -105,7 +105,7 @@ def as_fmi3(s: Scenario) -> Scenario:
     return out
 
 
-def _model_of(ref: str) -> str | None:
+def model_of(ref: str) -> str | None:
     models = {c.MODEL for c in all_cores()}
     for prefix in (FMI3_PREFIX, NATIVE_PREFIX, NATIVE3_PREFIX, ""):
         if ref.startswith(prefix) and ref[len(prefix):] in models:
@@ -147,7 +147,7 @@ def as_native(s: Scenario, fmi3_build: bool = False, dest: Path | None = None) -
     FMUs given by path are kept."""
     out = copy.deepcopy(s)
     for name, comp in out.components.items():
-        model = _model_of(comp.fmu)
+        model = model_of(comp.fmu)
         if model is None:
             continue
         comp.fmu = str(native_fmu(s, name, model, comp.parameters, comp.step_multiple,

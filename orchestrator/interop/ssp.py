@@ -29,7 +29,7 @@ from xml.etree.ElementTree import Element, SubElement, indent, register_namespac
 
 from fmu_kit.units import UNITS
 from orchestrator.cosim import scenario as sc
-from orchestrator.cosim.resolve import resolve_fmu
+from orchestrator.cosim.resolve import model_of, native_fmu, resolve_fmu
 from orchestrator.errors import MdofError
 from orchestrator.host.archive import model_description, write_archive
 from orchestrator.host.base import fmt
@@ -97,16 +97,26 @@ def _variables(comp: SspComponent) -> dict[str, Any]:
     return {v.name: v for v in comp.md.modelVariables}
 
 
-def plan_export(s: sc.Scenario) -> tuple[list[SspComponent], list[tuple[str, str, str, str]],
-                                          list[str], list[str], list[str]]:
-    """Components, connections, inserted delays, feedthrough connections and warnings."""
+def plan_export(s: sc.Scenario, native: bool = False
+                ) -> tuple[list[SspComponent], list[tuple[str, str, str, str]], list[str],
+                           list[str], list[str]]:
+    """Components, connections, inserted delays, feedthrough connections and warnings.
+
+    ``native``: every component built from this source tree (and every inserted Delay) is its
+    native FMU specialized to the scenario (docs/native.md): the FMUs' start values are the
+    scenario's values, so no parameter bindings are written and no file path is kept."""
     comps: list[SspComponent] = []
     sources: dict[str, Path] = {}
     warnings: list[str] = []
 
     def add(name: str, ref: str, params: dict[str, Any], multiple: int,
             explicit: bool = False) -> SspComponent:
-        path = resolve_fmu(ref, s.base_dir)
+        model = model_of(ref) if native else None
+        if model is not None:
+            path = native_fmu(s, name, model, params, multiple)
+            params = {}
+        else:
+            path = resolve_fmu(ref, s.base_dir)
         md = model_description(path)
         if md.fmiVersion != "2.0" or md.coSimulation is None:
             raise MdofError(f"{s.name}: components.{name}: {path.name} is FMI {md.fmiVersion}; "
@@ -247,7 +257,7 @@ def _ssv(comp: SspComponent) -> bytes:
 
 
 def export_ssp(scenario: str | Path | sc.Scenario, out: str | Path,
-               overrides: list[str] | None = None) -> SspExport:
+               overrides: list[str] | None = None, native: bool = False) -> SspExport:
     """Write scenario ``scenario`` as the SSP 1.0 archive ``out``.
 
     Parameters
@@ -258,6 +268,8 @@ def export_ssp(scenario: str | Path | sc.Scenario, out: str | Path,
         The .ssp file to write (its folder is created).
     overrides : list of str
         ``KEY=VALUE`` assignments as for ``mdof run --set``.
+    native : bool
+        Native FMUs specialized to the scenario (:func:`plan_export`).
 
     Returns
     -------
@@ -265,7 +277,7 @@ def export_ssp(scenario: str | Path | sc.Scenario, out: str | Path,
         The components, connections, inserted delay components and warnings.
     """
     s = scenario if isinstance(scenario, sc.Scenario) else sc.load(scenario, overrides)
-    comps, conns, delays, feedthrough, warnings = plan_export(s)
+    comps, conns, delays, feedthrough, warnings = plan_export(s, native)
     files: dict[str, bytes] = {"SystemStructure.ssd": _ssd(s, comps, conns)}
     for comp in comps:
         files.setdefault(comp.source, comp.fmu.read_bytes())
