@@ -97,7 +97,6 @@ def numpy_loop() -> tuple[float, int, float]:
 def native_breakdown(steps: int) -> dict:
     """The native loop's costs: one fmi2GetReal through ctypes (no model work), a doStep of
     each FMU through ctypes, the same loop in libcosim, each FMU's doStep in a C host."""
-    import ctypes
     import shutil
     from pathlib import Path
 
@@ -223,7 +222,7 @@ def main() -> None:
     print(f"native     : {wall_v:7.3f} s = {1e6 * wall_v / steps:6.1f} us/step (peak |x3| "
           f"{info_v['x3_peak']:.6g} m): {wall_v / wall_n:5.2f}x the numpy loop (target <= 3x)")
     calls_us = nb["calls_per_step"] * nb["get_us"]
-    step_us = sum(nb["doStep_ctypes_us"].values())
+    sum(nb["doStep_ctypes_us"].values())
     print(f"  FMI calls: {nb['calls_per_step']}/step x {nb['get_us']:.2f} us (ctypes, native) = "
           f"{calls_us:.1f} us/step; doStep through ctypes per FMU (us): "
           + ", ".join(f"{k} {v:.2f}" for k, v in nb["doStep_ctypes_us"].items()))

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import io
 import os
 import shutil
@@ -21,6 +22,7 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 import orchestrator
@@ -86,7 +88,7 @@ def _record(tmp: Path) -> Path:
     t = np.arange(0, 6.0, 0.01)
     a = 0.3 * np.sin(2 * np.pi * 2.0 * t) * np.exp(-0.3 * t)
     f = tmp / "pulse.csv"
-    f.write_text("time,acc\n" + "".join(f"{x!r},{y!r}\n" for x, y in zip(t, a, strict=True)))
+    f.write_text("time,acc\n" + "".join(f"{float(x)!r},{float(y)!r}\n" for x, y in zip(t, a, strict=True)))
     return f
 
 
@@ -97,7 +99,7 @@ FEEDBACK = {
                                                      "noise_velocity": 2e-5,
                                                      "noise_acceleration": 0.01, "seed": 7}},
         "controller": {"fmu": "VelocityFeedback", "parameters": {"g[1]": 0.004, "g[2]": 0.001}},
-        "delay": {"fmu": "Delay", "parameters": {"delay": 0.035, "y0": 0.0}},
+        "lag": {"fmu": "Delay", "parameters": {"delay": 0.035, "y0": 0.0}},
         "filter": {"fmu": "Butterworth6", "parameters": {"cutoff": 6.0}},
         "tendon": {"fmu": "ActiveTendon", "parameters": {"stroke_limit": 4e-4,
                                                           "force_limit": 1500.0}}},
@@ -105,8 +107,8 @@ FEEDBACK = {
         [{"from": f"frame.{q}[{i}]", "to": f"sensors.{q}[{i}]"} for q in "xva" for i in (1, 2, 3)]
         + [{"from": f"sensors.drift_velocity[{i}]", "to": f"controller.drift_velocity[{i}]"}
            for i in (1, 2, 3)]
-        + [{"from": "controller.u", "to": "delay.u"},
-           {"from": "delay.y", "to": "filter.u[1]"},
+        + [{"from": "controller.u", "to": "lag.u"},
+           {"from": "lag.y", "to": "filter.u[1]"},
            {"from": "sensors.drift[1]", "to": "filter.u[2]"},
            {"from": "filter.y[1]", "to": "tendon.stroke_cmd"},
            {"from": "tendon.F", "to": "frame.F[1]"}]),
@@ -165,7 +167,7 @@ def test_step_multiple_substeps_and_refusal(built):
     b = simulate_fmu(str(f2), stop_time=0.5, step_size=0.001, output_interval=0.005,
                      start_values={"x0[1]": 0.01})
     assert np.abs(a["x[3]"] - b["x[3]"]).max() <= 1e-12 * np.abs(b["x[3]"]).max()
-    with pytest.raises(Exception):
+    with pytest.raises(FMICallException):
         simulate_fmu(str(f2), stop_time=0.01, step_size=0.0015, output_interval=0.0015)
 
 
@@ -199,8 +201,11 @@ def test_trip_asks_to_terminate(tmp_path):
     s3.exitInitializationMode()
     vr = [v.valueReference for v in md3.modelVariables if v.name == "stroke_cmd"]
     s3.setFloat64(vr, [2e-3])
-    with pytest.raises(Exception):
-        s3.doStep(0.0, 1e-3)
+    flags = [ctypes.c_bool() for _ in range(3)]
+    last = ctypes.c_double()
+    st = s3._functions["fmi3DoStep"](s3.component, 0.0, 1e-3, True,
+                                     *[ctypes.byref(b) for b in flags], ctypes.byref(last))
+    assert st == 2 and flags[1].value  # fmi3Discard, terminateSimulation
     s3.freeInstance()
 
 
@@ -316,7 +321,7 @@ def test_python_hosts_agree_with_c_host(built, tmp_path):
 def test_fmpy_simulate_and_validate(built):
     """fmpy validate is clean; simulate_fmu with default settings runs every FMU and gives
     the twin's reference result (shipped in documentation/reference.csv)."""
-    for m, pair in built.items():
+    for _m, pair in built.items():
         for f in pair:
             assert validate_fmu(str(f)) == [], f
             ref = _reference(f)
@@ -453,7 +458,7 @@ def test_native_ssp_portable_in_fmpy_and_libcosim(built, tmp_path, monkeypatch):
     libcosim from another working directory, equal to the pythonfmu SSP in the same host."""
     from fmpy.ssp.simulation import simulate_ssp
 
-    from orchestrator.interop.ssp import export_ssp
+    from orchestrator.interop.ssp import export_ssp, fmpy_parameter_set
 
     sets = ["experiment.stop=1.0"]
     nat = export_ssp("lqr-3modes-35ms", tmp_path / "n.ssp", sets, native=True).path
@@ -472,7 +477,8 @@ def test_native_ssp_portable_in_fmpy_and_libcosim(built, tmp_path, monkeypatch):
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
     rn = simulate_ssp(str(nat), stop_time=1.0, step_size=1e-3)
-    rp = simulate_ssp(str(py), stop_time=1.0, step_size=1e-3)
+    rp = simulate_ssp(str(py), stop_time=1.0, step_size=1e-3,
+                      parameter_set=fmpy_parameter_set(py))
     x = "frame.x[3]"
     assert np.abs(rn[x] - rp[x]).max() <= TOL * np.abs(rp[x]).max()
     from libcosimpy.CosimExecution import CosimExecution
