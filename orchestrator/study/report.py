@@ -401,8 +401,19 @@ def run_json(r: Run) -> dict[str, Any]:
             "peak_force_n": 0.0 if math.isnan(f) else f, "diverged": r.diverged}
 
 
+def native_overrides(name: str, overrides: tuple[str, ...]) -> tuple[str, ...]:
+    """``comp.fmu=...`` overrides that swap every component of a scenario for its native FMU
+    specialized to the scenario (:func:`orchestrator.cosim.resolve.as_native`)."""
+    from orchestrator.cosim.resolve import as_native
+
+    s = sc.load(name, list(overrides))
+    ns = as_native(s)
+    return tuple(f"{c}.fmu={ns.components[c].fmu}" for c in s.components
+                 if ns.components[c].fmu != s.components[c].fmu)
+
+
 def build_report(out: Path, workers: int = 2, progress: bool = True,
-                 stop: float | None = None) -> dict[str, Any]:
+                 stop: float | None = None, native: bool = False) -> dict[str, Any]:
     """Run the experiment set and write report.md, report.html, report.json and PNGs.
 
     ``stop`` shortens every run (and the study) to that many seconds: a quick check of the
@@ -421,6 +432,9 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
             + measurement.jobs())  # the shipped calibrated frame, not re-calibrated here
     short = () if stop is None else (f"experiment.stop={stop!r}",)
     jobs = [(n, (*o, *short), lbl) for n, o, lbl in jobs]
+    if native:  # the 14 runs on native FMUs; the Fig. 5-11 study stays on the pythonfmu FMUs
+        say("exporting the native FMUs of every run")
+        jobs = [(n, (*o, *native_overrides(n, o)), lbl) for n, o, lbl in jobs]
     say(f"running {len(jobs)} scenarios on {workers} processes")
     with ThreadPoolExecutor(1) as pool:  # the analysis needs no run: beside the runs
         stability = pool.submit(stability_section, out)
