@@ -114,15 +114,21 @@ def test_bad_fmu_archives_are_refused(capsys, tmp_path, kind, fragment):
     assert not (tmp_path.parent / "evil.sh").exists()
 
 
-def test_tripped_interlock_is_a_clean_reported_stop(tmp_path):
-    text = UNC.replace("stop = 0.1", "stop = 3.0") + """
+def test_tripped_interlock_is_a_clean_reported_stop(tmp_path, cfmu):
+    # the acceleration (m/s2) as a stroke command (m) through a unitless feedthrough
+    text = UNC.replace("stop = 0.1", "stop = 3.0") + f"""
 [components.ground.parameters]
 scale = 0.25
+[components.signal]
+fmu = "{cfmu("Types2")}"
 [components.tendon]
 fmu = "ActiveTendon"
-parameters = { stroke_limit = 0.3, trip_on_limit = true }
+parameters = {{ stroke_limit = 0.3, trip_on_limit = true }}
 [[connections]]
 from = "ground.ag"
+to = "signal.u"
+[[connections]]
+from = "signal.u_copy"
 to = "tendon.stroke_cmd"
 """
     p = scenario(tmp_path, text)

@@ -23,6 +23,7 @@ from fmu_kit.description import (
     linearize_periodic,
     simulate_description,
 )
+from fmu_kit.ports import Terminate
 from fmu_kit.sampling import SampleClock
 from structure_fmu.butterworth import Butterworth6Core, ButterworthCore
 from structure_fmu.delay import DelayCore
@@ -157,7 +158,7 @@ def test_the_trip_stops_at_the_same_step():
     for k in range(50):
         np.testing.assert_allclose(core.outputs(u[k]), run.outputs(u[k]), rtol=1e-13)
         if abs(u[k, 0]) > 1e-3:
-            with pytest.raises(RuntimeError, match="interlock"):
+            with pytest.raises(Terminate, match="interlock"):
                 core.step(k * H, H, u[k])
             with pytest.raises(TripError, match="interlock"):
                 run.step(k * H, H, u[k])

@@ -125,7 +125,8 @@ def test_our_fmus_refuse_with_error_and_ask_to_terminate_with_discard(fmu_dir):
 
     if shim.shim_library()[0] is None:
         pytest.skip("no C shim: pythonfmu alone reports a refusal as discard")
-    # a refused step (the Delay's step size changed) is fmi2Error, not fmi2Discard
+    # a refused step (the host skips time: a step from another time than the one reached)
+    # is fmi2Error, not fmi2Discard; so is a step size <= 0
     fmu, vr = _our_fmu2("Delay", fmu_dir)
     fmu.instantiate()
     fmu.setReal([vr["delay"]], [0.002])
@@ -135,7 +136,7 @@ def test_our_fmus_refuse_with_error_and_ask_to_terminate_with_discard(fmu_dir):
     fmu.doStep(0.0, 0.001)
     assert _flag(fmu) == (False, 0.001)
     with pytest.raises(FMICallException) as e:
-        fmu.doStep(0.001, 0.0015)
+        fmu.doStep(0.005, 0.001)
     assert e.value.status == 3
     fmu.freeInstance()
     # the tripped interlock is a request to terminate: Discard, fmi2Terminated, t reached

@@ -50,13 +50,16 @@ def test_uncontrolled_peaks_near_table_5_3(uncontrolled):
 
 
 def _chain(tmp_path, record: list[tuple[float, float]], h: float, delays: list[float],
-           multiples: list[int] | None = None) -> orchestrator.cosim.results.Result:
-    """ground -> tendon1 -> tendon2 -> ... (ideal tendons pass the stroke through)."""
+           multiples: list[int] | None = None, cfmu=None) -> orchestrator.cosim.results.Result:
+    """ground -> tendon1 -> tendon2 -> ... (ideal tendons pass the stroke through); the
+    record's acceleration (m/s2) reaches the first stroke command (m) through the C test
+    FMU's unitless feedthrough u -> u_copy (a connection m/s2 -> m is refused)."""
     p = tmp_path / "rec.csv"
     p.write_text("time,acc\n" + "\n".join(f"{t!r},{a / G0!r}" for t, a in record))
-    comps = {"ground": {"fmu": "GroundMotion", "parameters": {"record": str(p)}}}
-    conns = []
-    src = "ground.ag"
+    comps = {"ground": {"fmu": "GroundMotion", "parameters": {"record": str(p)}},
+             "signal": {"fmu": str(cfmu("Types2"))}}
+    conns = [{"from": "ground.ag", "to": "signal.u"}]
+    src = "signal.u_copy"
     for i, d in enumerate(delays, 1):
         comps[f"t{i}"] = {"fmu": "ActiveTendon",
                           "step_multiple": (multiples or [1] * len(delays))[i - 1]}
@@ -68,22 +71,22 @@ def _chain(tmp_path, record: list[tuple[float, float]], h: float, delays: list[f
 
 @pytest.mark.parametrize("h, delays, steps", [
     (0.001, [0.035], 35), (0.001, [0.035, 0.053], 88), (0.005, [0.035], 7), (0.001, [0.0], 0)])
-def test_delay_is_exactly_n_steps_for_step_and_impulse(tmp_path, h, delays, steps):
+def test_delay_is_exactly_n_steps_for_step_and_impulse(tmp_path, h, delays, steps, cfmu):
     k0 = int(round(0.1 / h))
     step = [(0.0, 0.0), ((k0 - 1) * h, 0.0), (k0 * h, 1.0), (1.0, 1.0)]
-    r = _chain(tmp_path, step, h, delays)
+    r = _chain(tmp_path, step, h, delays, cfmu=cfmu)
     out = r[f"t{len(delays)}.stroke"]
     first = int(np.flatnonzero(out > 0.5)[0])
     assert first == k0 + steps
     assert np.all(out[:first] == 0) and np.all(out[first:] == 1.0)
     impulse = [(0.0, 0.0), ((k0 - 1) * h, 0.0), (k0 * h, 1.0), ((k0 + 1) * h, 0.0), (1.0, 0.0)]
-    out = _chain(tmp_path, impulse, h, delays)[f"t{len(delays)}.stroke"]
+    out = _chain(tmp_path, impulse, h, delays, cfmu=cfmu)[f"t{len(delays)}.stroke"]
     assert np.flatnonzero(out).tolist() == [k0 + steps]
 
 
-def test_multirate_component_holds_its_output(tmp_path):
+def test_multirate_component_holds_its_output(tmp_path, cfmu):
     rec = [(0.0, 0.0), (1.0, 1.0)]  # a ramp: a 1 ms component would change every step
-    r = _chain(tmp_path, rec, 0.001, [0.0, 0.0], multiples=[1, 5])
+    r = _chain(tmp_path, rec, 0.001, [0.0, 0.0], multiples=[1, 5], cfmu=cfmu)
     fast, slow = r["t1.stroke"], r["t2.stroke"]
     changes = np.flatnonzero(np.diff(slow)) + 1
     assert changes.size > 50 and np.all(changes % 5 == 0)
@@ -154,12 +157,15 @@ def test_divergence_guard_stops_and_keeps_results():
     np.testing.assert_array_equal(g["frame.x[1]"], r["frame.x[1]"][:len(g.time)])
 
 
-def test_tripped_interlock_ends_the_run_cleanly():
+def test_tripped_interlock_ends_the_run_cleanly(cfmu):
+    # the acceleration (m/s2) as a stroke command (m) through a unitless feedthrough
     d = {"experiment": {"stop": 5.0}, "components": {
         "ground": {"fmu": "GroundMotion", "parameters": {"scale": 0.25}},
+        "signal": {"fmu": str(cfmu("Types2"))},
         "tendon": {"fmu": "ActiveTendon",
                    "parameters": {"stroke_limit": 0.3, "trip_on_limit": True}}},
-         "connections": [{"from": "ground.ag", "to": "tendon.stroke_cmd"}]}
+         "connections": [{"from": "ground.ag", "to": "signal.u"},
+                         {"from": "signal.u_copy", "to": "tendon.stroke_cmd"}]}
     r = orchestrator.run(d)
     assert r.ok and r.error is None and not r.diverged
     assert r.status == "terminated by tendon at t = 1.318 s"

@@ -214,13 +214,24 @@ def test_cli_export_ssp(tmp_path):
     assert "Traceback" not in bad.stderr
 
 
-def test_delay_core_needs_a_fixed_step_that_divides_the_delay():
+def test_delay_core_on_any_step_grid():
     from structure_fmu.delay import DelayCore
 
     core = DelayCore({"delay": 0.003, "y0": -1.0})
     y = core.simulate(np.arange(6.0)[:, None], H)[:, 0]
     assert list(y) == [-1.0, -1.0, -1.0, 0.0, 1.0, 2.0, 3.0]  # y(t_k) = u(t_(k-3))
-    with pytest.raises(ValueError, match="step size changed"):
-        core.step(core.t, 2 * H, np.zeros(1))
+    # a changed step: y(t) is the input held at t - delay (u = 10 held from 6 ms to 8 ms)
+    core.step(core.t, 2 * H, np.array([10.0]))  # t = 8 ms: u held at 5 ms = 5
+    assert core.outputs(np.zeros(1))[0] == 5.0
+    core.step(core.t, H / 2, np.array([20.0]))  # 8.5 ms: held at 5.5 ms = 5
+    assert core.outputs(np.zeros(1))[0] == 5.0
+    core.step(core.t, H, np.array([30.0]))  # 9.5 ms: held at 6.5 ms = 10
+    assert core.outputs(np.zeros(1))[0] == 10.0
+    core.step(core.t, 2 * H, np.array([0.0]))  # 11.5 ms: held over [8.5, 9.5) ms = 30
+    assert core.outputs(np.zeros(1))[0] == 30.0
+    # a delay that is not a multiple of the step: the input held at t - delay
+    odd = DelayCore({"delay": 0.0025, "y0": 0.0})
+    y = odd.simulate(np.arange(1.0, 7.0)[:, None], H)[:, 0]
+    assert list(y) == [0.0, 0.0, 0.0, 1.0, 2.0, 3.0, 4.0]  # t_k - 2.5 ms falls in step k-3
     with pytest.raises(ValueError, match="not a positive multiple"):
-        DelayCore({"delay": 0.0025}).step(0.0, H, np.zeros(1))
+        DelayCore({"delay": 0.0025}).describe(H)

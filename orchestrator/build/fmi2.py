@@ -95,9 +95,15 @@ def model_description(core: type[Core], guid: str) -> bytes:
             SubElement(o, "Unknown", {"index": str(index[p.name]), "dependencies": deps})
     init = [p for p in ports if p.causality in ("output", "calculatedParameter")]
     if init:
+        # the knowns each initial value depends on: the inputs of its direct feedthrough (the
+        # core's outputs(u) in initialization mode, as after it) and the parameters (the core
+        # is made from them); an absent attribute would mean "depends on every known"
+        params = [str(index[p.name]) for p in ports if p.causality == "parameter"]
         iu = SubElement(ms, "InitialUnknowns")
         for p in init:
-            SubElement(iu, "Unknown", {"index": str(index[p.name])})
+            deps = [str(index[d]) for d in p.depends] + params
+            SubElement(iu, "Unknown", {"index": str(index[p.name]),
+                                       "dependencies": " ".join(deps)})
     indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8") + b"\n"
 

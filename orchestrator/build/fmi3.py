@@ -110,9 +110,12 @@ def model_description3(core: type[Core], token: str) -> bytes:
         if v.first.causality == "output":
             SubElement(ms, "Output", {"valueReference": str(v.vr),
                                       "dependencies": " ".join(str(vr_of[d]) for d in v.depends)})
-    for v in variables:
+    params = [str(v.vr) for v in variables if v.first.causality == "parameter"]
+    for v in variables:  # dependencies as in the FMI 2 build: feedthrough inputs, parameters
         if v.first.causality in ("output", "calculatedParameter"):
-            SubElement(ms, "InitialUnknown", {"valueReference": str(v.vr)})
+            deps = [str(vr_of[d]) for d in v.depends] if v.first.causality == "output" else []
+            SubElement(ms, "InitialUnknown", {"valueReference": str(v.vr),
+                                              "dependencies": " ".join(deps + params)})
     indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8") + b"\n"
 

@@ -19,6 +19,9 @@ def _run(p: argparse.ArgumentParser):
                         "comp.step_multiple=N, SET.param=V (see docs/scenarios.md)")
     p.add_argument("--out", help="output folder (default: results/<scenario>-<time>)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--realtime", nargs="?", type=float, const=1.0, default=None,
+                   metavar="FACTOR", help="pace the run: FACTOR simulated s per wall s "
+                   "(default 1.0); lateness statistics in summary.json (docs/master.md)")
 
     def run(a):
         if a.scenario is None:
@@ -28,7 +31,9 @@ def _run(p: argparse.ArgumentParser):
         from orchestrator.cosim.scenario import load
 
         s = load(a.scenario, a.sets)
-        res = run_scenario(s, progress=False if a.no_progress else None)
+        if a.realtime is not None and not a.realtime > 0:
+            raise MdofError(f"--realtime: the factor must be > 0, got {a.realtime}")
+        res = run_scenario(s, progress=False if a.no_progress else None, realtime=a.realtime)
         out = res.write(Path(a.out) if a.out else default_out(s.name))
         summ = res.summary()
         print(f"{s.name}: {res.steps} steps in {res.wall_time_s:.2f} s "
@@ -37,6 +42,12 @@ def _run(p: argparse.ArgumentParser):
                  if n.split(".", 1)[-1][:2] in ("x[", "a[")}
         for n, v in peaks.items():
             print(f"  peak |{n}| = {v:.6g}")
+        if res.realtime is not None:
+            rt = res.realtime
+            print(f"  paced at {rt['factor']:g}: lateness mean {rt['lateness_mean_ms']:.3f} ms, "
+                  f"p99 {rt['lateness_p99_ms']:.3f} ms, max {rt['lateness_max_ms']:.3f} ms; "
+                  f"{rt['missed_deadlines']} missed deadlines; achieved factor "
+                  f"{rt['achieved_factor'] or 0:.4f}")
         if res.terminated:
             print(f"mdof: {res.terminated}", file=sys.stderr)
         elif res.message:

@@ -14,11 +14,15 @@ def _export_ssp(p: argparse.ArgumentParser):
     p.add_argument("-o", "--out", required=True, help="the .ssp file to write")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override, as for mdof run (see docs/scenarios.md)")
+    p.add_argument("--libcosim", action="store_true",
+                   help="for libcosim, which ignores FMI 2 Enumeration variables: no "
+                        "Enumeration connectors; Enumeration parameters and connections "
+                        "refused")
 
     def run(a):
         from orchestrator.interop.ssp import export_ssp
 
-        ex = export_ssp(a.scenario, a.out, a.sets)
+        ex = export_ssp(a.scenario, a.out, a.sets, libcosim=a.libcosim)
         print(f"wrote {ex.path}: {len(ex.components)} components "
               f"({', '.join(c.name for c in ex.components)}), {len(ex.connections)} connections")
         for d in ex.delays:

@@ -8,6 +8,7 @@ How components are coupled (order, delays, step multiples) is decided by
 from __future__ import annotations
 
 import ctypes
+import logging
 import sys
 import time
 from dataclasses import dataclass
@@ -19,14 +20,17 @@ import numpy as np
 import controller_fmu  # noqa: F401  (in-process FMUs run the installed cores, see docs)
 import structure_fmu  # noqa: F401
 from orchestrator.cosim import scenario as sc
+from orchestrator.cosim.realtime import Pacer
 from orchestrator.cosim.resolve import resolve_fmu
 from orchestrator.cosim.results import Result
-from orchestrator.cosim.schedule import Schedule, make_schedule
+from orchestrator.cosim.schedule import Schedule, Transfer, make_schedule
 from orchestrator.errors import MdofError
 from orchestrator.host.archive import file_sha256, load
 from orchestrator.host.base import DTYPE, STATUS, Instance
 from orchestrator.host.fmi2 import Instance2
 from orchestrator.host.fmi3 import Instance3
+
+log = logging.getLogger("mdof")
 
 
 @dataclass
@@ -101,9 +105,12 @@ def reset_plan(s: sc.Scenario, plan: Plan) -> Plan:
         raise
 
 
-def _bind(schedule: Schedule, insts: dict[str, Instance]) -> list[_Action]:
+def _bind(transfers: tuple[Transfer, ...], insts: dict[str, Instance],
+          scales: dict[str, tuple[float, float]] | None = None) -> list[_Action]:
+    """The transfers bound to the instances; a set into inputs whose connection converts
+    units (``scales``) converts on the way."""
     actions = []
-    for tr in schedule.transfers:
+    for tr in transfers:
         inst = insts[tr.comp]
         n = len(tr.names)
         if inst.vars[tr.names[0]].type in ("Real", "Float64"):  # the value vector's type
@@ -118,8 +125,28 @@ def _bind(schedule: Schedule, insts: dict[str, Instance]) -> list[_Action]:
             a.call = call
         if tr.kind == "set" and tr.store != tr.to_store:  # a lossless converting connection
             a = _converting(a, tr.store)
+        ab = [(scales or {}).get(f"{tr.comp}.{v}", (1.0, 0.0)) for v in tr.names]
+        if tr.kind == "set" and tr.to_store == "float" and any(x != (1.0, 0.0) for x in ab):
+            a = _scaled(a, np.array([x[0] for x in ab]), np.array([x[1] for x in ab]))
         actions.append(a)
     return actions
+
+
+def _scaled(a: _Action, gain: np.ndarray, offset: np.ndarray) -> _Action:
+    """A set whose inputs take their sources in another unit: input = gain src + offset."""
+    src = np.empty(a.n, dtype=a.view.dtype)
+    dst = a.view
+    call = getattr(a, "call", None) or a.inst.set_real
+
+    def convert(c, vrs, n, buf):
+        np.multiply(src, gain, out=dst)
+        np.add(dst, offset, out=dst)
+        return call(c, vrs, n, buf)
+
+    convert.fmi_name = getattr(call, "fmi_name", None) or a.inst.CALLS["set"]
+    b = _Action(a.kind, a.inst, a.multiple, a.vrs, a.buf, src, a.idx, a.n, a.store)
+    b.call = convert
+    return b
 
 
 def _converting(a: _Action, store: str) -> _Action:
@@ -150,15 +177,56 @@ def _plan(s: sc.Scenario, insts: dict[str, Instance]) -> Plan:
                 value = str(f) if f is not None else value
             inst.set_parameter(pname, value, where)
     schedule = make_schedule(s, {n: i.vars for n, i in insts.items()})
-    actions = _bind(schedule, insts)
+    actions = _bind(schedule.transfers, insts, schedule.scales)
+    for note in schedule.notes:
+        log.warning("%s: %s", s.name, note)
     for inst in insts.values():
         inst.enter_initialization(s.start)
+    initialize(schedule, _bind(schedule.init_transfers, insts, schedule.scales))
+    for inst in insts.values():
         inst.exit_initialization()
     return Plan(insts, schedule, actions)
 
 
-def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
-    """Step the plan from start to stop; a failure or divergence keeps what was computed."""
+def initialize(sch: Schedule, actions: list[_Action]) -> None:
+    """The exchange in initialization mode (:func:`~orchestrator.cosim.schedule.init_order`):
+    each action once, on value stores of their own, delayed inputs from their prehistory.
+    A call returning discard, error or fatal is an error naming the call."""
+    vals = np.zeros(sch.n_out + len(sch.delayed_src))
+    vals[sch.n_out:] = sch.delayed_init
+    stores = {"float": vals}
+    for st, size in (sch.typed_sizes or {}).items():
+        stores[st] = np.zeros(size, dtype=DTYPE[st]) if st != "object" else np.full(size, None)
+    for a in actions:
+        fn = getattr(a, "call", None) or (a.inst.get_real if a.kind == "get" else a.inst.set_real)
+        what = getattr(fn, "fmi_name", None) or a.inst.CALLS[a.kind]
+        store = stores[a.store]
+        if a.kind == "set":
+            store.take(a.idx, out=a.view)
+        st = fn(a.inst.c, a.vrs, a.n, a.buf)
+        if st:
+            a.inst.note(st, what)
+            if st > 1:
+                msg = a.inst.last_message()
+                raise MdofError(f"{a.inst.name} ({a.inst.path.name}): {what} of "
+                                f"{', '.join(_names(a))} in initialization mode returned status "
+                                f"{STATUS[st] if st < 6 else st}" + (f": {msg}" if msg else ""))
+        if a.kind == "get":
+            store[a.idx] = a.view
+
+
+def _names(a: _Action) -> list[str]:
+    by_vr = {v.vr: n for n, v in a.inst.vars.items()}
+    vrs = a.vrs if isinstance(a.vrs, list) else list(a.vrs)
+    return [by_vr.get(int(vr), str(vr)) for vr in vrs]
+
+
+def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
+            realtime: float | None = None) -> Result:
+    """Step the plan from start to stop; a failure or divergence keeps what was computed.
+
+    ``realtime``: pace the loop at that many simulated seconds per wall second
+    (:mod:`orchestrator.cosim.realtime`); None: as fast as possible."""
     h, t0 = s.step, s.start
     n_steps = sc.multiple_of(s.stop - s.start, h) or int(np.ceil((s.stop - s.start) / h))
     rec_every = sc.multiple_of(s.output_interval or h, h)
@@ -206,11 +274,14 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
     diverged = False
     j = 0
     wall0 = time.perf_counter()
-    bar = _Progress(n_steps, progress)
+    pacer = Pacer(h, realtime, n_steps + 1) if realtime is not None else None
+    bar = _Progress(n_steps, progress, pacer)
     k = 0
     take = vals.take  # the bound method: np.take's Python wrapper costs a microsecond a call
     try:
         for k in range(n_steps + 1):
+            if pacer is not None:
+                pacer.wait(k)
             if nd == 1:  # the common case: one delayed connection, plain indexing
                 vals[n_out] = ring[0, (k - d0) % ring_len]
             elif nd:
@@ -273,6 +344,8 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
             terminated = (f"terminated by {exc.inst.name} at t = {reached:.6g} s"
                           + (f": {exc.log}" if exc.log else ""))
     finally:
+        if pacer is not None:
+            pacer.finish()
         bar.close()
     wall = time.perf_counter() - wall0
     return Result(s, times[:j], data[:j], sch.record_names, steps=k, wall_time_s=wall,
@@ -285,7 +358,8 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
                         for n, i in plan.instances.items()},
                   typed={n: col[:j] for n, col in typed.items()},
                   types={n: t for n, t, _, _ in sch.typed_records},
-                  columns=list(sch.columns))
+                  columns=list(sch.columns), notes=list(sch.notes),
+                  realtime=pacer.summary() if pacer is not None else None)
 
 
 def _status(inst: Instance, what: str, status: int, t: float) -> None:
@@ -315,7 +389,8 @@ class _StepError(Exception):
 class _Progress:
     """A one-line progress bar on a terminal, shown once a run has taken 2 s."""
 
-    def __init__(self, total: int, enabled: bool | None) -> None:
+    def __init__(self, total: int, enabled: bool | None, pacer: Pacer | None = None) -> None:
+        self.pacer = pacer  # paced: shows the live lateness too
         self.total = max(total, 1)
         self.enabled = sys.stderr.isatty() if enabled is None else enabled
         self.t0 = time.perf_counter()
@@ -326,23 +401,25 @@ class _Progress:
         if not self.enabled:
             return
         now = time.perf_counter()
-        if now - self.t0 < 2.0 or now - self.last < 0.2:
+        if now - self.t0 < (0.5 if self.pacer else 2.0) or now - self.last < 0.2:
             return
         self.last, self.shown = now, True
         frac = k / self.total
         eta = (now - self.t0) * (1 - frac) / max(frac, 1e-9)
         bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f} %  eta {eta:5.1f} s")
+        late = (f"  late {1e3 * self.pacer.current():7.3f} ms"
+                if self.pacer is not None else "")
+        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f} %  eta {eta:5.1f} s{late}")
         sys.stderr.flush()
 
     def close(self) -> None:
         if self.shown:
-            sys.stderr.write("\r" + " " * 60 + "\r")
+            sys.stderr.write("\r" + " " * 80 + "\r")
             sys.stderr.flush()
 
 
 def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None = None,
-        progress: bool | None = False) -> Result:
+        progress: bool | None = False, realtime: float | None = None) -> Result:
     """Run a scenario; returns a :class:`~orchestrator.cosim.results.Result`.
 
     Parameters
@@ -353,11 +430,13 @@ def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None =
         ``KEY=VALUE`` assignments as for ``mdof run --set`` (docs/scenarios.md).
     progress : bool or None
         Show a progress bar (None: on a terminal).
+    realtime : float or None
+        Pace the run at this many simulated seconds per wall second (None: unpaced).
     """
     s = scenario if isinstance(scenario, sc.Scenario) else sc.load(scenario, overrides)
     plan = build_plan(s)
     try:
-        return execute(s, plan, progress)
+        return execute(s, plan, progress, realtime)
     finally:
         for inst in plan.instances.values():
             inst.free()

@@ -64,6 +64,8 @@ class Result:
     typed: dict[str, np.ndarray] = field(default_factory=dict)
     types: dict[str, str] = field(default_factory=dict)  # FMI type of each ``typed`` column
     columns: list[str] = field(default_factory=list)  # every column, in record order
+    notes: list[str] = field(default_factory=list)  # what the master did (unit conversions)
+    realtime: dict[str, Any] | None = None  # a paced run's lateness statistics
 
     def __post_init__(self) -> None:
         if not self.columns:
@@ -146,13 +148,14 @@ class Result:
         simulated = float(self.time[-1] - self.time[0]) if len(self.time) else 0.0
         return {"variables": variables, "status": self.status, "diverged": self.diverged,
                 "error": self.error, "message": self.message,
-                "warnings": self.warnings, "steps": self.steps,
+                "warnings": self.warnings, "notes": self.notes, "steps": self.steps,
                 "wall_time_s": self.wall_time_s,
-                "realtime_factor": simulated / self.wall_time_s if self.wall_time_s else None}
+                "realtime_factor": simulated / self.wall_time_s if self.wall_time_s else None,
+                **({"realtime": self.realtime} if self.realtime is not None else {})}
 
     def run_info(self) -> dict[str, Any]:
         """run.json: the resolved scenario, each FMU's GUID and hash, package versions."""
-        return {"scenario": self.scenario.to_dict(), "fmus": self.fmus,
+        return {"scenario": self.scenario.to_dict(), "fmus": self.fmus, "notes": self.notes,
                 "versions": package_versions()}
 
     def write(self, out: str | Path) -> Path:

@@ -27,7 +27,7 @@ import numpy as np
 
 from orchestrator.cosim import scenario as sc
 from orchestrator.errors import MdofError
-from orchestrator.host.base import Var, conversion, store_of
+from orchestrator.host.base import Var, conversion, store_of, unit_conversion
 
 
 @dataclass(frozen=True)
@@ -62,6 +62,12 @@ class Schedule:
     #: recorded non-float64 variables: (name, FMI type, store, slot)
     typed_records: tuple[tuple[str, str, str, int], ...] = ()
     columns: tuple[str, ...] = ()  # every recorded variable, in record order
+    #: the exchange in initialization mode, once, on the same slots (see :func:`init_order`)
+    init_transfers: tuple[Transfer, ...] = ()
+    #: unit conversions of connections: destination "comp.var" -> (a, b), input = a src + b
+    scales: dict[str, tuple[float, float]] | None = None
+    #: what the master says about the plan (unit conversions), for the log and run.json
+    notes: tuple[str, ...] = ()
 
 
 def _checked_feeds(s: sc.Scenario, vars_: dict[str, dict[str, Var]]
@@ -81,6 +87,9 @@ def _checked_feeds(s: sc.Scenario, vars_: dict[str, dict[str, Var]]
         if why is not None:
             raise MdofError(f"{where}: type mismatch: {src.type} output to {dst.type} input "
                             f"({why})")
+        why, _ = unit_conversion(src, dst)
+        if why is not None:
+            raise MdofError(f"{where}: {why}")
         if c.delay > 0 and store_of(src) != "float":
             raise MdofError(f"{where}: a delay on a {src.type} connection is not supported "
                             "(only floating-point signals are delayed)")
@@ -120,8 +129,13 @@ def _wanted(s: sc.Scenario, vars_: dict[str, dict[str, Var]],
 
 
 def _order(s: sc.Scenario, vars_: dict[str, dict[str, Var]], wanted: dict[str, list[str]],
-           feeds: dict[tuple[str, str], sc.Connection]) -> list[tuple[str, str, list[str]]]:
-    """(kind, component, variables) batches in a topological order of the zero-delay flow."""
+           feeds: dict[tuple[str, str], sc.Connection], initial: bool = False
+           ) -> list[tuple[str, str, list[str]]]:
+    """(kind, component, variables) batches in a topological order of the zero-delay flow.
+
+    An output depends on the inputs its ModelStructure lists: Outputs (step mode), or with
+    ``initial`` InitialUnknowns (initialization mode; an output not listed there depends on
+    nothing). A cycle is refused, naming its variables."""
     # dependency graph on variables: nodes ("out", comp, var) and ("in", comp, var)
     succ: dict[tuple, list[tuple]] = {}
     indeg: dict[tuple, int] = {}
@@ -141,7 +155,7 @@ def _order(s: sc.Scenario, vars_: dict[str, dict[str, Var]], wanted: dict[str, l
         for var in wanted[n]:
             o = ("out", n, var)
             node(o)
-            dep = vars_[n][var].depends
+            dep = vars_[n][var].init_depends if initial else vars_[n][var].depends
             for (_, iv) in inputs:
                 if dep is None or iv in dep:
                     edge(("in", n, iv), o)
@@ -188,6 +202,11 @@ def _order(s: sc.Scenario, vars_: dict[str, dict[str, Var]], wanted: dict[str, l
                     ready.append(b)
     if done < len(indeg):
         loop = [f"{k[1]}.{k[2]}" for k, d in indeg.items() if d > 0]
+        if initial:
+            raise MdofError(f"{s.name}: initialization loop: in initialization mode "
+                            f"{', '.join(sorted(loop))} depend on each other along zero-delay "
+                            "connections (ModelStructure/InitialUnknowns); put a delay on one "
+                            "of its connections")
         raise MdofError(f"{s.name}: algebraic loop with no delay through direct feedthrough: "
                         f"{', '.join(sorted(loop))}; put a delay on one of its connections")
     return order
@@ -236,19 +255,25 @@ def make_schedule(s: sc.Scenario, vars_: dict[str, dict[str, Var]]) -> Schedule:
         source_slot[key] = (dslot[key] if c.delay > 0 else
                             slots[src] if store[src] == "float" else tslots[src])
 
-    transfers = []
-    for kind, comp, names in _order(s, vars_, wanted, feeds):
-        if kind == "out":
-            st = store_of(vars_[comp][names[0]])
-            idx = tuple((slots if st == "float" else tslots)[f"{comp}.{v}"] for v in names)
-            transfers.append(Transfer("get", comp, tuple(names), idx,
-                                      s.components[comp].step_multiple, st, st))
-        else:
-            transfers.append(Transfer("set", comp, tuple(names),
-                                      tuple(source_slot[(comp, v)] for v in names),
-                                      s.components[comp].step_multiple,
-                                      source_store[(comp, names[0])],
-                                      store_of(vars_[comp][names[0]])))
+    def transfers_of(order: list[tuple[str, str, list[str]]]) -> tuple[Transfer, ...]:
+        out = []
+        for kind, comp, names in order:
+            if kind == "out":
+                st = store_of(vars_[comp][names[0]])
+                idx = tuple((slots if st == "float" else tslots)[f"{comp}.{v}"] for v in names)
+                out.append(Transfer("get", comp, tuple(names), idx,
+                                    s.components[comp].step_multiple, st, st))
+            else:
+                out.append(Transfer("set", comp, tuple(names),
+                                    tuple(source_slot[(comp, v)] for v in names),
+                                    s.components[comp].step_multiple,
+                                    source_store[(comp, names[0])],
+                                    store_of(vars_[comp][names[0]])))
+        return tuple(out)
+
+    transfers = transfers_of(_order(s, vars_, wanted, feeds))
+    init_transfers = transfers_of(init_order(s, vars_, feeds))
+    scales, notes = _scales(s, vars_)
 
     # records: outputs, or connected inputs (their source value)
     rec_names = ([*slots, *tslots] if s.record is None else list(s.record))
@@ -272,7 +297,53 @@ def make_schedule(s: sc.Scenario, vars_: dict[str, dict[str, Var]]) -> Schedule:
         tuple(transfers), list(slots), n_out,
         np.array([slots[f"{c.src}.{c.src_var}"] for c in delayed], dtype=int),
         np.array([sc.multiple_of(c.delay, h) for c in delayed], dtype=int),
-        np.array([float(vars_[c.dst][c.dst_var].start or 0.0) for c in delayed]),
+        np.array([prehistory(s, vars_, c, scales) for c in delayed]),
         float_names, np.array(rec_idx, dtype=int), _bounds(s, slots),
         tuple((name, comp.step_multiple) for name, comp in s.components.items()),
-        sizes, tuple(typed_rec), tuple(rec_names))
+        sizes, tuple(typed_rec), tuple(rec_names), init_transfers, scales, notes)
+
+
+def init_order(s: sc.Scenario, vars_: dict[str, dict[str, Var]],
+               feeds: dict[tuple[str, str], sc.Connection]) -> list[tuple[str, str, list[str]]]:
+    """The exchange in initialization mode: batches in a topological order along the
+    zero-delay connections by the InitialUnknowns dependencies.
+
+    Every connected input is set once: a zero-delay one from its source's initial value (read
+    once every input that value depends on is set), a delayed one to its prehistory value
+    (:func:`prehistory`, the delay slot). Only the sources of zero-delay connections are read.
+    """
+    wanted: dict[str, list[str]] = {n: [] for n in vars_}
+    for c in s.connections:
+        if c.delay == 0 and c.src_var not in wanted[c.src]:
+            wanted[c.src].append(c.src_var)
+    return _order(s, vars_, wanted, feeds, initial=True)
+
+
+def prehistory(s: sc.Scenario, vars_: dict[str, dict[str, Var]], c: sc.Connection,
+               scales: dict[str, tuple[float, float]]) -> float:
+    """What a delayed connection's input receives in initialization and until start + delay:
+    the scenario's value for that input when it sets one, else its start value; in the
+    source's unit when the connection converts units (the ring holds source values)."""
+    dst = vars_[c.dst][c.dst_var]
+    value = s.components[c.dst].parameters.get(c.dst_var, dst.start)
+    value = float(value or 0.0)
+    ab = scales.get(f"{c.dst}.{c.dst_var}")
+    return value if ab is None else (value - ab[1]) / ab[0]
+
+
+def _scales(s: sc.Scenario, vars_: dict[str, dict[str, Var]]
+            ) -> tuple[dict[str, tuple[float, float]], tuple[str, ...]]:
+    """The unit conversions of the connections (checked by :func:`_checked_feeds`) and a
+    note on each."""
+    scales, notes = {}, []
+    for c in s.connections:
+        src, dst = vars_[c.src][c.src_var], vars_[c.dst][c.dst_var]
+        _, ab = unit_conversion(src, dst)
+        if ab is None:
+            continue
+        scales[f"{c.dst}.{c.dst_var}"] = ab
+        a, b = ab
+        how = f"x {a:.17g}" + (f" + {b:.17g}" if b else "")
+        notes.append(f"connection {c.label}: converts {src.unit} to {dst.unit} ({how}, through "
+                     "their common base unit)")
+    return scales, tuple(notes)

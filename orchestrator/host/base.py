@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -49,6 +49,53 @@ class Var:
     depends: list[str] | None  # inputs an output depends on; None: undeclared (all)
     unit: str | None = None
     items: tuple[tuple[str, int], ...] = ()  # an Enumeration's (name, value) items
+    #: the knowns (inputs) its initial value depends on in initialization mode (InitialUnknowns
+    #: dependencies); None: undeclared (all); empty: none (also a variable not listed there)
+    init_depends: list[str] | None = field(default_factory=list)
+    #: its unit's BaseUnit: (exponents of kg, m, s, A, K, mol, cd, rad; factor; offset), None
+    #: when the unit is not in UnitDefinitions
+    unit_base: tuple[tuple[int, ...], float, float] | None = None
+
+
+BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def unit_bases(md: Any) -> dict[str, tuple[tuple[int, ...], float, float]]:
+    """The UnitDefinitions of a model description: unit name -> its BaseUnit
+    (exponents, factor, offset); a unit without BaseUnit is dimensionless with factor 1."""
+    out = {}
+    for u in getattr(md, "unitDefinitions", None) or ():
+        b = u.baseUnit
+        out[u.name] = ((tuple(int(getattr(b, k, 0) or 0) for k in BASE_UNITS),
+                        float(b.factor), float(b.offset)) if b is not None
+                       else ((0,) * len(BASE_UNITS), 1.0, 0.0))
+    return out
+
+
+def unit_conversion(src: Var, dst: Var) -> tuple[str | None, tuple[float, float] | None]:
+    """(why a connection ``src -> dst`` is refused for its units, or None; the conversion
+    ``dst = a src + b`` between different units of one base unit (possibly a = 1, b = 0),
+    else None).
+
+    Equal unit names, or a side without a declared unit, need nothing. Different units are
+    joined only when both are in their FMU's UnitDefinitions with the same base unit
+    (exponents); the value goes through the base unit: ``factor_s src + offset_s =
+    factor_d dst + offset_d``.
+    """
+    if not src.unit or not dst.unit or src.unit == dst.unit:
+        return None, None
+    pair = f"{src.unit!r} to {dst.unit!r}"
+    if src.unit_base is None or dst.unit_base is None:
+        missing = src if src.unit_base is None else dst
+        return (f"different units {pair} and {missing.comp}'s FMU does not define "
+                f"{missing.unit!r} in UnitDefinitions"), None
+    (es, fs, os_), (ed, fd, od) = src.unit_base, dst.unit_base
+    if es != ed:
+        def show(e: tuple[int, ...]) -> str:
+            return "*".join(f"{k}^{x}" if x != 1 else k for k, x in zip(BASE_UNITS, e,
+                                                                       strict=True) if x) or "1"
+        return f"units {pair} have different base units ({show(es)} and {show(ed)})", None
+    return None, (fs / fd, (os_ - od) / fd)
 
 
 #: integer types: (minimum, maximum); FMI 2 Integer and Enumeration are 32-bit, FMI 3
@@ -154,6 +201,10 @@ def coerce(value: Any, typ: str, items: tuple[tuple[str, int], ...] = ()) -> Any
     return value
 
 
+#: FMUs with canBeInstantiatedOnlyOncePerProcess that have a live instance: key -> component
+_ONCE: dict[str, str] = {}
+
+
 class Instance:
     """What FMI 2 and FMI 3 instances share; subclasses instantiate and bind the calls."""
 
@@ -174,12 +225,35 @@ class Instance:
         self.name = name
         self.path = archive.path
         self.dir, self.md, self.sha256 = archive.dir, archive.md, archive.sha256
+        self._once: str | None = None
+        self._claim()
         self.messages: list[str] = []
         #: "ok", "error" (only free may follow) or "fatal" (nothing may follow)
         self.state = "ok"
         self.instantiated = False
         self.warnings = 0  # calls that returned warning
         self.logged_warnings = 0  # messages the FMU logged with status warning
+
+    def _claim(self) -> None:
+        """Refuse, before instantiating, a second live instance in this process of an FMU with
+        ``canBeInstantiatedOnlyOncePerProcess``."""
+        cs = getattr(self.md, "coSimulation", None)
+        if cs is None or not getattr(cs, "canBeInstantiatedOnlyOncePerProcess", False):
+            return
+        key = f"{cs.modelIdentifier}:{self.md.guid}"
+        holder = _ONCE.get(key)
+        if holder is not None:
+            raise MdofError(f"{self.name} ({self.path.name}): the FMU can be instantiated only "
+                            f"once per process (canBeInstantiatedOnlyOncePerProcess) and "
+                            f"{holder} holds its instance; run the second one in a separate "
+                            "process (another mdof run)")
+        _ONCE[key] = self.name
+        self._once = key
+
+    def _release(self) -> None:
+        if self._once is not None:
+            _ONCE.pop(self._once, None)
+            self._once = None
 
     @property
     def failed(self) -> bool:
@@ -235,6 +309,11 @@ class Instance:
     def _settable(self, name: str, value: Any, where: str) -> tuple[Var, Any]:
         """The variable and the coerced value of a parameter assignment; MdofError if refused."""
         v = self.var(name, where)
+        if v.causality == "structuralParameter":
+            raise MdofError(f"{where}: {self.name}.{name} is a structural parameter: setting "
+                            "it (in FMI 3 Configuration Mode) is not supported; the master "
+                            "sizes the arrays it dimensions from its start value "
+                            f"{v.start!r}")
         if v.causality not in ("parameter", "input"):
             raise MdofError(f"{where}: {self.name}.{name} is a {v.causality}, not a parameter")
         try:
@@ -270,7 +349,9 @@ class Instance:
     def free(self) -> None:
         """Terminate and free the instance: no terminate after error, nothing after fatal."""
         if not self.instantiated or self.state == "fatal":
+            self._release()
             return
+        self._release()
         self.instantiated = False
         if self.state == "ok":
             try:

@@ -23,7 +23,7 @@ from fmpy.fmi2 import (
 from fmpy.logging import addLoggerProxy
 
 from orchestrator.host.archive import Archive, scrub_sys_path
-from orchestrator.host.base import DTYPE, Instance, Var
+from orchestrator.host.base import DTYPE, Instance, Var, unit_bases
 
 _libc = ctypes.CDLL(None)
 _libc.calloc.restype = ctypes.c_void_p
@@ -96,10 +96,17 @@ class Instance2(Instance):
         for u in md.outputs:
             deps[u.variable.name] = (None if u.dependencies is None
                                      else [d.name for d in u.dependencies])
-        self.vars = {v.name: Var(name, v.name, v.valueReference, v.type, v.causality,
-                                 _start(v), deps.get(v.name), v.unit or getattr(
-                                     v.declaredType, "unit", None), _items(v))
-                     for v in md.modelVariables}
+        init: dict[str, list[str] | None] = {}
+        for u in md.initialUnknowns:
+            init[u.variable.name] = (None if u.dependencies is None
+                                     else [d.name for d in u.dependencies])
+        bases = unit_bases(md)
+        self.vars = {}
+        for v in md.modelVariables:
+            unit = v.unit or getattr(v.declaredType, "unit", None)
+            self.vars[v.name] = Var(name, v.name, v.valueReference, v.type, v.causality,
+                                    _start(v), deps.get(v.name), unit, _items(v),
+                                    init.get(v.name, []), bases.get(unit) if unit else None)
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.dir,
                              modelIdentifier=md.coSimulation.modelIdentifier,
                              instanceName=name)
@@ -111,8 +118,12 @@ class Instance2(Instance):
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(_calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(_free)
         addLoggerProxy(ctypes.byref(self._callbacks))
-        self.call("fmi2Instantiate",
-                  lambda: self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True))
+        try:
+            self.call("fmi2Instantiate",
+                      lambda: self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True))
+        except BaseException:
+            self._release()
+            raise
         self.instantiated = True
         scrub_sys_path()  # pythonfmu prepends the resources folder per instance
         f = self.fmu._functions

@@ -30,7 +30,7 @@ from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
 from fmu_kit.fmi3_vars import element_names
 from orchestrator.errors import MdofError
 from orchestrator.host.archive import Archive, scrub_sys_path
-from orchestrator.host.base import DTYPE, Instance, Var
+from orchestrator.host.base import DTYPE, Instance, Var, unit_bases
 
 #: FMI 3 types the master exchanges (Clock is not supported)
 TYPES = ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64",
@@ -86,6 +86,11 @@ class Instance3(Instance):
         for u in md.outputs:
             deps[u.variable.name] = (None if u.dependencies is None
                                      else [d.name for d in u.dependencies])
+        init: dict[str, list[str] | None] = {}
+        for u in md.initialUnknowns:
+            init[u.variable.name] = (None if u.dependencies is None
+                                     else [d.name for d in u.dependencies])
+        bases = unit_bases(md)
         sizes = {v.valueReference: v.start for v in md.modelVariables
                  if v.causality == "structuralParameter"}
         shapes: dict[str, tuple[int, ...]] = {}
@@ -107,7 +112,8 @@ class Instance3(Instance):
                 for n, k in zip(names, self._var_elems[v.valueReference], strict=True):
                     orig = next(x for x in self.vars.values() if x.vr == k)
                     self.vars[n] = Var(name, n, k, orig.type, v.causality, orig.start,
-                                       deps.get(v.name, orig.depends), orig.unit, orig.items)
+                                       deps.get(v.name, orig.depends), orig.unit, orig.items,
+                                       init.get(v.name, orig.init_depends), orig.unit_base)
                 continue
             typ = v.type
             starts = _parse_start(v.start, typ, len(names))
@@ -120,13 +126,17 @@ class Instance3(Instance):
                 self._var_elems[v.valueReference].append(len(elems))
                 dep = deps.get(v.name)
                 self.vars[n] = Var(name, n, len(elems), typ, v.causality, starts[j], dep, unit,
-                                   items)
+                                   items, init.get(v.name, []),
+                                   bases.get(unit) if unit else None)
                 elems.append((v, v.valueReference, j))
         # an output's dependencies name input arrays: expand them to element names
         for var in self.vars.values():
             if var.depends is not None:
                 var.depends = [n for d in var.depends for n in
                                element_names(d, shapes.get(d, ()))]
+            if var.init_depends:
+                var.init_depends = [n for d in var.init_depends for n in
+                                    element_names(d, shapes.get(d, ()))]
         self._elem_vr = [e[1] for e in elems]
         self._starts = [None] * len(elems)
         for var in self.vars.values():
@@ -140,9 +150,13 @@ class Instance3(Instance):
                         modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         self.fmu = raw
         # Co-simulation without event mode and without early return (docs/fmi3.md)
-        self.call("fmi3InstantiateCoSimulation", lambda: raw.instantiate(
-            loggingOn=True, eventModeUsed=False, earlyReturnAllowed=False,
-            logMessage=lambda env, st, cat, msg: self._log(st, msg)))
+        try:
+            self.call("fmi3InstantiateCoSimulation", lambda: raw.instantiate(
+                loggingOn=True, eventModeUsed=False, earlyReturnAllowed=False,
+                logMessage=lambda env, st, cat, msg: self._log(st, msg)))
+        except BaseException:
+            self._release()
+            raise
         self.instantiated = True
         self._unpath()
         f = raw._functions

@@ -77,13 +77,24 @@ class SspExport:
     warnings: list[str]
 
 
-def _typed(value: Any, typ: str) -> Any:
+def _items(v: Any) -> tuple[tuple[str, int], ...]:
+    """An Enumeration variable's (item name, value) pairs, from its declared type."""
+    dt = getattr(v, "declaredType", None)
+    return tuple((it.name, int(it.value)) for it in getattr(dt, "items", None) or ())
+
+
+def _typed(value: Any, typ: str, items: tuple[tuple[str, int], ...] = ()) -> Any:
     if value is None:
         return None
     if typ == "Real":
         return float(value)
     if typ == "Integer":
         return int(value)
+    if typ == "Enumeration":  # by item name (SSV writes the name)
+        for name, x in items:  # a name, or a value (also as text: a start attribute)
+            if value == name or str(value).strip() == str(x):
+                return name
+        raise ValueError(f"{value!r} is not an item of the enumeration")
     if typ == "Boolean":
         return value if isinstance(value, bool) else str(value).lower() in ("true", "1")
     return str(value)
@@ -131,10 +142,10 @@ def plan_export(s: sc.Scenario) -> tuple[list[SspComponent], list[tuple[str, str
                 warnings.append(f"{name}.{pname}: file {value} is referenced by its absolute "
                                     "path (the archive is not portable to another machine)")
             try:
-                typed = _typed(value, v.type)
+                typed = _typed(value, v.type, _items(v))
             except (TypeError, ValueError):
                 raise MdofError(f"{where}: {pname} is {v.type}, got {value!r}") from None
-            if explicit or typed != _typed(v.start, v.type):
+            if explicit or typed != _typed(v.start, v.type, _items(v)):
                 comp.parameters[pname] = typed
         comps.append(comp)
         return comp
@@ -164,7 +175,9 @@ def plan_export(s: sc.Scenario) -> tuple[list[SspComponent], list[tuple[str, str
             dname = _element_name(c)
             if dname in by_name:
                 raise MdofError(f"{where}: the delay component name {dname!r} is taken")
-            y0 = _typed(dst.start, "Real") or 0.0
+            # the prehistory, as in the master: the scenario's value for the input, else its
+            # start value
+            y0 = _typed(s.components[c.dst].parameters.get(c.dst_var, dst.start), "Real") or 0.0
             by_name[dname] = add(dname, DELAY_MODEL, {"delay": c.delay, "y0": y0}, 1, True)
             delays.append(dname)
             conns += [(c.src, c.src_var, dname, "u"), (dname, "y", c.dst, c.dst_var)]
@@ -181,7 +194,7 @@ def plan_export(s: sc.Scenario) -> tuple[list[SspComponent], list[tuple[str, str
 
 
 def _ssd(s: sc.Scenario, comps: list[SspComponent],
-         conns: list[tuple[str, str, str, str]]) -> bytes:
+         conns: list[tuple[str, str, str, str]], libcosim: bool = False) -> bytes:
     root = Element(_q("ssd:SystemStructureDescription"), {
         "version": "1.0", "name": s.name,
         "generationTool": f"mdof-active-control {__version__} (mdof export-ssp)"})
@@ -190,20 +203,30 @@ def _ssd(s: sc.Scenario, comps: list[SspComponent],
                                                     if s.description else {})})
     elements = SubElement(system, _q("ssd:Elements"))
     connected_in = {(d, dv) for _, _, d, dv in conns}
+    connected_out = {(a, av) for a, av, _, _ in conns}
     used_units: set[str] = set()
+    enums: dict[str, tuple[tuple[str, int], ...]] = {}  # SSD enumeration name -> items
     for comp in comps:
         el = SubElement(elements, _q("ssd:Component"), {"name": comp.name, "type": FMU_MIME,
                                                          "source": comp.source})
         connectors = SubElement(el, _q("ssd:Connectors"))
         for v in comp.md.modelVariables:
             kind = v.causality
-            if kind == "output" or (kind == "input" and (comp.name, v.name) in connected_in) \
+            # String outputs only when connected: fmpy's simulate_ssp reads every output
+            # connector after each step and cannot read a String
+            out = kind == "output" and (v.type != "String"
+                                        or (comp.name, v.name) in connected_out)
+            if libcosim and v.type == "Enumeration":  # libcosim ignores them (plan checked)
+                continue
+            if out or (kind == "input" and (comp.name, v.name) in connected_in) \
                     or (kind == "parameter" and v.name in comp.parameters):
                 cn = SubElement(connectors, _q("ssd:Connector"), {"name": v.name, "kind": kind})
                 attrs = {}
                 if v.type == "Real" and v.unit and v.unit in UNITS:
                     attrs["unit"] = v.unit
                     used_units.add(v.unit)
+                if v.type == "Enumeration":  # names an enumeration of the SSD's Enumerations
+                    attrs["name"] = _enumeration(enums, v.declaredType.name, _items(v))
                 SubElement(cn, _q(f"ssc:{v.type}"), attrs)
         if comp.parameters:
             pb = SubElement(el, _q("ssd:ParameterBindings"))
@@ -216,6 +239,12 @@ def _ssd(s: sc.Scenario, comps: list[SspComponent],
     for a, av, b, bv in conns:
         SubElement(cs, _q("ssd:Connection"), {"startElement": a, "startConnector": av,
                                               "endElement": b, "endConnector": bv})
+    if enums:
+        defs = SubElement(root, _q("ssd:Enumerations"))
+        for name, items in enums.items():
+            en = SubElement(defs, _q("ssc:Enumeration"), {"name": name})
+            for item, value in items:
+                SubElement(en, _q("ssc:Item"), {"name": item, "value": str(value)})
     if used_units:
         units = SubElement(root, _q("ssd:Units"))
         for name in sorted(used_units):
@@ -231,6 +260,18 @@ def _ssd(s: sc.Scenario, comps: list[SspComponent],
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8") + b"\n"
 
 
+def _enumeration(enums: dict[str, tuple[tuple[str, int], ...]], name: str,
+                 items: tuple[tuple[str, int], ...]) -> str:
+    """The SSD name of an FMU's enumeration type: its own name, or with a suffix when two
+    FMUs define a type of that name with other items."""
+    key, i = name, 1
+    while key in enums and enums[key] != items:
+        i += 1
+        key = f"{name}_{i}"
+    enums[key] = items
+    return key
+
+
 def _ssv_member(comp: SspComponent) -> str:
     return f"resources/{comp.name}.ssv"
 
@@ -241,13 +282,15 @@ def _ssv(comp: SspComponent) -> bytes:
     params = SubElement(root, _q("ssv:Parameters"))
     for name, value in comp.parameters.items():
         p = SubElement(params, _q("ssv:Parameter"), {"name": name})
-        SubElement(p, _q(f"ssv:{types[name]}"), {"value": fmt(value, types[name])})
+        typ = types[name]  # an Enumeration by item name (SSP 1.0)
+        SubElement(p, _q(f"ssv:{typ}"),
+                   {"value": value if typ == "Enumeration" else fmt(value, typ)})
     indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8") + b"\n"
 
 
 def export_ssp(scenario: str | Path | sc.Scenario, out: str | Path,
-               overrides: list[str] | None = None) -> SspExport:
+               overrides: list[str] | None = None, libcosim: bool = False) -> SspExport:
     """Write scenario ``scenario`` as the SSP 1.0 archive ``out``.
 
     Parameters
@@ -258,6 +301,10 @@ def export_ssp(scenario: str | Path | sc.Scenario, out: str | Path,
         The .ssp file to write (its folder is created).
     overrides : list of str
         ``KEY=VALUE`` assignments as for ``mdof run --set``.
+    libcosim : bool
+        For libcosim 0.x, which ignores FMI 2 Enumeration variables and whose SSP parser
+        aborts the process on an ``ssc:Enumeration``: Enumeration variables get no connector,
+        and a bound Enumeration parameter or an Enumeration connection is refused (MdofError).
 
     Returns
     -------
@@ -266,13 +313,31 @@ def export_ssp(scenario: str | Path | sc.Scenario, out: str | Path,
     """
     s = scenario if isinstance(scenario, sc.Scenario) else sc.load(scenario, overrides)
     comps, conns, delays, feedthrough, warnings = plan_export(s)
-    files: dict[str, bytes] = {"SystemStructure.ssd": _ssd(s, comps, conns)}
+    if libcosim:
+        _check_libcosim(s, comps, conns)
+    files: dict[str, bytes] = {"SystemStructure.ssd": _ssd(s, comps, conns, libcosim)}
     for comp in comps:
         files.setdefault(comp.source, comp.fmu.read_bytes())
         if comp.parameters:
             files[_ssv_member(comp)] = _ssv(comp)
     out = write_archive(files, Path(out), stored=(".fmu",))
     return SspExport(out, comps, conns, delays, feedthrough, warnings)
+
+
+def _check_libcosim(s: sc.Scenario, comps: list[SspComponent],
+                    conns: list[tuple[str, str, str, str]]) -> None:
+    """Refuse what libcosim cannot run: Enumeration parameters and connections."""
+    types = {(c.name, v.name): v.type for c in comps for v in c.md.modelVariables}
+    why = "libcosim ignores FMI 2 Enumeration variables"
+    for c in comps:
+        for name in c.parameters:
+            if types[(c.name, name)] == "Enumeration":
+                raise MdofError(f"{s.name}: components.{c.name}.parameters.{name}: {why}; "
+                                "export without --libcosim for other hosts")
+    for a, av, b, bv in conns:
+        if types[(a, av)] == "Enumeration":
+            raise MdofError(f"{s.name}: connection {a}.{av} -> {b}.{bv}: {why}; export "
+                            "without --libcosim for other hosts")
 
 
 def fmpy_parameter_set(ssp: str | Path):
@@ -294,7 +359,30 @@ def fmpy_parameter_set(ssp: str | Path):
                     if p.type == "String":
                         raise MdofError(f"{ssp}: {el.name}.{p.name} is a String parameter, which "
                                         "fmpy's simulate_ssp cannot set")
-                    value = p.value == "true" if p.type == "Boolean" else p.value
-                    out.parameters.append(Parameter(name=f"{el.name}.{p.name}", type=p.type,
+                    typ = p.type
+                    value = p.value == "true" if typ == "Boolean" else p.value
+                    if typ == "Enumeration":  # by item name: fmpy sets the item's value
+                        typ, value = "Integer", enum_items(ssp, el.name, p.name)[p.value]
+                    out.parameters.append(Parameter(name=f"{el.name}.{p.name}", type=typ,
                                                     value=value))
     return out
+
+
+def enum_items(ssp: str | Path, element: str, connector: str) -> dict[str, int]:
+    """Item name -> value of the enumeration of connector ``element.connector`` of an
+    exported archive (its ``ssc:Enumeration name`` in the SSD's Enumerations)."""
+    import zipfile
+    from xml.etree.ElementTree import fromstring
+
+    root = fromstring(zipfile.ZipFile(ssp).read("SystemStructure.ssd"))
+    name = None
+    for comp in root.iter(_q("ssd:Component")):
+        if comp.get("name") == element:
+            for cn in comp.iter(_q("ssd:Connector")):
+                en = cn.find(_q("ssc:Enumeration"))
+                if cn.get("name") == connector and en is not None:
+                    name = en.get("name")
+    for en in root.iter(_q("ssc:Enumeration")):
+        if en.get("name") == name and en.find(_q("ssc:Item")) is not None:
+            return {it.get("name"): int(it.get("value")) for it in en.iter(_q("ssc:Item"))}
+    raise MdofError(f"{ssp}: {element}.{connector} has no enumeration in the SSD")

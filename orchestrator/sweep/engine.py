@@ -348,12 +348,10 @@ def _submit_all(client: Any, todo: list[Task], record: Callable[[dict], None], b
 
 
 def _write_series(path: Path, series: dict[str, Any]) -> None:
-    import pandas as pd
-
+    """A point's time series as Parquet, each column in its own type (float64, int64,
+    uint64, bool, string, binary: :meth:`~orchestrator.cosim.results.Result.frame`)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    df = pd.DataFrame(series["data"], columns=series["names"])
-    df.insert(0, "time", series["time"])
-    df.to_parquet(path, index=False)
+    series["frame"].to_parquet(path, index=False)
 
 
 def results_table(sweep: Sweep, rows: dict[str, dict[str, Any]], refs: dict[int, str]) -> Any:

@@ -107,9 +107,10 @@ def run_task(task: dict[str, Any], blobs: dict[str, bytes]) -> dict[str, Any]:
         row.update(diverged=res.diverged, error=res.message, steps=res.steps,
                    run_time_s=res.wall_time_s)
         for name, v in res.summary()["variables"].items():
-            row[f"peak:{name}"] = v["peak"]
-        if task.get("outputs"):
-            row["_outputs"] = {"time": res.time, "names": res.names, "data": res.data}
+            if "peak" in v:  # floating-point variables (others have no peak)
+                row[f"peak:{name}"] = v["peak"]
+        if task.get("outputs"):  # every column in its own dtype (Result.frame)
+            row["_outputs"] = {"frame": res.frame()}
     except MdofError as exc:
         row["error"] = str(exc)
     except Exception as exc:  # never let one point stop the others

@@ -2,9 +2,14 @@
 
 No FMI code here. An adapter (``fmi_slave.CoreSlave``, ``fmi3_slave.CoreSlave3``) mixes this
 in next to its pythonfmu base class: parameters and inputs are stored in one list, the core is
-made from the parameters at the end of initialization, and outputs are recomputed lazily (after
-a step or a set input) on the next read, so a master can evaluate a feedthrough chain at one
-time instant.
+made from the parameters on the first read in initialization mode (so a master reads the true
+initial outputs and calculated parameters there; a parameter set afterwards makes it again) or
+at the end of initialization, and outputs are recomputed lazily (after a step or a set input)
+on the next read, so a master can evaluate a feedthrough chain at one time instant.
+
+What a host could do wrong is refused at the call that does it (the adapter returns an error
+with the message): a step from another time than the one reached, a step size <= 0, setting a
+parameter after initialization.
 """
 
 from __future__ import annotations
@@ -51,7 +56,21 @@ class CoreBinding:
         self._u: np.ndarray | None = None  # cached input vector
         self._verdict = STEP_OK  # outcome of the last refused step (see _advance)
         self._last_time = 0.0  # time the core reached (fmi2LastSuccessfulTime)
+        self._initializing = False  # in initialization mode
+        self._init_args: tuple[float, Callable[[str], None]] | None = None
         return ports
+
+    def _enter_init(self, t0: float, log: Callable[[str], None]) -> None:
+        """Initialization mode: the core is made on the first read (start time ``t0``)."""
+        self._initializing = True
+        self._init_args = (t0, log)
+        self._dirty = True
+
+    def _exit_init(self, t0: float, log: Callable[[str], None]) -> None:
+        """End of initialization: the core, unless a read in initialization mode made it."""
+        self._initializing = False
+        if self._core is None:
+            self._start(t0, log)
 
     def _start(self, t0: float, log: Callable[[str], None]) -> None:
         """Make the core from the parameters (end of initialization)."""
@@ -71,9 +90,19 @@ class CoreBinding:
         """Step the core: :data:`STEP_OK`, or the core's request to terminate
         (:class:`~fmu_kit.ports.Terminate`, logged with ``info``; :data:`STEP_TERMINATE`), or
         its refusal (any other exception, logged with ``log``; :data:`STEP_REFUSED`). After a
-        request or a refusal the state stays at ``t`` (:attr:`_last_time`)."""
+        request or a refusal the state stays at ``t`` (:attr:`_last_time`).
+
+        A step before initialization, from another time than the one the core reached, or of
+        a size <= 0 is refused (the host's error, not the model's)."""
         try:
             core = self._core
+            if core is None:
+                raise RuntimeError("doStep before the end of initialization")
+            if not h > 0:
+                raise ValueError(f"communication step size must be > 0, got {h}")
+            if abs(t - core.t) > 1e-9 * max(abs(t), h, 1.0):
+                raise ValueError(f"doStep from t = {t!r} s, but the FMU is at t = {core.t!r} s "
+                                 "(steps must continue from the last communication point)")
             core.advance(t, h, self._input_vector())
             core.t = t + h
         except Terminate as exc:
@@ -89,15 +118,18 @@ class CoreBinding:
         return STEP_OK
 
     def _check_settable(self, pos: int, name: str) -> None:
-        """After initialization only inputs may be set."""
+        """After initialization only inputs may be set; a parameter set in initialization mode
+        after a read made the core makes it again (on the next read, or at the end)."""
         if self._core is not None and not self._is_input[pos]:
+            if self._initializing:
+                self._core = None
+                return
             raise ValueError(f"{name} is not an input: it cannot be set after initialization")
 
     def _changed(self) -> None:
         """Values were set: inputs and outputs are stale."""
         self._u = None
-        if self._core is not None:
-            self._dirty = True
+        self._dirty = True
 
     def _input_vector(self) -> np.ndarray:
         """The inputs as an array, rebuilt only after a set."""
@@ -108,6 +140,13 @@ class CoreBinding:
         return self._u
 
     def _refresh(self) -> None:
+        if self._core is None:  # before initialization: start values; in it: make the core
+            if self._initializing:
+                t0, log = self._init_args
+                self._start(t0, log)  # computes the outputs
+            else:
+                self._dirty = False
+            return
         y = self._core.outputs(self._input_vector()).tolist()
         if isinstance(self._out, slice):
             self._vals[self._out] = y

@@ -50,8 +50,11 @@ class CoreSlave(CoreBinding, _PythonFmuSlave):
                          tolerance: float | None = None) -> None:
         self._t0 = float(start_time)
 
+    def enter_initialization_mode(self) -> None:
+        self._enter_init(self._t0, self._log_error)
+
     def exit_initialization_mode(self) -> None:
-        self._start(self._t0, self._log_error)
+        self._exit_init(self._t0, self._log_error)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         # False: fmi2Discard, which the shim makes fmi2Error for a refused step

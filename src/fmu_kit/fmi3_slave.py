@@ -89,10 +89,13 @@ class CoreSlave3(CoreBinding, _PythonFmu3Slave):
         self._first_step = True
 
     # -- lifecycle ----------------------------------------------------------------------
-    def exit_initialization_mode(self) -> None:
+    def enter_initialization_mode(self) -> None:
         # pythonfmu3 0.3 does not pass fmi3EnterInitializationMode's startTime to Python:
         # the core starts at t = 0 and takes the host's time from the first doStep.
-        self._start(self._time, self._log_error)
+        self._enter_init(self._time, self._log_error)
+
+    def exit_initialization_mode(self) -> None:
+        self._exit_init(self._time, self._log_error)
 
     def do_step(self, current_time: float, step_size: float) -> bool | Fmi3StepResult:
         if self._first_step:

@@ -1,0 +1,86 @@
+"""Real-time pacing of the stepping loop (``mdof run SCENARIO --realtime [FACTOR]``).
+
+The schedule is absolute: communication point k (t_k = start + k h) is due at wall time
+``w0 + (t_k - start) / factor``, w0 the wall time of point 0, ``factor`` simulated seconds per
+wall second. A point reached before it is due waits (sleep, then a short spin for the last
+:data:`SPIN` seconds); a point reached after it is due runs at once. Nothing runs ahead of its
+time to make up for a late point: after a late point the following ones run back to back only
+as long as they are overdue, then the loop is on schedule again. Lateness of point k = the wall
+time its work started minus its due time (>= 0); it misses its deadline when its work (the
+exchange and the steps from t_k) ends after point k + 1 is due. Policy and figures:
+``docs/master.md``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+#: the last part of a wait that is spun instead of slept (s): sleep wakes up late by up to a
+#: few hundred microseconds on a loaded machine
+SPIN = 0.0005
+
+
+class Pacer:
+    """Waits for each communication point's due time and records lateness.
+
+    Parameters
+    ----------
+    h : float
+        The communication step (s).
+    factor : float
+        Simulated seconds per wall second (> 0; 1.0: real time).
+    n_points : int
+        Communication points of the run (steps + 1).
+    """
+
+    def __init__(self, h: float, factor: float, n_points: int) -> None:
+        if not factor > 0:
+            raise ValueError(f"realtime factor must be > 0, got {factor}")
+        self.period = h / factor  # wall seconds per step
+        self.factor = factor
+        self.late = np.zeros(n_points)
+        self.ends = np.zeros(n_points)
+        self.n = 0
+        self.w0 = 0.0
+
+    def wait(self, k: int) -> None:
+        """Return when point ``k`` is due (at once if it is overdue); record its lateness."""
+        now = time.perf_counter()
+        if k == 0:
+            self.w0 = now
+        else:
+            self.ends[k - 1] = now
+        due = self.w0 + k * self.period
+        rest = due - now
+        if rest > SPIN:
+            time.sleep(rest - SPIN)
+        while (now := time.perf_counter()) < due:
+            pass
+        self.late[k] = now - due
+        self.n = k + 1
+
+    def finish(self) -> None:
+        """The end of the last point's work."""
+        if self.n:
+            self.ends[self.n - 1] = time.perf_counter()
+
+    def current(self) -> float:
+        """Lateness of the last point (s), for a progress display."""
+        return float(self.late[self.n - 1]) if self.n else 0.0
+
+    def summary(self) -> dict[str, float | int]:
+        """Lateness per point (mean, p99, max, in ms), deadlines missed, achieved factor."""
+        n = self.n
+        late = self.late[:n]
+        due_next = self.w0 + (np.arange(n) + 1) * self.period
+        missed = int(np.count_nonzero(self.ends[:n] > due_next)) if n else 0
+        wall = float(self.ends[n - 1] - self.w0) if n else 0.0
+        simulated = (n - 1) * self.period * self.factor if n else 0.0
+        return {"factor": self.factor, "points": n,
+                "lateness_mean_ms": float(late.mean() * 1e3) if n else 0.0,
+                "lateness_p99_ms": float(np.percentile(late, 99) * 1e3) if n else 0.0,
+                "lateness_max_ms": float(late.max() * 1e3) if n else 0.0,
+                "missed_deadlines": missed,
+                "achieved_factor": simulated / wall if wall > 0 else None}

@@ -1,0 +1,63 @@
+"""Real-time pacing (``mdof run --realtime``): the absolute schedule and its statistics."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import pytest
+
+import orchestrator
+from orchestrator.cosim.realtime import Pacer
+
+
+def test_the_pacer_keeps_an_absolute_schedule_without_catch_up_ahead():
+    p = Pacer(0.002, 1.0, 30)
+    t0 = time.perf_counter()
+    starts = []
+    for k in range(30):
+        p.wait(k)
+        starts.append(time.perf_counter() - t0)
+        if k == 10:
+            time.sleep(0.010)  # a slow step: the next points are overdue
+    p.finish()
+    s = p.summary()
+    for k, t in enumerate(starts):
+        assert t >= k * 0.002 - 1e-4  # never ahead of its due time
+    assert p.late[11] > 0.007  # overdue after the slow step, run at once
+    assert s["missed_deadlines"] >= 1 and s["points"] == 30
+    assert s["lateness_max_ms"] >= 7.0 and s["achieved_factor"] == pytest.approx(1.0, rel=0.3)
+    with pytest.raises(ValueError, match="> 0"):
+        Pacer(0.001, 0.0, 1)
+
+
+def test_a_paced_run_with_delays_and_multirate():
+    # the delayed feedback loop of the LQR scenario, a controller at 5 ms, 0.5 s at factor 5
+    r = orchestrator.run("lqr-3modes-35ms", ["experiment.stop=0.5",
+                                             "controller.step_multiple=5"], realtime=5.0)
+    rt = r.summary()["realtime"]
+    assert r.ok and rt["points"] == 501 and rt["factor"] == 5.0
+    assert r.wall_time_s >= 0.1 - 1e-3  # 0.5 simulated s at 5x
+    assert rt["achieved_factor"] <= 5.0 * 1.01
+    assert set(rt) >= {"lateness_mean_ms", "lateness_p99_ms", "lateness_max_ms",
+                       "missed_deadlines", "achieved_factor"}
+    unpaced = orchestrator.run("lqr-3modes-35ms", ["experiment.stop=0.5",
+                                                   "controller.step_multiple=5"])
+    assert (unpaced.data == r.data).all()  # pacing changes timing only
+
+
+def test_cli_realtime(tmp_path):
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "orchestrator", "run", "uncontrolled",
+                        "--set", "experiment.stop=0.2", "--realtime", "4", "--out", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert "paced at 4: lateness mean" in r.stdout
+    s = json.loads((out / "summary.json").read_text())
+    assert s["realtime"]["factor"] == 4.0 and s["realtime"]["points"] == 201
+    bad = subprocess.run([sys.executable, "-m", "orchestrator", "run", "uncontrolled",
+                          "--realtime", "0", "--out", str(tmp_path / "x")],
+                         capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and "must be > 0" in bad.stderr
