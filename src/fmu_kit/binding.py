@@ -100,7 +100,7 @@ class CoreBinding:
                 raise RuntimeError("doStep before the end of initialization")
             if not h > 0:
                 raise ValueError(f"communication step size must be > 0, got {h}")
-            if abs(t - core.t) > 1e-9 * max(abs(t), h, 1.0):
+            if t != core.t and abs(t - core.t) > 1e-9 * (abs(t) + h + 1.0):
                 raise ValueError(f"doStep from t = {t!r} s, but the FMU is at t = {core.t!r} s "
                                  "(steps must continue from the last communication point)")
             core.advance(t, h, self._input_vector())
