@@ -22,6 +22,9 @@ def _run(p: argparse.ArgumentParser):
     p.add_argument("--native", action="store_true",
                    help="every component as a native FMU specialized to its parameters and step "
                         "(docs/native.md)")
+    p.add_argument("--realtime", nargs="?", type=float, const=1.0, default=None,
+                   metavar="FACTOR", help="pace the run: FACTOR simulated s per wall s "
+                   "(default 1.0); lateness statistics in summary.json (docs/master.md)")
 
     def run(a):
         if a.scenario is None:
@@ -39,7 +42,9 @@ def _run(p: argparse.ArgumentParser):
         pre = preflight(s)
         if pre["warning"]:
             print(pre["warning"], file=sys.stderr, flush=True)
-        res = run_scenario(s, progress=False if a.no_progress else None)
+        if a.realtime is not None and not a.realtime > 0:
+            raise MdofError(f"--realtime: the factor must be > 0, got {a.realtime}")
+        res = run_scenario(s, progress=False if a.no_progress else None, realtime=a.realtime)
         out = res.write(Path(a.out) if a.out else default_out(s.name))
         _add_verdicts(out / "summary.json", pre, res)
         summ = res.summary()
@@ -49,6 +54,12 @@ def _run(p: argparse.ArgumentParser):
                  if n.split(".", 1)[-1][:2] in ("x[", "a[")}
         for n, v in peaks.items():
             print(f"  peak |{n}| = {v:.6g}")
+        if res.realtime is not None:
+            rt = res.realtime
+            print(f"  paced at {rt['factor']:g}: lateness mean {rt['lateness_mean_ms']:.3f} ms, "
+                  f"p99 {rt['lateness_p99_ms']:.3f} ms, max {rt['lateness_max_ms']:.3f} ms; "
+                  f"{rt['missed_deadlines']} missed deadlines; achieved factor "
+                  f"{rt['achieved_factor'] or 0:.4f}")
         if res.terminated:
             print(f"mdof: {res.terminated}", file=sys.stderr)
         elif res.message:

@@ -16,11 +16,15 @@ def _export_ssp(p: argparse.ArgumentParser):
                    help="override, as for mdof run (see docs/scenarios.md)")
     p.add_argument("--native", action="store_true",
                    help="native FMUs specialized to the scenario (docs/native.md)")
+    p.add_argument("--libcosim", action="store_true",
+                   help="for libcosim, which ignores FMI 2 Enumeration variables: no "
+                        "Enumeration connectors; Enumeration parameters and connections "
+                        "refused")
 
     def run(a):
         from orchestrator.interop.ssp import export_ssp
 
-        ex = export_ssp(a.scenario, a.out, a.sets, a.native)
+        ex = export_ssp(a.scenario, a.out, a.sets, a.native, libcosim=a.libcosim)
         print(f"wrote {ex.path}: {len(ex.components)} components "
               f"({', '.join(c.name for c in ex.components)}), {len(ex.connections)} connections")
         for d in ex.delays:
