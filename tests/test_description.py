@@ -23,7 +23,6 @@ from fmu_kit.description import (
     linearize_periodic,
     simulate_description,
 )
-from fmu_kit.ports import Terminate
 from fmu_kit.sampling import SampleClock
 from fmu_kit.terminate import Terminate
 from structure_fmu.butterworth import Butterworth6Core, ButterworthCore

@@ -89,7 +89,7 @@ class CoreBinding:
     def _advance(self, t: float, h: float, log: Callable[[str], None],
                  info: Callable[[str], None]) -> int:
         """Step the core: :data:`STEP_OK`, or the core's request to terminate
-        (:class:`~fmu_kit.ports.Terminate`, logged with ``info``; :data:`STEP_TERMINATE`), or
+        (:class:`~fmu_kit.terminate.Terminate`, logged with ``info``; :data:`STEP_TERMINATE`), or
         its refusal (any other exception, logged with ``log``; :data:`STEP_REFUSED`). After a
         request or a refusal the state stays at ``t`` (:attr:`_last_time`).
 
