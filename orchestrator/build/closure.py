@@ -10,7 +10,10 @@ read from the source (``ast``), every import statement counted, so nothing is im
 from __future__ import annotations
 
 import ast
+import functools
+import hashlib
 import importlib.util
+import re
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -97,3 +100,114 @@ def carried_files(roots: Iterable[str]) -> list[tuple[str, Path]]:
             for f in sorted(pkg_dir.glob(pattern)):
                 out[(pkg_rel / f.relative_to(pkg_dir)).as_posix()] = f
     return sorted(out.items())
+
+
+# -- the carried copies under module names of their own ----------------------------------------
+#
+# A Python host that already imported ``structure_fmu`` (our master, any process that imported
+# the installed package, an FMU of another version loaded earlier) would hand that module to an
+# FMU's ``import structure_fmu`` from ``sys.modules``: the FMU would run code other than the code
+# it carries. So every carried module is renamed: the top-level packages of the closure, and the
+# FMU tool's own Python package, get a prefix derived from the carried content,
+# ``mdof_<8 hex>_structure_fmu``, and their absolute imports of each other are rewritten to it.
+# Relative imports stay as they are. Same content, same names: two FMUs with one prefix carry
+# the same bytes (checked at instantiation by ``fmu_kit.own_code``).
+
+PREFIX_FORMAT = "mdof_{}_"
+_PREFIXED = re.compile(r"mdof_[0-9a-f]{8}_")
+
+
+def content_prefix(files: Iterable[tuple[str, bytes]]) -> str:
+    """``mdof_<8 hex>_``: the first 8 hex digits of the sha256 of (name, bytes) of every file."""
+    digest = hashlib.sha256()
+    for rel, blob in sorted(files):
+        digest.update(rel.encode() + b"\0" + hashlib.sha256(blob).digest())
+    return PREFIX_FORMAT.format(digest.hexdigest()[:8])
+
+
+def is_prefixed(name: str) -> bool:
+    return _PREFIXED.match(name) is not None
+
+
+def rewrite_imports(source: str, packages: Iterable[str], prefix: str, where: str = "") -> str:
+    """``source`` with its absolute imports of ``packages`` renamed to ``prefix + package``.
+
+    Relative imports are left as they are. Each rewrite stays on its line (line numbers, and
+    so tracebacks, are those of the original). A string constant that names one of our
+    packages (``resources.files("structure_fmu")``) is refused: it would still reach the
+    installed package; use ``__package__`` or ``__name__``.
+    """
+    lines = source.splitlines(keepends=True)
+    for i, a, b, text in _edits(source, tuple(packages), where):
+        lines[i] = lines[i][:a] + text.replace("\0", prefix) + lines[i][b:]
+    return "".join(lines)
+
+
+@functools.lru_cache(maxsize=512)
+def _edits(source: str, packages: tuple[str, ...], where: str
+           ) -> tuple[tuple[int, int, int, str], ...]:
+    """(line index, start col, end col, text with NUL for the prefix), last first."""
+    ours = [p for p in packages if p in OWN]
+    named = re.compile(rf"^(?:{'|'.join(map(re.escape, ours))})(?:\.\w+)*$")
+    lines = source.splitlines(keepends=True)
+    edits: list[tuple[int, int, int, str]] = []
+
+    def top(name: str) -> bool:
+        return name.split(".")[0] in packages
+
+    for node in ast.walk(ast.parse(source, where or "<carried module>")):
+        if isinstance(node, ast.ImportFrom) and not node.level and top(node.module or ""):
+            i = node.lineno - 1
+            m = re.compile(r"from\s+").match(lines[i], node.col_offset)
+            if m is None or not lines[i].startswith(node.module.split(".")[0], m.end()):
+                raise ValueError(f"{where}:{node.lineno}: cannot rewrite this import")
+            edits.append((i, m.end(), m.end(), "\0"))
+        elif isinstance(node, ast.Import) and any(top(a.name) for a in node.names):
+            if node.end_lineno != node.lineno:
+                raise ValueError(f"{where}:{node.lineno}: write this import on one line")
+            parts = []
+            for a in node.names:
+                if not top(a.name):
+                    parts.append(a.name + (f" as {a.asname}" if a.asname else ""))
+                elif a.asname or "." not in a.name:
+                    parts.append(f"\0{a.name} as {a.asname or a.name}")
+                else:
+                    raise ValueError(f"{where}:{node.lineno}: 'import {a.name}' binds the "
+                                     f"package name; write 'from {a.name.rpartition('.')[0]} "
+                                     f"import {a.name.rpartition('.')[2]}'")
+            edits.append((node.lineno - 1, node.col_offset, node.end_col_offset,
+                          "import " + ", ".join(parts)))
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and ours \
+                and named.match(node.value):
+            raise ValueError(f"{where}:{node.lineno}: the string {node.value!r} names one of "
+                             f"{', '.join(ours)}, which an FMU carries under another name: "
+                             "use __package__ or __name__")
+    return tuple(sorted(edits, reverse=True))
+
+
+def carried_contents(roots: Iterable[str], tool: Path, skip: tuple[str, ...] = ("tests",),
+                     model: str = "") -> tuple[str, dict[str, bytes]]:
+    """(prefix, {path inside ``resources/``: bytes}) of what an FMU of ``roots`` carries.
+
+    The closure of ``roots`` (:func:`carried_files`) and the Python files of the FMU tool
+    package at ``tool`` (pythonfmu or pythonfmu3; caches and folders named in ``skip`` left
+    out), every
+    top-level package renamed to ``prefix + name`` and their absolute imports of each other
+    rewritten (:func:`rewrite_imports`). The prefix hashes the unrenamed files and ``model``
+    (what the slave script says: two models of one module, Butterworth and Butterworth6, get
+    two prefixes), so the same sources give the same names and bytes.
+    """
+    original: dict[str, bytes] = {rel: f.read_bytes() for rel, f in carried_files(roots)}
+    for f in sorted(tool.rglob("*")):
+        rel = f.relative_to(tool)
+        if f.is_file() and "__pycache__" not in rel.parts and not set(skip) & set(rel.parts) \
+                and f.suffix in (".py", ".txt", ".json", ".toml"):
+            original[f"{tool.name}/{rel.as_posix()}"] = f.read_bytes()
+    prefix = content_prefix([*original.items(), ("", model.encode())])
+    packages = sorted({rel.split("/")[0] for rel in original})
+    out: dict[str, bytes] = {}
+    for rel, blob in original.items():
+        if rel.endswith(".py"):
+            blob = rewrite_imports(blob.decode(), packages, prefix, rel).encode()
+        out[prefix + rel] = blob
+    return prefix, out

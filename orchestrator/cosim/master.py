@@ -16,8 +16,6 @@ from typing import Any
 
 import numpy as np
 
-import controller_fmu  # noqa: F401  (in-process FMUs run the installed cores, see docs)
-import structure_fmu  # noqa: F401
 from orchestrator.cosim import scenario as sc
 from orchestrator.cosim.resolve import resolve_fmu
 from orchestrator.cosim.results import Result

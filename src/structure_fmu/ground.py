@@ -120,7 +120,8 @@ def read_csv(path: str | Path) -> Record:
 
 
 def _read_builtin(name: str) -> Record:
-    ref = resources.files("structure_fmu") / "data" / BUILTIN[name]
+    # this module's own package: an FMU carries it under another name (docs/hosts.md)
+    ref = resources.files(__package__) / "data" / BUILTIN[name]
     with resources.as_file(ref) as p:
         rec = read_at2(p) if p.suffix == ".AT2" else read_csv(p)
     return Record(name, rec.t, rec.ag)
