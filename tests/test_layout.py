@@ -176,13 +176,23 @@ def test_an_fmu_carries_only_its_closure_and_its_guid_follows_its_own_code(tmp_p
     from orchestrator.build.fmi2 import fmu_contents
     from orchestrator.build.models import core_by_model
 
-    members = fmu_contents(core_by_model("Frame"))[1]
-    ours = sorted(m for m in members if m.startswith("resources/")
-                  and m.split("/")[1] in ("fmu_kit", "structure_fmu", "controller_fmu"))
-    assert "resources/structure_fmu/frame.py" in ours
-    assert not any("controller_fmu" in m or "ground.py" in m or "data/" in m for m in ours), ours
-    ground = fmu_contents(core_by_model("GroundMotion"))[1]
+    import re
+
+    def ours(members) -> tuple[str, list[str]]:
+        """(prefix, our carried files with the prefix taken off)."""
+        (prefix,) = {m.split("/")[1][:14] for m in members if re.match(
+            r"resources/mdof_[0-9a-f]{8}_(fmu_kit|structure_fmu|controller_fmu)/", m)}
+        return prefix, sorted(m.replace(prefix, "", 1) for m in members
+                              if m.startswith(f"resources/{prefix}") and m.count("/") > 1
+                              and "pythonfmu" not in m)
+
+    prefix, frame_files = ours(fmu_contents(core_by_model("Frame"))[1])
+    assert "resources/structure_fmu/frame.py" in frame_files
+    assert not any("controller_fmu" in m or "ground.py" in m or "data/" in m
+                   for m in frame_files), frame_files
+    prefix2, ground = ours(fmu_contents(core_by_model("GroundMotion"))[1])
     assert "resources/structure_fmu/data/elcentro_1940_ns.csv" in ground
+    assert prefix2 != prefix  # names of their own per carried content
 
     src = tmp_path / "src"
     for pkg in ("fmu_kit", "structure_fmu", "controller_fmu"):
