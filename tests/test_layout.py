@@ -171,12 +171,11 @@ GUIDS = ("import structure_fmu\n"
 
 
 def test_an_fmu_carries_only_its_closure_and_its_guid_follows_its_own_code(tmp_path):
+    import re
     import shutil
 
     from orchestrator.build.fmi2 import fmu_contents
     from orchestrator.build.models import core_by_model
-
-    import re
 
     def ours(members) -> tuple[str, list[str]]:
         """(prefix, our carried files with the prefix taken off)."""

@@ -5,6 +5,9 @@ An FMU of ``FrameCore`` carries ``structure_fmu/frame.py``, what it imports (``s
 files that a carried module declares in a module-level ``PACKAGE_DATA`` tuple, and nothing
 else: its GUID changes when its own code changes, not when another model's does. Imports are
 read from the source (``ast``), every import statement counted, so nothing is imported here.
+
+:func:`carried_contents` gives what goes into the archive: the same files under names of their
+own (``mdof_<8 hex>_structure_fmu``), so an FMU runs the code it carries in any Python host.
 """
 
 from __future__ import annotations

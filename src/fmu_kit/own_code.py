@@ -73,6 +73,6 @@ def check_own_code(resources: str | None, model: str) -> None:
             f"{model}: this FMU cannot run its own code: its modules {PREFIX}* are already "
             f"loaded in this process from another version of them (GUID {guid}, code sha256 "
             f"{other[:16]}, from {first}); this FMU (GUID {_guid(resources)}, code sha256 "
-            f"{digest[:16]}, in {resources}) carries different code under the same names. "
-            "Its archive was changed after the build: rebuild it (the names follow the "
-            "content) or run it in a process of its own")
+            f"{digest[:16]}, in {resources}) carries different code under the same names: "
+            "one of the two archives was changed after its build. Rebuild it (the names "
+            "follow the content) or run it in a process of its own")
