@@ -141,3 +141,21 @@ to = "tendon.stroke_cmd"
 def test_parameter_set_named_like_a_component_is_refused(capsys, tmp_path):
     text = UNC + '\n[parameter_sets.frame]\napply_to = ["frame"]\nvalues = {}\n'
     expect_error(capsys, [scenario(tmp_path, text)], "parameter set 'frame'", "ambiguous")
+
+
+def test_internal_error_is_one_line_exit_3_with_the_traceback_in_a_file(capsys, monkeypatch,
+                                                                          tmp_path):
+    from orchestrator.cosim import scenario as sc
+
+    def boom(*_a, **_k):
+        raise ValueError("an unexpected bug")
+
+    monkeypatch.setattr(sc, "load", boom)
+    tmp_path.joinpath("out").mkdir()
+    code = main(["run", "uncontrolled", "--out", str(tmp_path / "out"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 3, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "internal error: ValueError: an unexpected bug" in lines[0]
+    tb = tmp_path / "out" / "mdof_traceback.txt"
+    assert str(tb) in lines[0] and "Traceback" in tb.read_text() and "Traceback" not in err

@@ -16,7 +16,6 @@ from xml.etree.ElementTree import Element, SubElement, indent, tostring
 import pythonfmu
 
 from fmu_kit.ports import Core
-
 from orchestrator import paths
 from orchestrator.build import shim as cshim
 from orchestrator.build.closure import carried_files

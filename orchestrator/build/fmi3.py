@@ -24,7 +24,6 @@ import pythonfmu3
 
 from fmu_kit.fmi3_vars import FMI3_TYPE, Var3, fmi3_variables
 from fmu_kit.ports import Core
-
 from orchestrator import paths
 from orchestrator.build.fmi2 import package_files
 from orchestrator.build.model_description import common_elements, content_guid, variability

@@ -1,5 +1,6 @@
 """What the FMI 2.0 and FMI 3.0 builders share: variabilities, the common modelDescription
-elements and the content-derived GUID (the archive writer is :func:`orchestrator.host.archive.write_archive`)."""
+elements and the content-derived GUID (the archive writer is
+:func:`orchestrator.host.archive.write_archive`)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,6 @@ from xml.etree.ElementTree import Element, SubElement
 from fmu_kit.ports import Port
 from fmu_kit.units import UNITS
 
-from orchestrator.host.base import fmt
 
 def variability(p: Port) -> str:
     if p.causality in ("parameter", "calculatedParameter"):

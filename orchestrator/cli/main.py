@@ -1,22 +1,48 @@
 """The ``mdof`` command line. Each command module registers its commands
-(:mod:`orchestrator.cli.registry`); this module imports every one of them explicitly."""
+(:mod:`orchestrator.cli.registry`); this module imports every one of them explicitly.
+
+Exit codes (one table for every command): :mod:`orchestrator.errors`.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
+import traceback
+from pathlib import Path
 
+from orchestrator import errors
 from orchestrator.cli import build, build3, design, run, ssp, study, sweep
 from orchestrator.cli.registry import COMMANDS
-from orchestrator.errors import MdofError
+from orchestrator.cosim import interrupt
+from orchestrator.errors import Interrupted, MdofError
 
 _MODULES = (build, build3, design, run, ssp, study, sweep)  # imported for their registrations
 DESCRIPTION = ("FMI co-simulation of the NCEER-88-0025 active tendon laboratory: build the FMUs, "
                "run scenarios and the report's experiment set, sweeps and studies.")
 
 
+def _traceback_file(out: str | None) -> Path:
+    """Write the current exception's traceback into ``out`` (if it is a folder we can write)
+    or a temporary folder; returns the file."""
+    text = traceback.format_exc()
+    if out:
+        try:
+            p = Path(out) / "mdof_traceback.txt"
+            if p.parent.is_dir():
+                p.write_text(text)
+                return p
+        except OSError:
+            pass
+    fd, name = tempfile.mkstemp(prefix="mdof_traceback_", suffix=".txt")
+    with open(fd, "w") as f:
+        f.write(text)
+    return Path(name)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``mdof``; returns the exit code (2 for bad input)."""
+    """Entry point of ``mdof``; returns the exit code (:mod:`orchestrator.errors`)."""
     parser = argparse.ArgumentParser(prog="mdof", description=DESCRIPTION)
     sub = parser.add_subparsers(dest="cmd", metavar="COMMAND")
     runners = {}
@@ -26,10 +52,21 @@ def main(argv: list[str] | None = None) -> int:
     if a.cmd is None:
         a = parser.parse_args(["run", *(argv or [])])
     try:
-        return int(runners[a.cmd](a) or 0)
+        with interrupt.handled():
+            code = int(runners[a.cmd](a) or 0)
+            interrupt.check()
+            return code
     except MdofError as exc:
         print(f"mdof: error: {exc}", file=sys.stderr)
-        return 2
+        return exc.exit_code
+    except Interrupted as exc:
+        print(f"mdof: {exc}", file=sys.stderr)
+        return exc.exit_code
     except KeyboardInterrupt:
-        print("mdof: interrupted", file=sys.stderr)
-        return 130
+        print("mdof: interrupted by SIGINT", file=sys.stderr)
+        return errors.SIGINT
+    except Exception as exc:
+        where = _traceback_file(getattr(a, "out", None))
+        print(f"mdof: internal error: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+              f" (full traceback in {where})", file=sys.stderr)
+        return errors.INTERNAL

@@ -1,0 +1,66 @@
+"""SIGINT / SIGTERM as a flag the stepping loop and the sweep engine check between steps.
+
+The handler only records the signal: a KeyboardInterrupt raised inside a pythonfmu
+``doStep`` would come back as an FMU error. A second signal while the first is still being
+honoured raises :class:`~orchestrator.errors.Interrupted` at once.
+
+``MDOF_TEST_HOOK=init|step|write`` (tests only) makes a run pause at that point, announcing
+``mdof-test-hook: POINT`` on stderr, until a signal arrives (at most 60 s).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+from orchestrator.errors import Interrupted
+
+_received: list[int] = []
+
+
+def _handler(signum, _frame) -> None:
+    if _received:
+        raise Interrupted(signum)
+    _received.append(signum)
+
+
+def requested() -> int | None:
+    """The signal number that asked us to stop, or None."""
+    return _received[0] if _received else None
+
+
+def check() -> None:
+    """Raise Interrupted if a signal asked us to stop."""
+    if _received:
+        raise Interrupted(_received[0])
+
+
+@contextmanager
+def handled() -> Iterator[None]:
+    """SIGINT and SIGTERM set the flag while inside (main thread only; else no change)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.signal(s, _handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        _received.clear()
+
+
+def test_hook(point: str) -> None:
+    """Pause here while ``MDOF_TEST_HOOK`` names ``point`` (see the module docstring)."""
+    if os.environ.get("MDOF_TEST_HOOK") != point:
+        return
+    sys.stderr.write(f"mdof-test-hook: {point}\n")
+    sys.stderr.flush()
+    t0 = time.monotonic()
+    while not _received and time.monotonic() - t0 < 60:
+        time.sleep(0.01)
