@@ -16,10 +16,12 @@ from pathlib import Path
 from typing import Any
 
 from orchestrator import paths
+from orchestrator.cosim import schema
 from orchestrator.errors import MdofError
 
 RESERVED = {"experiment", "delay", "guard", "record", "step_multiple"}
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
+_RUN_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+\-]*$")
 
 
 @dataclass
@@ -85,28 +87,45 @@ def list_scenarios() -> list[str]:
     return sorted(p.stem for p in paths.SCENARIOS.glob("*.toml"))
 
 
-def _read(ref: str | Path, seen: tuple[str, ...] = ()) -> tuple[dict[str, Any], Path, str]:
-    """Read a scenario file by name or path, with ``extends`` merged in."""
+def _read(ref: str | Path, seen: tuple[Path, ...] = ()) -> tuple[dict[str, Any], Path, str]:
+    """Read a scenario file by name or path, with ``extends`` merged in; each file is checked
+    against the schema before it is merged."""
     p = Path(ref)
     if p.suffix != ".toml":
         shipped = paths.SCENARIOS / f"{ref}.toml"
         if not shipped.is_file():
-            raise MdofError(f"unknown scenario {str(ref)!r}; shipped: {', '.join(list_scenarios())}")
+            why = " (a path must end in .toml)" if p.exists() or "/" in str(ref) else ""
+            raise MdofError(f"unknown scenario {str(ref)!r}{why}; shipped: "
+                            f"{', '.join(list_scenarios())}")
         p = shipped
     if not p.is_file():
         raise MdofError(f"scenario file not found: {ref}")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise MdofError(f"{p}: TOML syntax error: {exc}") from None
-    if str(p) in seen:
-        raise MdofError(f"{p}: 'extends' cycle: {' -> '.join(seen)}")
+    data = read_toml(p)
+    schema.check(data, str(p))
+    real = p.resolve()
+    if real in seen:
+        raise MdofError(f"{p}: 'extends' cycle: {' -> '.join(str(s) for s in (*seen, real))}")
     parent = data.pop("extends", None)
     if parent is not None:
         base_ref = parent if not str(parent).endswith(".toml") else str(p.parent / parent)
-        base, _, _ = _read(base_ref, (*seen, str(p)))
+        base, _, _ = _read(base_ref, (*seen, real))
+        base.pop("name", None)  # a child without a name is named after its own file
         data = merge(base, data)
     return data, p.parent, p.stem
+
+
+def read_toml(p: Path) -> dict[str, Any]:
+    """A TOML file's data; MdofError for a file that cannot be read, is not UTF-8 or not TOML."""
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MdofError(f"{p}: not UTF-8 text (byte {exc.start}); save the file as UTF-8") from None
+    except OSError as exc:
+        raise MdofError(f"{p}: cannot read: {exc.strerror}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise MdofError(f"{p}: TOML syntax error: {exc}") from None
 
 
 def merge(base: dict[str, Any], child: dict[str, Any]) -> dict[str, Any]:
@@ -150,9 +169,9 @@ def apply_override(data: dict[str, Any], assignment: str) -> None:
     if not rest:
         raise MdofError(f"--set {key!r}: expected COMPONENT.PARAMETER, experiment.KEY, "
                         "guard.KEY, record.KEY, delay.COMPONENT.INPUT or SET.PARAMETER")
-    if head == "experiment":
-        data.setdefault("experiment", {})[rest] = value
-    elif head in ("guard", "record"):
+    if head in ("experiment", "guard", "record"):
+        if rest not in schema.TABLES[head]:
+            raise schema.unknown_key("--set", key, rest, schema.TABLES[head])
         data.setdefault(head, {})[rest] = value
     elif head == "delay":
         for c in data.get("connections", []):
@@ -164,13 +183,17 @@ def apply_override(data: dict[str, Any], assignment: str) -> None:
         data["parameter_sets"][head].setdefault("values", {})[rest] = value
     elif head in data.get("components", {}):
         comp = data["components"][head]
-        if rest in ("fmu", "step_multiple"):
+        if rest in ("fmu", "step_multiple", "period"):
             comp[rest] = value
         else:
             comp.setdefault("parameters", {})[rest] = value
     else:
+        known = [*data.get("components", {}), *data.get("parameter_sets", {}),
+                 "experiment", "guard", "record", "delay"]
+        near = schema.nearest(head, known)
         raise MdofError(f"--set {key!r}: unknown component or parameter set {head!r}; "
-                        f"components: {', '.join(data.get('components', {}))}")
+                        + (f"did you mean {near!r}? " if near else "")
+                        + f"components: {', '.join(data.get('components', {}))}")
 
 
 def _number(data: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
@@ -190,13 +213,21 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
     """Load and resolve a scenario (name, path or raw dict) with ``--set`` overrides."""
     if isinstance(ref, dict):
         data, base, name = copy.deepcopy(ref), Path.cwd(), str(ref.get("name", "scenario"))
+        schema.check(data, name)
         parent = data.pop("extends", None)
         if parent is not None:
-            data = merge(_read(parent)[0], data)
+            base_data = _read(parent)[0]
+            base_data.pop("name", None)
+            data = merge(base_data, data)
     else:
         data, base, name = _read(ref)
     for o in overrides or []:
         apply_override(data, o)
+    schema.check(data, f"{name} (with --set)" if overrides else name)
+    name = str(data.get("name", name))
+    if not _RUN_NAME.match(name) or ".." in name:
+        raise MdofError(f"{name!r}: invalid scenario name: letters, digits, '_', '-', '.' and "
+                        "'+' only, not starting with '.' (it names the results folder)")
     where = name
     exp = data.get("experiment", {})
     start = _number(exp, "start", f"{where}: experiment", 0.0)
@@ -284,7 +315,7 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
     guard = data.get("guard", {})
     bounds = {str(k): float(v) for k, v in guard.get("bounds", {}).items()}
     return Scenario(
-        name=str(data.get("name", name)), description=str(data.get("description", "")),
+        name=name, description=str(data.get("description", "")),
         components=comps, connections=conns, start=start, stop=stop, step=step,
         output_interval=oi, record=list(variables) if variables else None,
         bound=_number(guard, "bound", f"{where}: guard", 1e9), bounds=bounds,

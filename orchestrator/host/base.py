@@ -106,8 +106,11 @@ class Instance:
         try:
             return self.vars[name]
         except KeyError:
+            import difflib
+
+            near = difflib.get_close_matches(name, list(self.vars), n=1, cutoff=0.6)
             raise MdofError(f"{where}: {self.name} ({self.path.name}) has no variable "
-                            f"{name!r}") from None
+                            f"{name!r}" + (f"; did you mean {near[0]!r}?" if near else "")) from None
 
     def _settable(self, name: str, value: Any, where: str) -> tuple[Var, Any]:
         """The variable and the coerced value of a parameter assignment; MdofError if refused."""
