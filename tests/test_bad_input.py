@@ -159,3 +159,95 @@ def test_internal_error_is_one_line_exit_3_with_the_traceback_in_a_file(capsys, 
     assert len(lines) == 1 and "internal error: ValueError: an unexpected bug" in lines[0]
     tb = tmp_path / "out" / "mdof_traceback.txt"
     assert str(tb) in lines[0] and "Traceback" in tb.read_text() and "Traceback" not in err
+
+
+def expect_cli(capsys, argv, code, *fragments):
+    """``mdof ARGV`` exits with ``code`` and prints one line holding ``fragments``, no traceback."""
+    got = main(list(argv))
+    cap = capsys.readouterr()
+    lines = cap.err.strip().splitlines()
+    assert got == code, cap.err
+    assert len(lines) == 1 and "Traceback" not in cap.err + cap.out, cap.err
+    for f in fragments:
+        assert f in lines[0], (f, lines[0])
+    return lines[0]
+
+
+SWEEP = 'scenario = "uncontrolled"\nset = ["experiment.stop=0.01"]\n'
+
+
+@pytest.mark.parametrize("text, fragments", [
+    (SWEEP + 'grid = "x"\n', ["[[grid]] must be a non-empty array of tables"]),
+    (SWEEP + 'grid = ["x"]\n', ["grid[0]: expected a table"]),
+    (SWEEP + 'axs = 1\n', ["unknown key 'axs'; did you mean 'axes'?"]),
+    (SWEEP + 'metrics = "x"\n[axes]\n"ground.scale" = [1]\n', ["metrics: expected a table"]),
+    (SWEEP + '[axes]\n"ground.scale" = { start = 0, stop = 1, num = 2, log = "x" }\n',
+     ["log must be true or false"]),
+    (SWEEP + '[axes]\n"ground.scale" = { start = 0, stop = 1e6, step = 1e-3 }\n',
+     ["1000000001 values, more than the limit of 100000", "--max-points"]),
+    (SWEEP + '[axes]\n"ground.scale" = { start = 0, stop = 1, num = 400 }\n'
+     '"ground.wn_seed" = { start = 0, stop = 399, step = 1 }\n',
+     ["160000 points, more than the limit of 100000"]),
+    ('name = "\xff"\n', ["not UTF-8"]),
+])
+def test_bad_sweep_files(capsys, tmp_path, text, fragments):
+    p = tmp_path / "sw.toml"
+    p.write_bytes(text.encode("utf-8", "surrogateescape") if "\xff" not in text
+                  else text.encode("latin-1"))
+    expect_cli(capsys, ["sweep", str(p), "--workers", "0", "--out", str(tmp_path / "o")], 2,
+               *fragments)
+
+
+def test_max_points_raises_the_limit(capsys, tmp_path):
+    from orchestrator.sweep.file import load
+
+    p = tmp_path / "sw.toml"
+    p.write_text(SWEEP + '[axes]\n"ground.scale" = { start = 0, stop = 1, num = 100001 }\n')
+    assert len(load(p, max_points=200_000).points) == 100_001
+
+
+@pytest.mark.parametrize("address", ["foo:bar", "tcp://x:y", "tcp://host:99999", "tcp://"])
+def test_malformed_scheduler(capsys, tmp_path, address):
+    p = tmp_path / "sw.toml"
+    p.write_text(SWEEP + '[axes]\n"ground.scale" = [1]\n')
+    expect_cli(capsys, ["sweep", str(p), "--scheduler", address, "--out", str(tmp_path / "o")],
+               2, f"--scheduler {address!r}: expected tcp://HOST:PORT")
+
+
+def test_scenario_files_that_cannot_be_read(capsys, tmp_path):
+    (tmp_path / "d").mkdir()
+    loop = tmp_path / "d" / "loop.toml"
+    loop.write_text('extends = "../d/loop.toml"\n')
+    expect_cli(capsys, ["run", str(loop)], 2, "'extends' cycle")
+    a, b = tmp_path / "a.toml", tmp_path / "d" / "b.toml"
+    a.write_text('extends = "d/b.toml"\n')
+    b.write_text('extends = "../a.toml"\n')
+    expect_cli(capsys, ["run", str(a)], 2, "'extends' cycle")
+    bad = tmp_path / "latin1.toml"
+    bad.write_bytes('description = "d\xe9placement"\n'.encode("latin-1"))
+    expect_cli(capsys, ["run", str(bad)], 2, "not UTF-8")
+    noext = tmp_path / "myscenario"
+    noext.write_text(UNC)
+    expect_cli(capsys, ["run", str(noext)], 2, "unknown scenario", "(a path must end in .toml)")
+
+
+def test_fmu_without_a_binary_for_this_platform(capsys, tmp_path):
+    from orchestrator.cosim.resolve import resolve_fmu
+
+    src = zipfile.ZipFile(resolve_fmu("Frame"))
+    fmu = _zip(tmp_path / "nobin.fmu", {n: src.read(n) for n in src.namelist()
+                                         if not n.startswith("binaries/linux64")})
+    p = scenario(tmp_path, UNC.replace('fmu = "Frame"', f'fmu = "{fmu}"'))
+    expect_cli(capsys, ["run", p, "--no-progress"], 2, "no binary for this platform",
+               "binaries/linux64/Frame.so is missing")
+
+
+def test_export_ssp_destination(capsys, tmp_path):
+    expect_cli(capsys, ["export-ssp", "uncontrolled", "-o", str(tmp_path)], 2, "is a folder")
+    f = tmp_path / "file.txt"
+    f.write_text("x")
+    expect_cli(capsys, ["export-ssp", "uncontrolled", "-o", str(f / "x.ssp")], 2,
+               f"{f} is a file, not a folder")
+    expect_cli(capsys, ["export-ssp", "uncontrolled", "-o", "/proc/x.ssp"], 2,
+               "cannot write /proc/x.ssp")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt"]  # no temporary file left

@@ -22,6 +22,8 @@ def _sweep(p: argparse.ArgumentParser):
                    help="also write each point's time series (points/<id>.parquet)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override applied to every point (before the axes)")
+    p.add_argument("--max-points", type=int, default=None, metavar="N",
+                   help="refuse sweeps of more points than this (default 100000)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     def run(a):
@@ -36,7 +38,7 @@ def _sweep(p: argparse.ArgumentParser):
             from orchestrator.errors import MdofError
 
             raise MdofError(f"--workers {a.workers}: expected 0 or more")
-        s = sw.load(a.sweep, a.sets)
+        s = sw.load(a.sweep, a.sets, **({"max_points": a.max_points} if a.max_points else {}))
         res = sw.run(s, out=a.out, workers=a.workers, scheduler=a.scheduler, resume=a.resume,
                      outputs=a.outputs, progress=False if a.no_progress else None)
         counts = ", ".join(f"{n} {k}" for k, n in sorted(res.counts.items()))

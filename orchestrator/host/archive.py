@@ -134,9 +134,24 @@ def load(path: Path) -> Archive:
             raise MdofError(f"{path}: FMI {md.fmiVersion} is not supported by this master "
                             "(FMI 2.0 and 3.0 only)")
         d = extract(str(snap), unzipdir=tempfile.mkdtemp(dir=_TMP))
+        _check_binary(path, d, md)
         _EXTRACTED[digest] = (d, md)
     d, md = _EXTRACTED[digest]
     return Archive(path, d, md, digest)
+
+
+def _check_binary(path: Path, d: str, md: Any) -> None:
+    """Refuse an FMU without a binary for this platform, naming the platforms it has."""
+    import fmpy
+
+    plat = fmpy.platform_tuple if md.fmiVersion == "3.0" else fmpy.platform
+    lib = Path(d) / "binaries" / plat / (md.coSimulation.modelIdentifier
+                                         + fmpy.sharedLibraryExtension)
+    if not lib.is_file():
+        has = sorted(p.name for p in (Path(d) / "binaries").glob("*") if p.is_dir())
+        raise MdofError(f"{path}: no binary for this platform ({plat}: "
+                        f"{lib.relative_to(d)} is missing); it has "
+                        f"{', '.join(has) if has else 'no binaries'}")
 
 
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
@@ -147,18 +162,30 @@ def write_archive(files: dict[str, bytes], out: Path, stored: tuple[str, ...] = 
 
     Members whose names end with one of ``stored`` are stored uncompressed (FMUs in an SSP).
     """
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=".tmp")
-    os.close(fd)
-    tmp = Path(tmp_name)  # unique: concurrent builds each replace the file atomically
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-        for arc in sorted(files):
-            info = zipfile.ZipInfo(arc, ZIP_DATE)
-            info.compress_type = (zipfile.ZIP_STORED if stored and arc.endswith(stored)
-                                  else zipfile.ZIP_DEFLATED)
-            info.external_attr = 0o644 << 16
-            z.writestr(info, files[arc])
-    tmp.replace(out)
+    if out.is_dir():
+        raise MdofError(f"{out}: is a folder; give the file to write (e.g. {out / 'x.ssp'})")
+    existing = next((p for p in out.parents if p.exists()), None)
+    if existing is not None and not existing.is_dir():
+        raise MdofError(f"cannot write {out}: {existing} is a file, not a folder")
+    tmp = None
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem[:40]}.", suffix=".tmp")
+        os.close(fd)
+        tmp = Path(tmp_name)  # unique: concurrent builds each replace the file atomically
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+            for arc in sorted(files):
+                info = zipfile.ZipInfo(arc, ZIP_DATE)
+                info.compress_type = (zipfile.ZIP_STORED if stored and arc.endswith(stored)
+                                      else zipfile.ZIP_DEFLATED)
+                info.external_attr = 0o644 << 16
+                z.writestr(info, files[arc])
+        tmp.replace(out)
+    except OSError as exc:
+        raise MdofError(f"cannot write {out}: {exc.strerror or exc}") from None
+    finally:
+        if tmp is not None and tmp.exists():
+            tmp.unlink()
     return out
 
 

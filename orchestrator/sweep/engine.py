@@ -13,6 +13,7 @@ import copy
 import json
 import logging
 import os
+import re
 import sys
 import time
 import uuid
@@ -181,6 +182,17 @@ def _payload(t: Task) -> dict[str, Any]:
     return {"id": t.id, "kind": t.kind, "data": t.data, "files": t.files, "outputs": t.outputs}
 
 
+_SCHEDULER = re.compile(r"^(tcp|tls|ws|wss)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+):(\d{1,5})$")
+
+
+def check_scheduler(address: str) -> None:
+    """Refuse a ``--scheduler`` that is not PROTOCOL://HOST:PORT."""
+    m = _SCHEDULER.match(address)
+    if not m or not 0 < int(m.group(3)) < 65536:
+        raise MdofError(f"--scheduler {address!r}: expected tcp://HOST:PORT (or tls://, ws://, "
+                        "wss://), a port 1-65535")
+
+
 @contextmanager
 def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     """A Dask client: on ``scheduler``, or on a LocalCluster of ``workers`` processes."""
@@ -190,9 +202,10 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     scrub_sys_path()  # worker processes inherit sys.path
 
     if scheduler:
+        check_scheduler(scheduler)
         try:
             client = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             raise MdofError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
         try:
             client.wait_for_workers(1, timeout=60)
@@ -277,6 +290,8 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
     from tqdm import tqdm
 
     t0 = time.perf_counter()
+    if scheduler:
+        check_scheduler(scheduler)
     if not isinstance(sweep, Sweep):
         sweep = load(sweep, overrides)
     out = Path(out) if out is not None else _default_out(sweep.name, resume)

@@ -14,13 +14,13 @@ import itertools
 import json
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from orchestrator import paths
 from orchestrator.cosim import scenario as sc
+from orchestrator.cosim import schema
 from orchestrator.errors import MdofError
 
 SWEEPS = paths.PACKAGE / "sweeps"
@@ -28,6 +28,7 @@ SCENARIO_AXIS = "scenario"  # the one axis that is not a --set key: it varies th
 REDUCTIONS = ["frame.x[*]", "frame.drift[*]", "frame.a[*]"]
 _KEYS = {"name", "description", "scenario", "set", "zip", "axes", "grid", "reference", "metrics"}
 _GRID_KEYS = {"name", "scenario", "set", "zip", "axes"}
+MAX_POINTS = 100_000  # a sweep larger than this is refused unless max_points is raised
 
 
 @dataclass(frozen=True)
@@ -108,10 +109,7 @@ def _read(ref: str | Path) -> tuple[dict[str, Any], Path, str]:
             raise MdofError(f"unknown sweep {str(ref)!r}; shipped: {', '.join(list_sweeps())}")
     if not p.is_file():
         raise MdofError(f"sweep file not found: {ref}")
-    try:
-        return tomllib.loads(p.read_text()), p.resolve().parent, p.stem
-    except tomllib.TOMLDecodeError as exc:
-        raise MdofError(f"{p}: TOML syntax error: {exc}") from None
+    return sc.read_toml(p), p.resolve().parent, p.stem
 
 
 def _scenario_ref(ref: Any, base: Path, where: str) -> str:
@@ -156,12 +154,16 @@ def _range(spec: dict[str, Any], where: str) -> list[Any]:
         if spec.get("log"):
             raise MdofError(f"{where}: 'log' needs 'num', not 'step'")
         n = math.floor((b - a) / h + 1e-9) + 1
+        _check_size(n, where)
         if all(isinstance(x, int) for x in (a, b, h)):
             return [a + i * h for i in range(n)]
         return [float(f"{a + i * h:.12g}") for i in range(n)]
     n = spec["num"]
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise MdofError(f"{where}: num must be an integer >= 1, got {n!r}")
+    _check_size(n, where)
+    if not isinstance(spec.get("log", False), bool):
+        raise MdofError(f"{where}: log must be true or false, got {spec['log']!r}")
     if spec.get("log"):
         if a <= 0 or b <= 0:
             raise MdofError(f"{where}: a log range needs start and stop > 0")
@@ -170,6 +172,15 @@ def _range(spec: dict[str, Any], where: str) -> list[Any]:
     else:
         vals = [a + (b - a) * i / (n - 1) if n > 1 else a for i in range(n)]
     return [float(f"{v:.12g}") for v in vals]
+
+
+_LIMIT = [MAX_POINTS]  # the limit of the sweep being loaded (load's max_points)
+
+
+def _check_size(n: int, where: str) -> None:
+    if n > _LIMIT[0]:
+        raise MdofError(f"{where}: {n} values, more than the limit of {_LIMIT[0]} points of a "
+                        "sweep (raise it with --max-points)")
 
 
 def _axes(raw: Any, base: Path, where: str) -> dict[str, list[Any]]:
@@ -231,7 +242,8 @@ def _set_list(raw: Any, where: str) -> list[str]:
     return list(raw)
 
 
-def load(ref: str | Path, overrides: list[str] | None = None) -> Sweep:
+def load(ref: str | Path, overrides: list[str] | None = None,
+         max_points: int = MAX_POINTS) -> Sweep:
     """Load a sweep (shipped name or TOML path) and expand its points.
 
     Parameters
@@ -240,13 +252,15 @@ def load(ref: str | Path, overrides: list[str] | None = None) -> Sweep:
         A shipped sweep name (``orchestrator/sweeps/NAME.toml``) or a path to a TOML file.
     overrides : list of str
         ``KEY=VALUE`` assignments applied to every point before the axes (``mdof sweep --set``).
+    max_points : int
+        Refuse a sweep (a range, or the product of the axes) of more points than this.
     """
+    _LIMIT[0] = max_points
     data, base, stem = _read(ref)
     name = str(data.get("name", stem))
-    unknown = set(data) - _KEYS
-    if unknown:
-        raise MdofError(f"{name}: unknown key(s) {', '.join(sorted(unknown))}; "
-                        f"expected {', '.join(sorted(_KEYS))}")
+    for k in data:
+        if k not in _KEYS:
+            raise schema.unknown_key(name, k, k, _KEYS)
     top_set = _set_list(data.get("set"), f"{name}: set")
     grids = data.get("grid")
     if grids is None:
@@ -259,9 +273,11 @@ def load(ref: str | Path, overrides: list[str] | None = None) -> Sweep:
     axis_names: list[str] = []
     for gi, g in enumerate(grids):
         where = f"{name}: grid[{gi}]" if "grid" in data else f"{name}: axes"
-        if not isinstance(g, dict) or set(g) - _GRID_KEYS:
-            raise MdofError(f"{where}: unknown key(s) "
-                            f"{', '.join(sorted(set(g) - _GRID_KEYS)) if isinstance(g, dict) else g}")
+        if not isinstance(g, dict):
+            raise MdofError(f"{where}: expected a table ([[grid]]), got {g!r}")
+        for k in g:
+            if k not in _GRID_KEYS:
+                raise schema.unknown_key(where, k, k, _GRID_KEYS)
         gname = str(g.get("name", gi if "grid" in data else ""))
         axes = _axes(g.get("axes"), base, where)
         base_ref = (None if SCENARIO_AXIS in axes and "scenario" not in g else
@@ -271,6 +287,10 @@ def load(ref: str | Path, overrides: list[str] | None = None) -> Sweep:
         for a in axes:
             if a not in axis_names:
                 axis_names.append(a)
+        size = math.prod(len(axes[g_[0]]) for g_ in groups)
+        if len(points) + size > max_points:
+            raise MdofError(f"{where}: {len(points) + size} points, more than the limit of "
+                            f"{max_points} (raise it with --max-points)")
         for combo in itertools.product(*[range(len(axes[g_[0]])) for g_ in groups]):
             values = {a: axes[a][i] for g_, i in zip(groups, combo, strict=True) for a in g_}
             scen = values.get(SCENARIO_AXIS, base_ref)
