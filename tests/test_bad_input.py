@@ -251,3 +251,16 @@ def test_export_ssp_destination(capsys, tmp_path):
     expect_cli(capsys, ["export-ssp", "uncontrolled", "-o", "/proc/x.ssp"], 2,
                "cannot write /proc/x.ssp")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt"]  # no temporary file left
+
+
+@pytest.mark.parametrize("edit, fragments", [
+    (lambda s: s.replace("stop = 0.1", "stop = 0.1005"),
+     ["stop - start = 0.1005 s must be a whole number (>= 1) of steps of 0.001 s"]),
+    (lambda s: s.replace("stop = 0.1", "stop = 0.1\nstep = 0.5"), ["the step is longer than the run"]),
+    (lambda s: s.replace('fmu = "Frame"', 'fmu = "Frame"\nstep_multiple = 3'),
+     ["components.frame steps every 3 steps", "must be a multiple of its step multiple"]),
+    (lambda s: s.replace('fmu = "Frame"', 'fmu = "Frame"\nperiod = 0.03'),
+     ["components.frame steps every 30 steps"]),
+])
+def test_time_grid_is_checked_before_the_run(capsys, tmp_path, edit, fragments):
+    expect_error(capsys, [scenario(tmp_path, edit(UNC))], *fragments)

@@ -280,6 +280,17 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
                 raise MdofError(f"{where}: components.{cname}.period {period} s is not a "
                                 f"multiple of the step {step} s")
             comps[cname].step_multiple = m
+    n_steps = multiple_of(stop - start, step)
+    if n_steps is None or n_steps < 1:
+        raise MdofError(f"{where}: experiment: stop - start = {stop - start:g} s must be a whole "
+                        f"number (>= 1) of steps of {step:g} s" + (
+                            " (the step is longer than the run)" if step > stop - start else ""))
+    for c in comps.values():
+        if n_steps % c.step_multiple:
+            raise MdofError(f"{where}: components.{c.name} steps every {c.step_multiple} steps "
+                            f"({c.step_multiple * step:g} s), so its last step would pass stop = "
+                            f"{stop:g} s: the run ({n_steps} steps) must be a multiple of its "
+                            "step multiple")
 
     conns: list[Connection] = []
     for i, c in enumerate(data.get("connections", [])):
