@@ -88,7 +88,7 @@ axes = { scenario = ["uncontrolled", "uncontrolled-whitenoise"] }
      '"frame.x0[1]" = [0.0]\n', "differ in length"),
     ('scenario = "uncontrolled"\nzip = [["ground.x"]]\n[axes]\n"ground.scale" = [1]\n',
      "'ground.x' is not an axis"),
-    ('scenario = "uncontrolled"\ntypo = 1\n[axes]\n"ground.scale" = [1]\n', "unknown key(s) typo"),
+    ('scenario = "uncontrolled"\ntypo = 1\n[axes]\n"ground.scale" = [1]\n', "unknown key 'typo'"),
     ('scenario = "nosuch"\n[axes]\n"ground.scale" = [1]\n', "unknown scenario 'nosuch'"),
     ('scenario = "uncontrolled"\n[axes]\n"scale" = [1]\n', "an axis is a --set key"),
     ('scenario = "uncontrolled"\n[axes]\n"ground.scale" = { start = 0, stop = 1 }\n',

@@ -24,12 +24,17 @@ def _run(p: argparse.ArgumentParser):
         if a.scenario is None:
             return _report(a)
         from orchestrator.cosim.master import run as run_scenario
+        from orchestrator.cosim.output import CsvSink, claim
         from orchestrator.cosim.results import default_out
         from orchestrator.cosim.scenario import load
+        from orchestrator.errors import DIVERGED, Interrupted
 
         s = load(a.scenario, a.sets)
-        res = run_scenario(s, progress=False if a.no_progress else None)
-        out = res.write(Path(a.out) if a.out else default_out(s.name))
+        with claim(Path(a.out) if a.out else default_out(s.name)) as held:
+            res = run_scenario(s, progress=False if a.no_progress else None,
+                               sink=CsvSink(held.out))
+            res.write_meta(held.out)
+        out = held.out
         summ = res.summary()
         print(f"{s.name}: {res.steps} steps in {res.wall_time_s:.2f} s "
               f"(realtime factor {summ['realtime_factor'] or 0:.1f}); results in {out}")
@@ -37,10 +42,15 @@ def _run(p: argparse.ArgumentParser):
                  if n.split(".", 1)[-1][:2] in ("x[", "a[")}
         for n, v in peaks.items():
             print(f"  peak |{n}| = {v:.6g}")
+        if res.status == "interrupted":
+            from orchestrator.cosim import interrupt
+
+            raise Interrupted(interrupt.requested() or 2,
+                              f"{res.message}; {summ['rows']} rows written to {out}")
         if res.message:
             print(f"mdof: {'diverged' if res.diverged else 'error'}: {res.message}",
                   file=sys.stderr)
-            return 2 if res.error else 1
+            return DIVERGED if res.diverged else MdofError.exit_code
         return 0
 
     return run

@@ -34,6 +34,20 @@ def requested() -> int | None:
     return _received[0] if _received else None
 
 
+def flag() -> list[int]:
+    """The list the handler appends the signal to: ``if flag:`` is the cheapest check."""
+    return _received
+
+
+def signal_name(signum: int) -> str:
+    return signal.Signals(signum).name
+
+
+def hooked(point: str) -> bool:
+    """Whether ``MDOF_TEST_HOOK`` asks for a pause at ``point``."""
+    return os.environ.get("MDOF_TEST_HOOK") == point
+
+
 def check() -> None:
     """Raise Interrupted if a signal asked us to stop."""
     if _received:

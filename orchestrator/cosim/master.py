@@ -18,7 +18,9 @@ import numpy as np
 
 import controller_fmu  # noqa: F401  (in-process FMUs run the installed cores, see docs)
 import structure_fmu  # noqa: F401
+from orchestrator.cosim import interrupt
 from orchestrator.cosim import scenario as sc
+from orchestrator.cosim.recorder import MemorySink, Recorder, check_fits
 from orchestrator.cosim.resolve import resolve_fmu
 from orchestrator.cosim.results import Result
 from orchestrator.cosim.schedule import Schedule, make_schedule
@@ -127,21 +129,26 @@ def _plan(s: sc.Scenario, insts: dict[str, Instance]) -> Plan:
     for inst in insts.values():
         inst.enter_initialization(s.start)
         inst.exit_initialization()
+    interrupt.test_hook("init")
     return Plan(insts, schedule, actions)
 
 
-def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
-    """Step the plan from start to stop; a failure or divergence keeps what was computed."""
+def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
+            sink: Any = None) -> Result:
+    """Step the plan from start to stop; a failure, divergence or interrupt keeps what was
+    computed. Rows go to ``sink`` (default: in memory; :mod:`orchestrator.cosim.recorder`)."""
     h, t0 = s.step, s.start
     n_steps = sc.multiple_of(s.stop - s.start, h) or int(np.ceil((s.stop - s.start) / h))
     rec_every = sc.multiple_of(s.output_interval or h, h)
-    n_rec = n_steps // rec_every + 1
-    times = np.empty(n_rec)
     sch = plan.schedule
-    data = np.empty((n_rec, len(sch.record_idx)))
     nd = len(sch.delayed_src)
-    vals = np.zeros(sch.n_out + nd)
     ring_len = int(sch.delayed_n.max()) + 1 if nd else 1
+    check_fits(8 * nd * ring_len, f"the delay lines ({nd} delayed connections x {ring_len} "
+               "steps of the longest delay x 8 bytes)", "shorten the delay or lengthen the step")
+    sink = MemorySink() if sink is None else sink
+    rec = Recorder(sch.record_names, t0, h, rec_every, n_steps // rec_every + 1, sink)
+    chunk, n_chunk = rec.chunk, len(rec.chunk)
+    vals = np.zeros(sch.n_out + nd)
     ring = np.tile(sch.delayed_init[:, None], (1, ring_len)) if nd else np.zeros((0, 1))
     rows = np.arange(nd)
     delayed_n, delayed_src = sch.delayed_n, sch.delayed_src
@@ -166,11 +173,13 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
     steppers = [(plan.instances[name].do_step, plan.instances[name].c, m, plan.instances[name])
                 for name, m in sch.steps]
     error = None
-    diverged = False
-    j = 0
+    status = "ok"
+    signalled = interrupt.flag()  # a list, non-empty once SIGINT/SIGTERM asked us to stop
+    hook_k = n_steps // 2 if interrupt.hooked("step") else -1
     wall0 = time.perf_counter()
     bar = _Progress(n_steps, progress)
     k = 0
+    ci = 0  # rows in the chunk
     take = vals.take  # the bound method: np.take's Python wrapper costs a microsecond a call
     try:
         for k in range(n_steps + 1):
@@ -192,29 +201,31 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
                     if st > 1:
                         raise _StepError(inst, what, st, t0 + k * h)
             out = vals[:n_out]
+            if rec_all:
+                chunk[ci] = out
+            else:
+                take(rec_idx, out=chunk[ci])
+            ci += 1
             np.abs(out, out=absbuf)
             # fast path: everything within the smallest bound (a NaN fails it too)
             if not absbuf.max() <= min_bound and not np.less_equal(absbuf, bounds,
                                                                    out=okbuf).all():
-                bad = int(np.flatnonzero(~okbuf)[0])
-                why = ("is not finite" if not np.isfinite(out[bad])
-                       else f"exceeds the bound {bounds[bad]:g}")
-                error = (f"diverged: {sch.out_names[bad]} = {out[bad]:.6g} {why} "
-                         f"at t = {t0 + k * h:.6g} s")
-                diverged = True
-                times[j] = t0 + k * h
-                data[j] = out if rec_all else vals[rec_idx]
-                j += 1
+                error = _divergence(sch, out, bounds, okbuf, t0 + k * h)
+                status = "diverged"
                 break
-            if k % rec_every == 0:
-                times[j] = t0 + k * h
-                data[j] = out if rec_all else vals[rec_idx]
-                j += 1
+            if ci == n_chunk:
+                rec.flush(ci)
+                ci = 0
             if nd == 1:
                 ring[0, k % ring_len] = vals[s0]
             elif nd:
                 ring[:, k % ring_len] = vals[delayed_src]
             if k == n_steps:
+                break
+            if signalled:
+                status = "interrupted"
+                error = (f"interrupted by {interrupt.signal_name(signalled[0])} at "
+                         f"t = {t0 + k * h:.6g} s")
                 break
             t = t0 + k * h
             for do_step, c, m, inst in steppers:
@@ -224,16 +235,35 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None) -> Result:
                         raise _StepError(inst, inst.CALLS["step"], st, t)
             if not k & 255:
                 bar.update(k)
+                if k >= hook_k >= 0:
+                    interrupt.test_hook("step")
+                    hook_k = -1
     except _StepError as exc:
         error = str(exc)
+        status = "error"
     finally:
         bar.close()
+        rec.flush(ci, last=status in ("diverged", "interrupted"))
     wall = time.perf_counter() - wall0
-    return Result(s, times[:j], data[:j], sch.record_names, steps=k, wall_time_s=wall,
-                  diverged=diverged, error=None if diverged else error,
-                  message=error, fmus={n: {"path": str(i.path), "guid": i.md.guid,
-                                           "sha256": i.sha256}
-                                       for n, i in plan.instances.items()})
+    times, data = sink.close()
+    return Result(s, times, data, sch.record_names, steps=k, wall_time_s=wall,
+                  diverged=status == "diverged", error=error if status == "error" else None,
+                  message=error, status=status, stats=rec.stats(), rows=rec.rows,
+                  t_last=t0 + (rec.k0 - 1) * h if rec.k0 else None,
+                  fmus={n: {"path": str(i.path), "guid": i.md.guid, "sha256": i.sha256}
+                        for n, i in plan.instances.items()})
+
+
+def _divergence(sch: Schedule, out: np.ndarray, bounds: np.ndarray, okbuf: np.ndarray,
+                t: float) -> str:
+    """The message of the divergence guard: the first output out of bounds."""
+    np.less_equal(np.abs(out), bounds, out=okbuf)
+    bad = int(np.flatnonzero(~okbuf)[0])
+    comp, _, var = sch.out_names[bad].partition(".")
+    if not np.isfinite(out[bad]):
+        return f"a {out[bad]:g} from component {comp}'s output {var} at t = {t:.6g} s"
+    return (f"{sch.out_names[bad]} = {out[bad]:.6g} exceeds the bound {bounds[bad]:g} "
+            f"at t = {t:.6g} s")
 
 
 class _StepError(Exception):
@@ -276,7 +306,7 @@ class _Progress:
 
 
 def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None = None,
-        progress: bool | None = False) -> Result:
+        progress: bool | None = False, sink: Any = None) -> Result:
     """Run a scenario; returns a :class:`~orchestrator.cosim.results.Result`.
 
     Parameters
@@ -287,11 +317,14 @@ def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None =
         ``KEY=VALUE`` assignments as for ``mdof run --set`` (docs/scenarios.md).
     progress : bool or None
         Show a progress bar (None: on a terminal).
+    sink : optional
+        Where the rows go (default: in memory); ``mdof run`` streams them to results.csv
+        (:class:`orchestrator.cosim.output.CsvSink`).
     """
     s = scenario if isinstance(scenario, sc.Scenario) else sc.load(scenario, overrides)
     plan = build_plan(s)
     try:
-        return execute(s, plan, progress)
+        return execute(s, plan, progress, sink)
     finally:
         for inst in plan.instances.values():
             inst.free()

@@ -50,6 +50,10 @@ class Result:
     error: str | None = None  # a failed FMU call (not divergence)
     message: str | None = None  # why the run stopped early, if it did
     fmus: dict[str, dict[str, str]] = field(default_factory=dict)
+    status: str = "ok"  # ok, diverged, error or interrupted
+    stats: dict[str, dict[str, float]] | None = None  # peak, t_peak, rms over every step
+    rows: int | None = None  # rows written to results.csv (streamed runs: more than kept)
+    t_last: float | None = None  # the last time reached (recorded)
 
     @property
     def ok(self) -> bool:
@@ -70,11 +74,14 @@ class Result:
         return df
 
     def peak(self, name: str) -> float:
-        """Peak absolute value of a recorded variable."""
+        """Peak absolute value of a recorded variable (over every step of the run)."""
+        if self.stats is not None and name in self.stats:
+            return self.stats[name]["peak"]
         return float(np.max(np.abs(self[name]))) if len(self.time) else float("nan")
 
-    def summary(self) -> dict[str, Any]:
-        """summary.json: per-variable peak, t_peak, rms; status; steps; timing."""
+    def _variables(self) -> dict[str, dict[str, float]]:
+        if self.stats is not None:
+            return self.stats
         variables = {}
         for i, n in enumerate(self.names):
             col = self.data[:, i]
@@ -82,9 +89,17 @@ class Result:
                 k = int(np.nanargmax(np.abs(col))) if np.isfinite(col).any() else 0
                 variables[n] = {"peak": float(np.abs(col[k])), "t_peak": float(self.time[k]),
                                 "rms": float(np.sqrt(np.mean(col**2)))}
-        simulated = float(self.time[-1] - self.time[0]) if len(self.time) else 0.0
-        return {"variables": variables, "diverged": self.diverged, "error": self.error,
-                "message": self.message, "steps": self.steps,
+        return variables
+
+    def summary(self) -> dict[str, Any]:
+        """summary.json: status, rows, last time; per-variable peak, t_peak, rms (every
+        step); steps; timing."""
+        t_last = self.t_last if self.t_last is not None else (
+            float(self.time[-1]) if len(self.time) else None)
+        simulated = t_last - self.scenario.start if t_last is not None else 0.0
+        return {"status": self.status, "rows": len(self.time) if self.rows is None else self.rows,
+                "t_last": t_last, "variables": self._variables(), "diverged": self.diverged,
+                "error": self.error, "message": self.message, "steps": self.steps,
                 "wall_time_s": self.wall_time_s,
                 "realtime_factor": simulated / self.wall_time_s if self.wall_time_s else None}
 
@@ -94,16 +109,25 @@ class Result:
                 "versions": package_versions()}
 
     def write(self, out: str | Path) -> Path:
-        """Write results.csv, summary.json, run.json and displacements.png into ``out``."""
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        header = ",".join(["time", *self.names])
-        np.savetxt(out / "results.csv", np.column_stack([self.time, self.data]),
-                   delimiter=",", header=header, comments="", fmt="%.17g")
-        (out / "summary.json").write_text(json.dumps(self.summary(), indent=2))
-        (out / "run.json").write_text(json.dumps(self.run_info(), indent=2, default=str))
+        """Write results.csv, summary.json, run.json and displacements.png into ``out`` (the
+        rows kept in memory; ``mdof run`` streams them instead and calls write_meta)."""
+        from orchestrator.cosim.output import CsvSink, claim
+
+        with claim(out) as held:
+            sink = CsvSink(held.out)
+            sink.open(self.names, len(self.time))
+            sink.append(self.time, self.data)
+            sink.close()
+            self.write_meta(held.out)
+        return Path(out)
+
+    def write_meta(self, out: Path) -> None:
+        """summary.json, run.json (each atomically) and displacements.png into ``out``."""
+        from orchestrator.cosim.output import write_text
+
+        write_text(out / "summary.json", json.dumps(self.summary(), indent=2))
+        write_text(out / "run.json", json.dumps(self.run_info(), indent=2, default=str))
         self.plot_displacements(out / "displacements.png")
-        return out
 
     def plot_displacements(self, path: Path) -> None:
         """PNG of the floor displacements (``*.x[i]``) against time, in mm."""
@@ -127,5 +151,7 @@ class Result:
             title += " (DIVERGED)"
         fig.suptitle(title)
         fig.tight_layout()
-        fig.savefig(path, dpi=110)
+        tmp = path.with_name(f".{path.name}.part.png")
+        fig.savefig(tmp, dpi=110)
+        tmp.replace(path)
         plt.close(fig)

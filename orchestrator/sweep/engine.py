@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from orchestrator.cosim import interrupt
 from orchestrator.cosim import scenario as sc
 from orchestrator.cosim.resolve import resolve_fmu
 from orchestrator.cosim.results import default_out, package_versions
@@ -300,7 +301,8 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
         raise MdofError(f"{out} already holds a sweep: use --resume or another --out")
     tasks, unresolved, refs = plan_tasks(sweep, outputs)
     rows = _read_rows(log_path) if resume else {}
-    todo = [t for t in tasks.values() if t.id not in rows or rows[t.id].get("status") == "failed"
+    todo = [t for t in tasks.values() if t.id not in rows
+            or rows[t.id].get("status") in ("failed", "interrupted")
             or rows[t.id].get("files") != t.file_key
             or (outputs and t.kind == "point" and not (out / "points" / f"{t.id}.parquet").is_file())]
     out.mkdir(parents=True, exist_ok=True)
@@ -325,7 +327,10 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
                     "status": "failed", "diverged": False, "error": err})
         if todo and workers == 0 and not scheduler:
             for t in todo:
-                record({**sweep_worker.run_task(_payload(t), t.blobs), "files": t.file_key})
+                row = sweep_worker.run_task(_payload(t), t.blobs)
+                if row["status"] == "interrupted" or interrupt.requested():
+                    break  # not recorded: --resume runs it again
+                record({**row, "files": t.file_key})
                 bar.update()
         elif todo:
             with _client(workers, scheduler) as client:
@@ -333,6 +338,13 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
     table = results_table(sweep, rows, refs)
     _write_tables(out, table, rows, refs)
     counts = {k: int(v) for k, v in table["status"].value_counts().items()}
+    if interrupt.requested():
+        from orchestrator.errors import Interrupted
+
+        raise Interrupted(interrupt.requested(),
+                          f"interrupted by {interrupt.signal_name(interrupt.requested())}: "
+                          f"{counts.get('ok', 0)} of {len(sweep.points)} points done, table in "
+                          f"{out / 'results.csv'} (--resume runs the rest)")
     return SweepRun(table, out, len(todo), counts, time.perf_counter() - t0)
 
 
@@ -351,6 +363,9 @@ def _submit_all(client: Any, todo: list[Task], record: Callable[[dict], None], b
                             priority=1 if t.kind == "reference" else 0)
         futures[fut] = t
     for fut in as_completed(futures):
+        if interrupt.requested():  # keep what finished; the rest is missing (see --resume)
+            client.cancel(list(futures))
+            break
         t = futures.pop(fut)
         try:
             row = fut.result()

@@ -103,7 +103,8 @@ def run_task(task: dict[str, Any], blobs: dict[str, bytes]) -> dict[str, Any]:
         s = sc.load(data)
         key = tuple((comp, sha) for comp, what, sha, _ in task["files"] if what == "fmu")
         res, row["reused"] = execute(s, key)
-        row["status"] = "diverged" if res.diverged else ("failed" if res.error else "ok")
+        row["status"] = {"ok": "ok", "diverged": "diverged", "error": "failed"}.get(
+            res.status, res.status)
         row.update(diverged=res.diverged, error=res.message, steps=res.steps,
                    run_time_s=res.wall_time_s)
         for name, v in res.summary()["variables"].items():

@@ -1,0 +1,170 @@
+"""A run's output folder: checked before the run, held by one writer, written atomically.
+
+* :func:`claim` checks the destination (not a file, not under a file, writable, a name the
+  file system takes) and takes ``.mdof.lock`` (the pid of the holder; a lock whose process is
+  gone is stale and taken over). A second writer on a folder a live run holds is refused.
+* :class:`CsvSink` streams ``results.csv`` while the run goes (a temporary name, renamed when
+  complete), so memory stays bounded whatever the length of the run; it keeps the rows in
+  memory for the Python API while they fit in :data:`KEEP_VALUES` values, else an evenly
+  strided subset (for the plot).
+* :func:`write_text` writes a file under a temporary name and renames it.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator.cosim import interrupt
+from orchestrator.errors import MdofError
+
+LOCK = ".mdof.lock"
+KEEP_VALUES = 5_000_000  # values kept in memory beside the streamed file (40 MB)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _why(exc: OSError) -> str:
+    if exc.errno == errno.ENAMETOOLONG:
+        return "a name is too long for the file system"
+    return exc.strerror or str(exc)
+
+
+class Claim:
+    """A held output folder; :meth:`release` removes the lock."""
+
+    def __init__(self, out: Path, created: bool) -> None:
+        self.out = out
+        self.lock = out / LOCK
+        self.created = created
+
+    def release(self) -> None:
+        """Remove the lock, and the folder if this claim created it and nothing was written."""
+        try:
+            if self.lock.read_text().strip() == str(os.getpid()):
+                self.lock.unlink()
+            if self.created and not any(self.out.iterdir()):
+                self.out.rmdir()
+        except OSError:
+            pass
+
+    def __enter__(self) -> Claim:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
+def claim(out: str | Path) -> Claim:
+    """Check ``out`` and take its lock (see the module docstring); MdofError if refused."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise MdofError(f"--out {out}: is a file, not a folder")
+    existing = next((p for p in out.parents if p.exists()), None)
+    if existing is not None and not existing.is_dir():
+        raise MdofError(f"--out {out}: {existing} is a file, not a folder")
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise MdofError(f"--out {out}: cannot create the folder: {_why(exc)}") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise MdofError(f"--out {out}: the folder is not writable")
+    lock = out / LOCK
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text().strip() or 0)
+            except (OSError, ValueError):
+                pid = 0
+            if pid and pid != os.getpid() and _alive(pid):
+                raise MdofError(f"--out {out}: another run (pid {pid}) is writing there; wait "
+                                f"for it or choose another folder") from None
+            lock.unlink(missing_ok=True)  # stale: its process is gone
+            continue
+        except OSError as exc:
+            raise MdofError(f"--out {out}: cannot write there: {_why(exc)}") from None
+        with os.fdopen(fd, "w") as f:
+            f.write(f"{os.getpid()}\n")
+        return Claim(out, created)
+    raise MdofError(f"--out {out}: cannot take the lock {lock}")
+
+
+def write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (a temporary name, then rename)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise MdofError(f"cannot write {path}: {_why(exc)}") from None
+
+
+class CsvSink:
+    """Streams the rows of a run to ``out/results.csv`` (see the module docstring)."""
+
+    def __init__(self, out: Path) -> None:
+        self.path = out / "results.csv"
+        self.part = out / ".results.csv.part"
+        self.f = None
+        self.n = 0
+        self.stride = 1
+        self.kept_t: list[np.ndarray] = []
+        self.kept: list[np.ndarray] = []
+        self.ncol = 0
+
+    def _fail(self, exc: OSError) -> MdofError:
+        return MdofError(f"writing {self.path} failed after {self.n} rows: {_why(exc)}; the "
+                         f"rows written so far are in {self.part}")
+
+    def open(self, names: list[str], n_rows: int) -> None:
+        self.ncol = len(names)
+        self.stride = max(1, -(-n_rows * (len(names) + 1) // KEEP_VALUES))
+        try:
+            self.f = open(self.part, "w")
+            self.f.write(",".join(["time", *names]) + "\n")
+        except OSError as exc:
+            raise self._fail(exc) from None
+
+    def append(self, t: np.ndarray, rows: np.ndarray) -> None:
+        block = np.column_stack([t, rows])
+        try:
+            if self.n == 0 and len(block) > 1:  # the test hook pauses in the middle of a write
+                np.savetxt(self.f, block[:1], delimiter=",", fmt="%.17g")
+                interrupt.test_hook("write")
+                np.savetxt(self.f, block[1:], delimiter=",", fmt="%.17g")
+            else:
+                np.savetxt(self.f, block, delimiter=",", fmt="%.17g")
+        except OSError as exc:
+            raise self._fail(exc) from None
+        first = (-self.n) % self.stride
+        self.kept_t.append(t[first::self.stride].copy())
+        self.kept.append(rows[first::self.stride].copy())
+        self.n += len(t)
+
+    def close(self) -> tuple[np.ndarray, np.ndarray]:
+        """Complete the file (rename it into place); returns the rows kept in memory."""
+        if self.f is not None:
+            try:
+                self.f.close()
+                os.replace(self.part, self.path)
+            except OSError as exc:
+                raise self._fail(exc) from None
+            self.f = None
+        if not self.kept:
+            return np.empty(0), np.empty((0, self.ncol))
+        return np.concatenate(self.kept_t), np.vstack(self.kept)
