@@ -264,3 +264,73 @@ def test_export_ssp_destination(capsys, tmp_path):
 ])
 def test_time_grid_is_checked_before_the_run(capsys, tmp_path, edit, fragments):
     expect_error(capsys, [scenario(tmp_path, edit(UNC))], *fragments)
+
+
+@pytest.mark.parametrize("override, fragments", [
+    ("ground.scale=nan", ["ground.scale = nan: a parameter must be a finite number"]),
+    ("ground.scale=inf", ["a parameter must be a finite number"]),
+    ("ground.wn_seed=4294967296", ["an FMI Integer is 32 bits"]),
+    ("ground.wn_seed=-2147483649", ["an FMI Integer is 32 bits"]),
+    ("frame.K[1,1]=-1e9", ["K (stiffness) must be positive definite"]),
+    ("frame.C[1,1]=-1e9", ["C (damping) must be positive semi-definite"]),
+])
+def test_values_the_fmu_cannot_hold_are_refused(capsys, override, fragments):
+    expect_error(capsys, ["uncontrolled", "--set", override, "--set", "experiment.stop=0.1"],
+                 *fragments)
+
+
+@pytest.mark.parametrize("override, fragment", [
+    ("ground.wn_duration=0", "wn_duration) must be > 0 s"),
+    ("ground.wn_dt=0", "wn_dt) must be > 0 s"),
+])
+def test_white_noise_settings_are_validated(capsys, override, fragment):
+    expect_error(capsys, ["uncontrolled-whitenoise", "--set", override], fragment)
+
+
+def test_guard_checks_outputs_that_are_not_recorded(capsys, tmp_path):
+    code, err = run_cli(capsys, "lqr-1mode-floor1-only", "--set", 'record.variables=["frame.x[1]"]',
+                        "--set", "guard.bound=1e3", "--out", str(tmp_path / "o"))
+    assert code == 1 and "tendon.F = " in err and "exceeds the bound 1000" in err, err
+    assert "diverged: diverged" not in err
+
+
+def test_a_nan_is_named_by_component_and_output():
+    import numpy as np
+
+    from orchestrator.cosim.master import _divergence
+
+    class S:
+        out_names = ["frame.x[1]", "tendon.F"]
+
+    out = np.array([0.0, np.nan])
+    msg = _divergence(S, out, np.array([1.0, 1.0]), np.empty(2, dtype=bool), 1.5)
+    assert msg == "a NaN from component tendon's output F at t = 1.5 s"
+
+
+def test_output_destination_is_checked_before_the_run(capsys, tmp_path):
+    f = tmp_path / "file"
+    f.write_text("x")
+    expect_error(capsys, ["uncontrolled", "--out", str(f)], "is a file, not a folder")
+    expect_error(capsys, ["uncontrolled", "--out", str(f / "sub")], f"{f} is a file, not a folder")
+    expect_error(capsys, ["uncontrolled", "--out", str(tmp_path / ("x" * 300))],
+                 "a name is too long")
+    expect_error(capsys, ["uncontrolled", "--out", "/proc/mdof-out"], "cannot create the folder")
+
+
+def test_a_second_writer_is_refused_and_a_stale_lock_taken_over(capsys, tmp_path):
+    import os
+
+    out = tmp_path / "o"
+    out.mkdir()
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (out / ".mdof.lock").write_text(f"{holder.pid}\n")
+        expect_error(capsys, ["uncontrolled", "--set", "experiment.stop=0.01", "--out", str(out)],
+                     f"another run (pid {holder.pid}) is writing there")
+    finally:
+        holder.kill()
+        holder.wait()
+    code, err = run_cli(capsys, "uncontrolled", "--set", "experiment.stop=0.01", "--out", str(out))
+    assert code == 0, err  # the lock of a process that is gone is stale
+    assert not (out / ".mdof.lock").exists() and (out / "results.csv").is_file()
+    assert not [p for p in os.listdir(out) if p.endswith(".part")]

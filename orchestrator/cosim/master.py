@@ -261,7 +261,8 @@ def _divergence(sch: Schedule, out: np.ndarray, bounds: np.ndarray, okbuf: np.nd
     bad = int(np.flatnonzero(~okbuf)[0])
     comp, _, var = sch.out_names[bad].partition(".")
     if not np.isfinite(out[bad]):
-        return f"a {out[bad]:g} from component {comp}'s output {var} at t = {t:.6g} s"
+        what = "a NaN" if np.isnan(out[bad]) else ("an inf" if out[bad] > 0 else "a -inf")
+        return f"{what} from component {comp}'s output {var} at t = {t:.6g} s"
     return (f"{sch.out_names[bad]} = {out[bad]:.6g} exceeds the bound {bounds[bad]:g} "
             f"at t = {t:.6g} s")
 

@@ -69,6 +69,13 @@ class Claim:
 def claim(out: str | Path) -> Claim:
     """Check ``out`` and take its lock (see the module docstring); MdofError if refused."""
     out = Path(out)
+    try:
+        return _claim(out)
+    except OSError as exc:  # e.g. a name too long even to look up
+        raise MdofError(f"--out {out}: cannot write there: {_why(exc)}") from None
+
+
+def _claim(out: Path) -> Claim:
     if out.exists() and not out.is_dir():
         raise MdofError(f"--out {out}: is a file, not a folder")
     existing = next((p for p in out.parents if p.exists()), None)

@@ -87,25 +87,22 @@ def _var(vars_: dict[str, dict[str, Var]], comp: str, name: str, where: str) -> 
 
 def _wanted(s: sc.Scenario, vars_: dict[str, dict[str, Var]],
             feeds: dict[tuple[str, str], sc.Connection]) -> dict[str, list[str]]:
-    """The outputs read at every step: all (or the recorded ones) and every connected source."""
-    wanted: dict[str, list[str]] = {n: [] for n in vars_}
-    if s.record is None:
-        for n, vs in vars_.items():
-            wanted[n] = [v.name for v in vs.values() if v.causality == "output" and v.type == "Real"]
-    else:
-        for r in s.record:
-            comp, _, var = r.partition(".")
-            if comp not in vars_:
-                raise MdofError(f"{s.name}: record: unknown component {comp!r} in {r!r}")
-            v = _var(vars_, comp, var, f"{s.name}: record")
-            if v.causality == "output":
-                wanted[comp].append(var)
-            elif (comp, var) not in feeds:
-                raise MdofError(f"{s.name}: record: {r} is neither an output nor a connected "
-                                "input")
-    for c in s.connections:
-        if c.src_var not in wanted[c.src]:
-            wanted[c.src].append(c.src_var)
+    """The outputs read at every step: every Real output of every component (the divergence
+    guard checks them all, recorded or not); the record is checked here."""
+    wanted = {n: [v.name for v in vs.values() if v.causality == "output" and v.type == "Real"]
+              for n, vs in vars_.items()}
+    for r in s.record or []:
+        comp, _, var = r.partition(".")
+        if comp not in vars_:
+            raise MdofError(f"{s.name}: record: unknown component {comp!r} in {r!r}")
+        v = _var(vars_, comp, var, f"{s.name}: record")
+        if v.causality == "output":
+            if var not in wanted[comp]:
+                raise MdofError(f"{s.name}: record: {r} is a {v.type} output; only Real "
+                                "values are recorded")
+        elif (comp, var) not in feeds:
+            raise MdofError(f"{s.name}: record: {r} is neither an output nor a connected "
+                            "input")
     return wanted
 
 
@@ -179,7 +176,7 @@ def _bounds(s: sc.Scenario, slots: dict[str, int]) -> np.ndarray:
         rx = re.compile(re.escape(pattern).replace(r"\*", ".*").replace(r"\?", ".") + "$")
         hit = [i for name, i in slots.items() if rx.match(name)]
         if not hit:
-            raise MdofError(f"{s.name}: guard.bounds: {pattern!r} matches no recorded variable")
+            raise MdofError(f"{s.name}: guard.bounds: {pattern!r} matches no Real output")
         bounds[hit] = b
     return bounds
 

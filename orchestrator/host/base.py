@@ -13,6 +13,7 @@ An :class:`Instance` exposes scalar variables by name (FMI 3 array elements as `
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,26 +38,44 @@ class Var:
     depends: list[str] | None  # inputs an output depends on; None: undeclared (all)
 
 
+INT32 = (-(2**31), 2**31 - 1)  # what an FMI Integer (fmi2Integer, C int) holds
+
+
 def coerce(value: Any, typ: str) -> Any:
-    """A scenario value as the Python value of FMI type ``typ``; TypeError if it is not one."""
+    """A scenario value as the Python value of FMI type ``typ``.
+
+    TypeError if it is not one; ValueError (with the rule) if the type cannot hold it: a
+    non-finite or out-of-range Real, an Integer outside 32 bits, a String holding NUL.
+    """
     if typ == "Real":
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise TypeError
-        return float(value)
+        try:
+            v = float(value)
+        except OverflowError:
+            raise ValueError("too large for a 64-bit float") from None
+        if not math.isfinite(v):
+            raise ValueError("a parameter must be a finite number")
+        return v
     if typ == "Integer":
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
-                return int(value)
-            raise TypeError
+                value = int(value)
+            else:
+                raise TypeError
+        if not INT32[0] <= value <= INT32[1]:
+            raise ValueError(f"an FMI Integer is 32 bits: {INT32[0]} .. {INT32[1]}")
         return value
     if typ == "Boolean":
         if not isinstance(value, bool):
             raise TypeError
         return value
     if isinstance(value, Path):
-        return str(value)
+        value = str(value)
     if not isinstance(value, str):
         raise TypeError
+    if "\0" in value:
+        raise ValueError("a String cannot hold a NUL character")
     return value
 
 
@@ -119,8 +138,10 @@ class Instance:
             raise MdofError(f"{where}: {self.name}.{name} is a {v.causality}, not a parameter")
         try:
             return v, coerce(value, v.type)
-        except (TypeError, ValueError):
+        except TypeError:
             raise MdofError(f"{where}: {self.name}.{name} is {v.type}, got {value!r}") from None
+        except ValueError as exc:
+            raise MdofError(f"{where}: {self.name}.{name} = {value!r}: {exc}") from None
 
     # -- to implement -----------------------------------------------------------------------
     def set_parameter(self, name: str, value: Any, where: str) -> None:

@@ -141,6 +141,12 @@ def banded_white_noise(f_low: float, f_high: float, rms: float, duration: float,
 
     Bit-for-bit reproducible from ``seed`` (numpy's PCG64 default generator).
     """
+    if not duration > 0:
+        raise ValueError(f"white noise duration (wn_duration) must be > 0 s, got {duration}")
+    if not dt > 0:
+        raise ValueError(f"white noise sample interval (wn_dt) must be > 0 s, got {dt}")
+    if not rms >= 0:
+        raise ValueError(f"white noise rms (wn_rms) must be >= 0, got {rms}")
     if not 0 <= f_low < f_high:
         raise ValueError(f"white noise band must satisfy 0 <= f_low < f_high, got "
                          f"{f_low}, {f_high}")

@@ -71,6 +71,23 @@ class Structure:
     kc: float = KC_SI
     alpha: float = ALPHA_SI
 
+    def __post_init__(self) -> None:
+        """Refuse a non-physical structure, with the rule (not a failure deep in the solver)."""
+        for name, rule, strict in (("M", "mass", True), ("K", "stiffness", True),
+                                   ("C", "damping", False)):
+            a = np.asarray(getattr(self, name), dtype=float)
+            if not np.isfinite(a).all():
+                raise ValueError(f"{name} ({rule}) must be finite")
+            if not np.allclose(a, a.T, rtol=1e-9, atol=0.0):
+                raise ValueError(f"{name} ({rule}) must be symmetric")
+            low = float(np.linalg.eigvalsh(a).min())
+            if low <= 0 if strict else low < -1e-9 * float(np.abs(a).max() or 1.0):
+                raise ValueError(f"{name} ({rule}) must be positive "
+                                 f"{'definite' if strict else 'semi-definite'}: its smallest "
+                                 f"eigenvalue is {low:.6g} (check the signs of {name}[i,j])")
+        if not np.isfinite(self.kc) or self.kc < 0:
+            raise ValueError(f"kc (tendon stiffness) must be >= 0, got {self.kc}")
+
     @property
     def n(self) -> int:
         return self.M.shape[0]
