@@ -332,3 +332,42 @@ def test_scheduler_option_runs_on_an_external_cluster(tmp_path, fmu_dir):
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+
+
+def test_resume_reruns_points_whose_base_scenario_changed(tmp_path, fmu_dir):
+    base = tmp_path / "base.toml"
+    base.write_text('extends = "uncontrolled"\n[components.ground.parameters]\nscale = 0.25\n')
+    f = _sweep_file(tmp_path, """
+scenario = "base.toml"
+set = ["experiment.stop=0.2"]
+reference = false
+[axes]
+"ground.time_scale" = [1.0, 2.0]
+""")
+    out = tmp_path / "out"
+    first = sw.run(f, out=out, workers=0, progress=False)
+    assert first.ran == 2
+    assert sw.run(f, out=out, workers=0, resume=True, progress=False).ran == 0
+    base.write_text(base.read_text().replace("0.25", "0.5"))  # the base scenario's scale
+    again = sw.run(f, out=out, workers=0, resume=True, progress=False)
+    assert again.ran == 2
+    peaks = again.table["peak:frame.x[3]"].to_numpy() / first.table["peak:frame.x[3]"].to_numpy()
+    assert peaks == pytest.approx([2.0, 2.0], rel=1e-9)
+
+
+def test_a_failed_reference_run_is_reported(tmp_path, fmu_dir, capsys):
+    from orchestrator.cli.main import main
+
+    f = _sweep_file(tmp_path, """
+scenario = "uncontrolled"
+set = ["experiment.stop=0.2"]
+[reference]
+scenario = "uncontrolled"
+components = ["ground", "frame"]
+[axes]
+"frame.K[1,1]" = [2.7e6, -1e9]
+""")
+    code = main(["sweep", str(f), "--workers", "0", "--out", str(tmp_path / "o"), "--no-progress"])
+    out = capsys.readouterr().out
+    assert code == 1
+    assert "reference run" in out and "failed: points 1 have no reductions" in out

@@ -49,6 +49,13 @@ def _sweep(p: argparse.ArgumentParser):
             print(f"  point {row['point']} {row['status']}: {row['error']}")
         if len(failed) > 10:
             print(f"  ... {len(failed) - 10} more in results.csv")
-        return 1 if (res.table["status"].isin(["failed", "missing"])).any() else 0
+        bad_ref = res.table[res.table["reference_status"].notna()
+                            & (res.table["reference_status"] != "ok")]
+        for rid, grp in bad_ref.groupby("reference"):
+            print(f"  reference run {rid} {grp['reference_status'].iloc[0]}: points "
+                  f"{', '.join(str(p) for p in grp['point'][:10])}"
+                  f"{' ...' if len(grp) > 10 else ''} have no reductions (references.csv)")
+        return 1 if (res.table["status"].isin(["failed", "missing"]).any()
+                     or len(bad_ref)) else 0
 
     return run

@@ -17,6 +17,7 @@ import re
 import sys
 import time
 import uuid
+import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass
@@ -60,8 +61,13 @@ class Task:
 
     @property
     def file_key(self) -> list[str]:
-        """The sha256 of every file the run reads: a resumed run reruns when one changed."""
-        return sorted(self.blobs)
+        """What defines the run: the sha256 of its resolved scenario content (base scenario,
+        extends, overrides) and of every file it reads (FMUs, records). A resumed run reruns
+        when any of them changed."""
+        import hashlib
+
+        text = json.dumps(self.data, sort_keys=True, default=str)
+        return [f"scenario:{hashlib.sha256(text.encode()).hexdigest()}", *sorted(self.blobs)]
 
 
 def prepare(scenario: str | dict[str, Any], overrides: tuple[str, ...] | list[str] = (),
@@ -221,10 +227,15 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
             client.close()
         return
     n = workers or os.cpu_count() or 1
+    if n > (os.cpu_count() or 1):
+        print(f"mdof: warning: {n} workers on {os.cpu_count()} cores: the points share the cores "
+              "and each runs slower", file=sys.stderr)
     # one worker process per core, one thread each: pythonfmu FMUs share one interpreter
     try:
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # Dask's port and memory notices: in dask.log
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.ERROR)
     except Exception as exc:
         raise MdofError(f"could not start a LocalCluster of {n} workers: {exc}") from None
     try:
@@ -232,6 +243,25 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
             yield client
     finally:
         cluster.close()
+
+
+@contextmanager
+def _dask_log(path: Path) -> Iterator[None]:
+    """Dask's log records of this process go to ``path``, not to the terminal."""
+    handler = logging.FileHandler(path)
+    handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
+    loggers = [logging.getLogger(n) for n in ("distributed", "dask", "tornado", "asyncio")]
+    saved = [(lg, lg.handlers[:], lg.propagate) for lg in loggers]
+    for lg in loggers:
+        lg.handlers[:] = [handler]
+        lg.propagate = False
+    try:
+        yield
+    finally:
+        for lg, handlers, prop in saved:
+            lg.handlers[:] = handlers
+            lg.propagate = prop
+        handler.close()
 
 
 def _default_out(name: str, resume: bool) -> Path:
@@ -333,7 +363,7 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
                 record({**row, "files": t.file_key})
                 bar.update()
         elif todo:
-            with _client(workers, scheduler) as client:
+            with _dask_log(out / "dask.log"), _client(workers, scheduler) as client:
                 _submit_all(client, todo, record, bar)
     table = results_table(sweep, rows, refs)
     _write_tables(out, table, rows, refs)
@@ -416,6 +446,7 @@ def results_table(sweep: Sweep, rows: dict[str, dict[str, Any]], refs: dict[int,
         rid = refs.get(p.index)
         rec["reference"] = rid
         ref = rows.get(rid or "", {})
+        rec["reference_status"] = ref.get("status", "missing") if rid else None
         reds: dict[str, float] = {}
         if r.get("status") == "ok" and ref.get("status") == "ok":
             for k, v in peaks.items():

@@ -9,6 +9,7 @@ point never raises: a failure becomes the row's ``status = "failed"`` with its e
 from __future__ import annotations
 
 import atexit
+import copy
 import hashlib
 import os
 import shutil
@@ -92,7 +93,7 @@ def run_task(task: dict[str, Any], blobs: dict[str, bytes]) -> dict[str, Any]:
                            "diverged": False, "error": None, "reused": False,
                            "worker": f"{socket.gethostname()}:{os.getpid()}"}
     try:
-        data = task["data"]
+        data = copy.deepcopy(task["data"])  # the task's data stay what defines the run
         for comp, key, sha, name in task["files"]:
             path = str(materialize(sha, name, blobs[sha]))
             c = data["components"][comp]
