@@ -13,6 +13,7 @@ from fmpy.fmi2 import (
     fmi2CallbackLoggerTYPE,
 )
 
+from orchestrator.errors import MdofError
 from orchestrator.host.archive import Archive, scrub_sys_path
 from orchestrator.host.base import Instance, Var
 
@@ -57,7 +58,12 @@ class Instance2(Instance):
         self.call("fmi2Instantiate",
                   lambda: self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True))
         scrub_sys_path()  # pythonfmu prepends the resources folder per instance
-        f = self.fmu._functions
+        f = getattr(self.fmu, "_functions", None)
+        if f is None:
+            import fmpy
+
+            raise MdofError(f"fmpy {fmpy.__version__} is too old for this master (its FMU2Slave "
+                            "has no _functions table): pip install 'fmpy>=0.3.26'")
         self.c = self.fmu.component
         self.get_real, self.set_real = f["fmi2GetReal"], f["fmi2SetReal"]
         step = f["fmi2DoStep"]
