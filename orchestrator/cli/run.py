@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from pathlib import Path
 
 from orchestrator.cli.registry import command
@@ -25,29 +26,41 @@ def _run(p: argparse.ArgumentParser):
             return _report(a)
         from orchestrator.analysis.stability import preflight
         from orchestrator.cosim.master import run as run_scenario
+        from orchestrator.cosim.output import CsvSink, claim
         from orchestrator.cosim.results import default_out
         from orchestrator.cosim.scenario import load
+        from orchestrator.errors import DIVERGED, Interrupted
 
         s = load(a.scenario, a.sets)
-        pre = preflight(s)
+        with warnings.catch_warnings():  # numpy's notices on values the run then refuses
+            warnings.simplefilter("ignore", RuntimeWarning)  # (ground.scale=inf: exit 2)
+            pre = preflight(s)
         if pre["warning"]:
             print(pre["warning"], file=sys.stderr, flush=True)
-        res = run_scenario(s, progress=False if a.no_progress else None)
-        out = res.write(Path(a.out) if a.out else default_out(s.name))
-        _add_verdicts(out / "summary.json", pre, res)
+        with claim(Path(a.out) if a.out else default_out(s.name)) as held:
+            res = run_scenario(s, progress=False if a.no_progress else None,
+                               sink=CsvSink(held.out))
+            res.write_meta(held.out)
+            _add_verdicts(held.out / "summary.json", pre, res)
+        out = held.out
         summ = res.summary()
         print(f"{s.name}: {res.steps} steps in {res.wall_time_s:.2f} s "
               f"(realtime factor {summ['realtime_factor'] or 0:.1f}); results in {out}")
         peaks = {n: v["peak"] for n, v in summ["variables"].items()
-                 if n.split(".", 1)[-1][:2] in ("x[", "a[")}
+                 if n.split(".", 1)[-1][:2] in ("x[", "a[") and "peak" in v}
         for n, v in peaks.items():
             print(f"  peak |{n}| = {v:.6g}")
+        if res.status == "interrupted":
+            from orchestrator.cosim import interrupt
+
+            raise Interrupted(interrupt.requested() or 2,
+                              f"{res.message}; {summ['rows']} rows written to {out}")
         if res.terminated:
             print(f"mdof: {res.terminated}", file=sys.stderr)
         elif res.message:
             print(f"mdof: {'diverged' if res.diverged else 'error'}: {res.message}",
                   file=sys.stderr)
-            return 2 if res.error else 1
+            return DIVERGED if res.diverged else MdofError.exit_code
         return 0
 
     return run
@@ -55,15 +68,17 @@ def _run(p: argparse.ArgumentParser):
 
 def _add_verdicts(path: Path, pre: dict, res) -> None:
     """summary.json's ``stability``: the predicted verdict (mdof analyze) beside the run's."""
+    from orchestrator.cosim.output import write_text
+
     summ = json.loads(path.read_text())
     summ["stability"] = {"predicted": None if pre["stable"] is None else
                          ("stable" if pre["stable"] else "unstable"),
                          "predicted_fastest": pre.get("fastest"),
                          "predicted_spectral_radius": pre.get("spectral_radius"),
-                         "simulated": "diverged" if res.diverged else
-                         ("failed" if res.error else "finished"),
+                         "simulated": {"diverged": "diverged", "error": "failed",
+                                       "interrupted": "interrupted"}.get(res.status, "finished"),
                          **({"reason": pre["reason"]} if pre.get("reason") else {})}
-    path.write_text(json.dumps(summ, indent=2))
+    write_text(path, json.dumps(summ, indent=2))
 
 
 def _report(a) -> int:

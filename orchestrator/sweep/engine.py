@@ -13,15 +13,18 @@ import copy
 import json
 import logging
 import os
+import re
 import sys
 import time
 import uuid
+import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from orchestrator.cosim import interrupt
 from orchestrator.cosim import scenario as sc
 from orchestrator.cosim.resolve import resolve_fmu
 from orchestrator.cosim.results import default_out, package_versions
@@ -58,8 +61,13 @@ class Task:
 
     @property
     def file_key(self) -> list[str]:
-        """The sha256 of every file the run reads: a resumed run reruns when one changed."""
-        return sorted(self.blobs)
+        """What defines the run: the sha256 of its resolved scenario content (base scenario,
+        extends, overrides) and of every file it reads (FMUs, records). A resumed run reruns
+        when any of them changed."""
+        import hashlib
+
+        text = json.dumps(self.data, sort_keys=True, default=str)
+        return [f"scenario:{hashlib.sha256(text.encode()).hexdigest()}", *sorted(self.blobs)]
 
 
 def prepare(scenario: str | dict[str, Any], overrides: tuple[str, ...] | list[str] = (),
@@ -181,6 +189,17 @@ def _payload(t: Task) -> dict[str, Any]:
     return {"id": t.id, "kind": t.kind, "data": t.data, "files": t.files, "outputs": t.outputs}
 
 
+_SCHEDULER = re.compile(r"^(tcp|tls|ws|wss)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+):(\d{1,5})$")
+
+
+def check_scheduler(address: str) -> None:
+    """Refuse a ``--scheduler`` that is not PROTOCOL://HOST:PORT."""
+    m = _SCHEDULER.match(address)
+    if not m or not 0 < int(m.group(3)) < 65536:
+        raise MdofError(f"--scheduler {address!r}: expected tcp://HOST:PORT (or tls://, ws://, "
+                        "wss://), a port 1-65535")
+
+
 @contextmanager
 def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     """A Dask client: on ``scheduler``, or on a LocalCluster of ``workers`` processes."""
@@ -190,9 +209,10 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     scrub_sys_path()  # worker processes inherit sys.path
 
     if scheduler:
+        check_scheduler(scheduler)
         try:
             client = Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             raise MdofError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
         try:
             client.wait_for_workers(1, timeout=60)
@@ -207,10 +227,15 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
             client.close()
         return
     n = workers or os.cpu_count() or 1
+    if n > (os.cpu_count() or 1):
+        print(f"mdof: warning: {n} workers on {os.cpu_count()} cores: the points share the cores "
+              "and each runs slower", file=sys.stderr)
     # one worker process per core, one thread each: pythonfmu FMUs share one interpreter
     try:
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # Dask's port and memory notices: in dask.log
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.ERROR)
     except Exception as exc:
         raise MdofError(f"could not start a LocalCluster of {n} workers: {exc}") from None
     try:
@@ -218,6 +243,25 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
             yield client
     finally:
         cluster.close()
+
+
+@contextmanager
+def _dask_log(path: Path) -> Iterator[None]:
+    """Dask's log records of this process go to ``path``, not to the terminal."""
+    handler = logging.FileHandler(path)
+    handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
+    loggers = [logging.getLogger(n) for n in ("distributed", "dask", "tornado", "asyncio")]
+    saved = [(lg, lg.handlers[:], lg.propagate) for lg in loggers]
+    for lg in loggers:
+        lg.handlers[:] = [handler]
+        lg.propagate = False
+    try:
+        yield
+    finally:
+        for lg, handlers, prop in saved:
+            lg.handlers[:] = handlers
+            lg.propagate = prop
+        handler.close()
 
 
 def _default_out(name: str, resume: bool) -> Path:
@@ -277,6 +321,8 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
     from tqdm import tqdm
 
     t0 = time.perf_counter()
+    if scheduler:
+        check_scheduler(scheduler)
     if not isinstance(sweep, Sweep):
         sweep = load(sweep, overrides)
     out = Path(out) if out is not None else _default_out(sweep.name, resume)
@@ -285,7 +331,8 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
         raise MdofError(f"{out} already holds a sweep: use --resume or another --out")
     tasks, unresolved, refs = plan_tasks(sweep, outputs)
     rows = _read_rows(log_path) if resume else {}
-    todo = [t for t in tasks.values() if t.id not in rows or rows[t.id].get("status") == "failed"
+    todo = [t for t in tasks.values() if t.id not in rows
+            or rows[t.id].get("status") in ("failed", "interrupted")
             or rows[t.id].get("files") != t.file_key
             or (outputs and t.kind == "point" and not (out / "points" / f"{t.id}.parquet").is_file())]
     out.mkdir(parents=True, exist_ok=True)
@@ -310,14 +357,24 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
                     "status": "failed", "diverged": False, "error": err})
         if todo and workers == 0 and not scheduler:
             for t in todo:
-                record({**sweep_worker.run_task(_payload(t), t.blobs), "files": t.file_key})
+                row = sweep_worker.run_task(_payload(t), t.blobs)
+                if row["status"] == "interrupted" or interrupt.requested():
+                    break  # not recorded: --resume runs it again
+                record({**row, "files": t.file_key})
                 bar.update()
         elif todo:
-            with _client(workers, scheduler) as client:
+            with _dask_log(out / "dask.log"), _client(workers, scheduler) as client:
                 _submit_all(client, todo, record, bar)
     table = results_table(sweep, rows, refs)
     _write_tables(out, table, rows, refs)
     counts = {k: int(v) for k, v in table["status"].value_counts().items()}
+    if interrupt.requested():
+        from orchestrator.errors import Interrupted
+
+        raise Interrupted(interrupt.requested(),
+                          f"interrupted by {interrupt.signal_name(interrupt.requested())}: "
+                          f"{counts.get('ok', 0)} of {len(sweep.points)} points done, table in "
+                          f"{out / 'results.csv'} (--resume runs the rest)")
     return SweepRun(table, out, len(todo), counts, time.perf_counter() - t0)
 
 
@@ -336,6 +393,9 @@ def _submit_all(client: Any, todo: list[Task], record: Callable[[dict], None], b
                             priority=1 if t.kind == "reference" else 0)
         futures[fut] = t
     for fut in as_completed(futures):
+        if interrupt.requested():  # keep what finished; the rest is missing (see --resume)
+            client.cancel(list(futures))
+            break
         t = futures.pop(fut)
         try:
             row = fut.result()
@@ -386,6 +446,7 @@ def results_table(sweep: Sweep, rows: dict[str, dict[str, Any]], refs: dict[int,
         rid = refs.get(p.index)
         rec["reference"] = rid
         ref = rows.get(rid or "", {})
+        rec["reference_status"] = ref.get("status", "missing") if rid else None
         reds: dict[str, float] = {}
         if r.get("status") == "ok" and ref.get("status") == "ok":
             for k, v in peaks.items():
