@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import json
+import math
 import zipfile
 
 import numpy as np
@@ -50,8 +51,12 @@ WHITE_NOISE = [n for n in sc.list_scenarios() if n.endswith("whitenoise")]
 
 def _free(name: str, sets: list[str], stop: float) -> tuple[np.ndarray, np.ndarray]:
     """Free vibration of a scenario (ground motion off, initial displacement X0): (t, [q, q'])
-    with q the modal coordinates Phi^T M x."""
-    s = sc.load(name, [*sets, "ground.scale=0", f"experiment.stop={stop}",
+    with q the modal coordinates Phi^T M x. ``stop`` is rounded to the scenario's time grid (a
+    whole number of steps of every component)."""
+    base = sc.load(name, sets)
+    unit = base.step * math.lcm(*(c.step_multiple for c in base.components.values()))
+    stop = unit * max(1, round(stop / unit))
+    s = sc.load(name, [*sets, "ground.scale=0", f"experiment.stop={stop!r}",
                        *[f"frame.x0[{i + 1}]={float(X0[i])!r}" for i in range(3)]])
     s.bound, s.bounds = 1e300, {}
     df = master.run(s).frame()

@@ -266,3 +266,28 @@ def test_no_float_output_does_not_crash_the_guard(cfmu):
                           "components": {"a": {"fmu": str(cfmu("Types2"))}},
                           "record": ["a.counter", "a.toggle"]})
     assert r.ok and list(r["a.counter"]) == [0, 1, 2, 3, 4]
+
+
+def test_typed_columns_stream_to_disk_with_statistics_from_every_step(cfmu, tmp_path):
+    """mdof run streams typed columns (decimated to output_interval) in their own text form;
+    summary.json has float statistics and, for the typed columns, type, last, min, max."""
+    p = tmp_path / "s.toml"
+    p.write_text(f'[experiment]\nstop = 2.0\nstep = 0.125\noutput_interval = 0.25\n'
+                 f'[components.a]\nfmu = "{cfmu("Types2")}"\n')
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "orchestrator", "run", str(p), "--out", str(out),
+                        "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    lines = (out / "results.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    assert len(lines) == 1 + 9 and not (out / ".results.csv.part").exists()
+    row = dict(zip(head, lines[-1].split(","), strict=True))
+    assert row["time"] == "2" and row["a.counter"] == "16" and row["a.toggle"] in ("true", "false")
+    assert row["a.s_echo"] == "hello"
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "finished" and s["rows"] == 9 and s["t_last"] == 2.0
+    assert s["variables"]["a.counter"] == {"type": "Integer", "last": 16, "min": 0, "max": 16}
+    assert s["variables"]["a.toggle"]["type"] == "Boolean"
+    assert s["variables"]["a.y"]["peak"] == 5.0
+    res = orchestrator.run(str(p))
+    assert res.frame()["a.counter"].dtype == np.int64 and list(res["a.counter"][:3]) == [0, 2, 4]

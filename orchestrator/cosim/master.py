@@ -17,8 +17,10 @@ from typing import Any
 
 import numpy as np
 
+from orchestrator.cosim import interrupt
 from orchestrator.cosim import scenario as sc
 from orchestrator.cosim.realtime import Pacer
+from orchestrator.cosim.recorder import Columns, MemorySink, Recorder, check_fits
 from orchestrator.cosim.resolve import resolve_fmu
 from orchestrator.cosim.results import Result
 from orchestrator.cosim.schedule import Schedule, Transfer, make_schedule
@@ -183,6 +185,7 @@ def _plan(s: sc.Scenario, insts: dict[str, Instance]) -> Plan:
     initialize(schedule, _bind(schedule.init_transfers, insts, schedule.scales))
     for inst in insts.values():
         inst.exit_initialization()
+    interrupt.test_hook("init")
     return Plan(insts, schedule, actions)
 
 
@@ -220,21 +223,26 @@ def _names(a: _Action) -> list[str]:
 
 
 def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
-            realtime: float | None = None) -> Result:
-    """Step the plan from start to stop; a failure or divergence keeps what was computed.
+            sink: Any = None, realtime: float | None = None) -> Result:
+    """Step the plan from start to stop; a failure, divergence or interrupt keeps what was
+    computed. Rows go to ``sink`` (default: in memory; :mod:`orchestrator.cosim.recorder`).
 
     ``realtime``: pace the loop at that many simulated seconds per wall second
     (:mod:`orchestrator.cosim.realtime`); None: as fast as possible."""
     h, t0 = s.step, s.start
     n_steps = sc.multiple_of(s.stop - s.start, h) or int(np.ceil((s.stop - s.start) / h))
     rec_every = sc.multiple_of(s.output_interval or h, h)
-    n_rec = n_steps // rec_every + 1
-    times = np.empty(n_rec)
     sch = plan.schedule
-    data = np.empty((n_rec, len(sch.record_idx)))
     nd = len(sch.delayed_src)
-    vals = np.zeros(sch.n_out + nd)
     ring_len = int(sch.delayed_n.max()) + 1 if nd else 1
+    check_fits(8 * nd * ring_len, f"the delay lines ({nd} delayed connections x {ring_len} "
+               "steps of the longest delay x 8 bytes)", "shorten the delay or lengthen the step")
+    sink = MemorySink() if sink is None else sink
+    cols = Columns(list(sch.record_names), [(n, typ, st) for n, typ, st, _ in sch.typed_records],
+                   list(sch.columns))
+    rec = Recorder(cols, t0, h, rec_every, n_steps // rec_every + 1, sink)
+    chunk, n_chunk = rec.chunk, len(rec.chunk)
+    vals = np.zeros(sch.n_out + nd)
     ring = np.tile(sch.delayed_init[:, None], (1, ring_len)) if nd else np.zeros((0, 1))
     rows = np.arange(nd)
     delayed_n, delayed_src = sch.delayed_n, sch.delayed_src
@@ -251,9 +259,11 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
     stores = {"float": vals}
     for st, size in (sch.typed_sizes or {}).items():
         stores[st] = np.zeros(size, dtype=DTYPE[st]) if st != "object" else np.full(size, None)
-    typed = {name: np.zeros(n_rec, dtype=DTYPE[st]) if st != "object" else np.full(n_rec, None)
-             for name, _, st, _ in sch.typed_records}
-    trec = [(typed[name], stores[st], slot) for name, _, st, slot in sch.typed_records]
+    # recorded typed values: per store, its take and the slots, into that store's chunk
+    tslots: dict[str, list[int]] = {}
+    for _, _, st, slot in sch.typed_records:
+        tslots.setdefault(st, []).append(slot)
+    trec = [(stores[st].take, np.array(sl), rec.tchunk[st]) for st, sl in tslots.items()]
     # per action: (is_get, multiple, fmi function, component, vrs, n, buffer, view, slots,
     # instance, FMI function name, store, store.take)
     acts = []
@@ -269,13 +279,15 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
     steppers = [(plan.instances[name].do_step, plan.instances[name].c, m, plan.instances[name])
                 for name, m in sch.steps]
     error = terminated = None
-    diverged = False
-    j = 0
+    status = "finished"
+    signalled = interrupt.flag()  # a list, non-empty once SIGINT/SIGTERM asked us to stop
+    hook_k = n_steps // 2 if interrupt.hooked("step") else -1
     wall0 = time.perf_counter()
     pacer = Pacer(h, realtime, n_steps + 1) if realtime is not None else None
     bar = _Progress(n_steps, progress, pacer)
     k = 0
-    take = vals.take  # the bound method: np.take's Python wrapper costs a microsecond a call
+    ci = 0  # rows in the chunk
+    vtake = vals.take  # the bound method: np.take's Python wrapper costs a microsecond a call
     try:
         for k in range(n_steps + 1):
             if pacer is not None:
@@ -298,33 +310,33 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
                     if st:
                         _status(inst, what, st, t0 + k * h)
             out = vals[:n_out]
+            if rec_all:
+                chunk[ci] = out
+            else:
+                vtake(rec_idx, out=chunk[ci])
+            for ttake, tidx, tchunk in trec:
+                ttake(tidx, out=tchunk[ci])
+            ci += 1
             np.abs(out, out=absbuf)
             # fast path: everything within the smallest bound (a NaN fails it too)
             if guard and not absbuf.max() <= min_bound and not np.less_equal(
                     absbuf, bounds, out=okbuf).all():
-                bad = int(np.flatnonzero(~okbuf)[0])
-                why = ("is not finite" if not np.isfinite(out[bad])
-                       else f"exceeds the bound {bounds[bad]:g}")
-                error = (f"diverged: {sch.out_names[bad]} = {out[bad]:.6g} {why} "
-                         f"at t = {t0 + k * h:.6g} s")
-                diverged = True
-                times[j] = t0 + k * h
-                data[j] = out if rec_all else vals[rec_idx]
-                for col, st_arr, slot in trec:
-                    col[j] = st_arr[slot]
-                j += 1
+                error = _divergence(sch, out, bounds, okbuf, t0 + k * h)
+                status = "diverged"
                 break
-            if k % rec_every == 0:
-                times[j] = t0 + k * h
-                data[j] = out if rec_all else vals[rec_idx]
-                for col, st_arr, slot in trec:
-                    col[j] = st_arr[slot]
-                j += 1
+            if ci == n_chunk:
+                rec.flush(ci)
+                ci = 0
             if nd == 1:
                 ring[0, k % ring_len] = vals[s0]
             elif nd:
                 ring[:, k % ring_len] = vals[delayed_src]
             if k == n_steps:
+                break
+            if signalled:
+                status = "interrupted"
+                error = (f"interrupted by {interrupt.signal_name(signalled[0])} at "
+                         f"t = {t0 + k * h:.6g} s")
                 break
             t = t0 + k * h
             for do_step, c, m, inst in steppers:
@@ -334,10 +346,14 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
                         _status(inst, inst.CALLS["step"], st, t)
             if not k & 255:
                 bar.update(k)
+                if k >= hook_k >= 0:
+                    interrupt.test_hook("step")
+                    hook_k = -1
     except _StepError as exc:
         reached = exc.terminated_at()
         if reached is None:
             error = str(exc)
+            status = "error"
         else:
             terminated = (f"terminated by {exc.inst.name} at t = {reached:.6g} s"
                           + (f": {exc.log}" if exc.log else ""))
@@ -345,18 +361,22 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
         if pacer is not None:
             pacer.finish()
         bar.close()
+        rec.flush(ci, last=status in ("diverged", "interrupted"))
     wall = time.perf_counter() - wall0
-    return Result(s, times[:j], data[:j], sch.record_names, steps=k, wall_time_s=wall,
-                  diverged=diverged, error=None if diverged else error,
+    times, data, typed = sink.close()
+    return Result(s, times, data, sch.record_names, steps=k, wall_time_s=wall,
+                  diverged=status == "diverged", error=error if status == "error" else None,
                   message=error or terminated, terminated=terminated,
+                  interrupted=status == "interrupted",
                   warnings={n: {"returned": i.warnings, "logged": i.logged_warnings}
                             for n, i in plan.instances.items()
                             if i.warnings or i.logged_warnings},
                   fmus={n: {"path": str(i.path), "guid": i.md.guid, "sha256": i.sha256}
                         for n, i in plan.instances.items()},
-                  typed={n: col[:j] for n, col in typed.items()},
-                  types={n: t for n, t, _, _ in sch.typed_records},
-                  columns=list(sch.columns), notes=list(sch.notes),
+                  typed=typed, types=cols.types, columns=list(cols.order),
+                  stats=rec.stats(), rows=rec.rows,
+                  t_last=t0 + (rec.k0 - 1) * h if rec.k0 else None,
+                  notes=list(sch.notes),
                   realtime=pacer.summary() if pacer is not None else None)
 
 
@@ -365,6 +385,19 @@ def _status(inst: Instance, what: str, status: int, t: float) -> None:
     inst.note(status, what)
     if status > 1:
         raise _StepError(inst, what, status, t)
+
+
+def _divergence(sch: Schedule, out: np.ndarray, bounds: np.ndarray, okbuf: np.ndarray,
+                t: float) -> str:
+    """The message of the divergence guard: the first output out of bounds."""
+    np.less_equal(np.abs(out), bounds, out=okbuf)
+    bad = int(np.flatnonzero(~okbuf)[0])
+    comp, _, var = sch.out_names[bad].partition(".")
+    if not np.isfinite(out[bad]):
+        what = "a NaN" if np.isnan(out[bad]) else ("an inf" if out[bad] > 0 else "a -inf")
+        return f"{what} from component {comp}'s output {var} at t = {t:.6g} s"
+    return (f"{sch.out_names[bad]} = {out[bad]:.6g} exceeds the bound {bounds[bad]:g} "
+            f"at t = {t:.6g} s")
 
 
 class _StepError(Exception):
@@ -417,7 +450,8 @@ class _Progress:
 
 
 def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None = None,
-        progress: bool | None = False, realtime: float | None = None) -> Result:
+        progress: bool | None = False, sink: Any = None,
+        realtime: float | None = None) -> Result:
     """Run a scenario; returns a :class:`~orchestrator.cosim.results.Result`.
 
     Parameters
@@ -430,11 +464,14 @@ def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None =
         Show a progress bar (None: on a terminal).
     realtime : float or None
         Pace the run at this many simulated seconds per wall second (None: unpaced).
+    sink : optional
+        Where the rows go (default: in memory); ``mdof run`` streams them to results.csv
+        (:class:`orchestrator.cosim.output.CsvSink`).
     """
     s = scenario if isinstance(scenario, sc.Scenario) else sc.load(scenario, overrides)
     plan = build_plan(s)
     try:
-        return execute(s, plan, progress, realtime)
+        return execute(s, plan, progress, sink, realtime)
     finally:
         for inst in plan.instances.values():
             inst.free()

@@ -20,13 +20,6 @@ if TYPE_CHECKING:
 PACKAGES = ("mdof-active-control", "fmpy", "pythonfmu", "numpy", "scipy", "pandas", "matplotlib")
 
 
-def _quote(text: str) -> str:
-    """A CSV field: quoted (quotes doubled) when it holds a comma, quote or line break."""
-    if any(ch in text for ch in ',"\n\r'):
-        return '"' + text.replace('"', '""') + '"'
-    return text
-
-
 def default_out(name: str) -> Path:
     """``results/<name>-<UTC timestamp>`` under the current directory."""
     stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S")
@@ -58,6 +51,7 @@ class Result:
     message: str | None = None  # why the run stopped early, if it did
     fmus: dict[str, dict[str, str]] = field(default_factory=dict)
     terminated: str | None = None  # "terminated by <component> at t = ...": a clean stop
+    interrupted: bool = False  # SIGINT/SIGTERM stopped the run between two steps
     warnings: dict[str, dict[str, int]] = field(default_factory=dict)  # per component
     #: recorded variables other than float64, exact in their own dtype (int64, uint64, bool,
     #: object: str, or bytes for Binary); ``data`` and ``names`` hold the float64 ones
@@ -66,6 +60,10 @@ class Result:
     columns: list[str] = field(default_factory=list)  # every column, in record order
     notes: list[str] = field(default_factory=list)  # what the master did (unit conversions)
     realtime: dict[str, Any] | None = None  # a paced run's lateness statistics
+    #: per variable over every step: peak, t_peak, rms (floats); type, last, min, max (typed)
+    stats: dict[str, dict[str, Any]] | None = None
+    rows: int | None = None  # rows written to results.csv (streamed runs: more than kept)
+    t_last: float | None = None  # the last time reached (recorded)
 
     def __post_init__(self) -> None:
         if not self.columns:
@@ -73,16 +71,20 @@ class Result:
 
     @property
     def ok(self) -> bool:
-        """The run finished, or an FMU ended it cleanly (:attr:`terminated`)."""
+        """The run finished, or an FMU ended it cleanly (:attr:`terminated`), or a signal
+        stopped it (:attr:`interrupted`)."""
         return not self.diverged and self.error is None
 
     @property
     def status(self) -> str:
-        """"finished", "terminated by <component> at t = <t> s", "diverged" or "error"."""
+        """"finished", "terminated by <component> at t = <t> s", "diverged", "error" or
+        "interrupted"."""
         if self.diverged:
             return "diverged"
         if self.error is not None:
             return "error"
+        if self.interrupted:
+            return "interrupted"
         return self.terminated.split(":", 1)[0] if self.terminated else "finished"
 
     def __getitem__(self, name: str) -> np.ndarray:
@@ -106,31 +108,16 @@ class Result:
         df.insert(0, "time", self.time)
         return df
 
-    def _csv_columns(self) -> list[list[str]]:
-        """Each column as text: floats %.17g, integers exact, booleans true/false, Binary as
-        hex, strings as they are (quoted when needed)."""
-        out = [[f"{x:.17g}" for x in self.time]]
-        for n in self.columns:
-            col, typ = self[n], self.types.get(n, "Float64")
-            if typ == "Boolean":
-                out.append(["true" if x else "false" for x in col])
-            elif typ == "Binary":
-                out.append(["" if x is None else x.hex() for x in col])
-            elif typ == "String":
-                out.append([_quote("" if x is None else str(x)) for x in col])
-            elif col.dtype.kind in "iu":
-                out.append([str(x) for x in col.tolist()])
-            else:
-                out.append([f"{x:.17g}" for x in col])
-        return out
-
     def peak(self, name: str) -> float:
-        """Peak absolute value of a recorded variable."""
+        """Peak absolute value of a recorded variable (over every step of the run)."""
+        if self.stats is not None and "peak" in self.stats.get(name, {}):
+            return self.stats[name]["peak"]
         return float(np.max(np.abs(self[name]))) if len(self.time) else float("nan")
 
-    def summary(self) -> dict[str, Any]:
-        """summary.json: per-variable peak, t_peak, rms; status; steps; timing."""
-        variables = {}
+    def _variables(self) -> dict[str, dict[str, Any]]:
+        if self.stats is not None:
+            return self.stats
+        variables: dict[str, dict[str, Any]] = {}
         for i, n in enumerate(self.names):
             col = self.data[:, i]
             if col.size:
@@ -145,11 +132,18 @@ class Result:
                     last.item() if isinstance(last, np.generic) else last)}
                 if col.dtype.kind in "iu":
                     variables[n] |= {"min": col.min().item(), "max": col.max().item()}
-        simulated = float(self.time[-1] - self.time[0]) if len(self.time) else 0.0
-        return {"variables": variables, "status": self.status, "diverged": self.diverged,
-                "error": self.error, "message": self.message,
-                "warnings": self.warnings, "notes": self.notes, "steps": self.steps,
-                "wall_time_s": self.wall_time_s,
+        return variables
+
+    def summary(self) -> dict[str, Any]:
+        """summary.json: status, rows, last time; per-variable statistics (every step); FMU
+        warnings; steps; timing."""
+        t_last = self.t_last if self.t_last is not None else (
+            float(self.time[-1]) if len(self.time) else None)
+        simulated = t_last - self.scenario.start if t_last is not None else 0.0
+        return {"status": self.status, "rows": len(self.time) if self.rows is None else self.rows,
+                "t_last": t_last, "variables": self._variables(), "diverged": self.diverged,
+                "error": self.error, "message": self.message, "warnings": self.warnings,
+                "notes": self.notes, "steps": self.steps, "wall_time_s": self.wall_time_s,
                 "realtime_factor": simulated / self.wall_time_s if self.wall_time_s else None,
                 **({"realtime": self.realtime} if self.realtime is not None else {})}
 
@@ -159,22 +153,28 @@ class Result:
                 "versions": package_versions()}
 
     def write(self, out: str | Path) -> Path:
-        """Write results.csv, summary.json, run.json and displacements.png into ``out``."""
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        if not self.typed:
-            header = ",".join(["time", *self.names])
-            np.savetxt(out / "results.csv", np.column_stack([self.time, self.data]),
-                       delimiter=",", header=header, comments="", fmt="%.17g")
-        else:
-            cols = self._csv_columns()
-            lines = [",".join(["time", *self.columns])]
-            lines += [",".join(row) for row in zip(*cols, strict=True)]
-            (out / "results.csv").write_text("\n".join(lines) + "\n")
-        (out / "summary.json").write_text(json.dumps(self.summary(), indent=2))
-        (out / "run.json").write_text(json.dumps(self.run_info(), indent=2, default=str))
+        """Write results.csv, summary.json, run.json and displacements.png into ``out`` (the
+        rows kept in memory; ``mdof run`` streams them instead and calls write_meta)."""
+        from orchestrator.cosim.output import CsvSink, claim
+        from orchestrator.cosim.recorder import Columns
+
+        with claim(out) as held:
+            sink = CsvSink(held.out)
+            sink.open(Columns(list(self.names),
+                              [(n, self.types[n], _store(col)) for n, col in self.typed.items()],
+                              list(self.columns)), len(self.time))
+            sink.append(self.time, self.data, self.typed)
+            sink.close()
+            self.write_meta(held.out)
+        return Path(out)
+
+    def write_meta(self, out: Path) -> None:
+        """summary.json, run.json (each atomically) and displacements.png into ``out``."""
+        from orchestrator.cosim.output import write_text
+
+        write_text(out / "summary.json", json.dumps(self.summary(), indent=2))
+        write_text(out / "run.json", json.dumps(self.run_info(), indent=2, default=str))
         self.plot_displacements(out / "displacements.png")
-        return out
 
     def plot_displacements(self, path: Path) -> None:
         """PNG of the floor displacements (``*.x[i]``) against time, in mm."""
@@ -198,5 +198,12 @@ class Result:
             title += " (DIVERGED)"
         fig.suptitle(title)
         fig.tight_layout()
-        fig.savefig(path, dpi=110)
+        tmp = path.with_name(f".{path.name}.part.png")
+        fig.savefig(tmp, dpi=110)
+        tmp.replace(path)
         plt.close(fig)
+
+
+def _store(col: np.ndarray) -> str:
+    """The value store of a typed column from its dtype."""
+    return {"i": "int", "u": "uint", "b": "bool"}.get(col.dtype.kind, "object")

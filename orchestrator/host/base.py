@@ -21,6 +21,7 @@ follows at all.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -107,6 +108,7 @@ INT_RANGE = {
 }
 #: floating-point types: bits of mantissa (integers up to 2**bits are exact)
 FLOAT_BITS = {"Real": 53, "Float64": 53, "Float32": 24}
+FLOAT32_MAX = 3.4028234663852886e38
 #: the master's value store of each type: float64, int64, uint64, bool or object
 STORE = {**dict.fromkeys(FLOAT_BITS, "float"), **dict.fromkeys(INT_RANGE, "int"),
          "UInt64": "uint", "Enumeration": "int", "Boolean": "bool", "String": "object",
@@ -162,27 +164,43 @@ def conversion(src: Var, dst: Var) -> str | None:
 
 
 def coerce(value: Any, typ: str, items: tuple[tuple[str, int], ...] = ()) -> Any:
-    """A scenario value as the Python value of FMI type ``typ``; TypeError or ValueError if it
-    is not one (an integer out of its type's range, an unknown enumeration item)."""
+    """A scenario value as the Python value of FMI type ``typ``.
+
+    TypeError if it is not one; ValueError (with the rule) if the type cannot hold it: a
+    non-finite or out-of-range float, an integer outside its type's range (an FMI 2 Integer
+    is 32 bits), an unknown enumeration item, a String holding NUL.
+    """
     if typ in FLOAT_BITS:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise TypeError
-        return float(value)
+        try:
+            v = float(value)
+        except OverflowError:
+            raise ValueError("too large for a 64-bit float") from None
+        if not math.isfinite(v):
+            raise ValueError("a parameter must be a finite number")
+        if typ == "Float32" and abs(v) > FLOAT32_MAX:
+            raise ValueError(f"too large for a 32-bit float (|x| <= {FLOAT32_MAX:.8g})")
+        return v
     if typ in INT_RANGE or typ == "Enumeration":
+        names = ", ".join(n for n, _ in items)
         if typ == "Enumeration" and isinstance(value, str):
             for name, v in items:
                 if name == value:
                     return v
-            raise ValueError
+            raise ValueError(f"not an item of the enumeration ({names})")
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, float) and value.is_integer():
                 value = int(value)
             else:
                 raise TypeError
         lo, hi = INT_RANGE.get(typ, (-2**63, 2**63 - 1))
-        if not lo <= value <= hi or (typ == "Enumeration" and items
-                                     and value not in [v for _, v in items]):
-            raise ValueError
+        if not lo <= value <= hi:
+            if typ == "Integer":
+                raise ValueError(f"an FMI Integer is 32 bits: {lo} .. {hi}")
+            raise ValueError(f"an FMI {typ} holds {lo} .. {hi}")
+        if typ == "Enumeration" and items and value not in [v for _, v in items]:
+            raise ValueError(f"not a value of the enumeration ({names})")
         return value
     if typ == "Boolean":
         if not isinstance(value, bool):
@@ -193,11 +211,16 @@ def coerce(value: Any, typ: str, items: tuple[tuple[str, int], ...] = ()) -> Any
             return value
         if not isinstance(value, str):
             raise TypeError
-        return bytes.fromhex(value)
+        try:
+            return bytes.fromhex(value)
+        except ValueError:
+            raise ValueError("a Binary value is written as hex digits") from None
     if isinstance(value, Path):
-        return str(value)
+        value = str(value)
     if not isinstance(value, str):
         raise TypeError
+    if "\0" in value:
+        raise ValueError("a String cannot hold a NUL character")
     return value
 
 
@@ -303,8 +326,11 @@ class Instance:
         try:
             return self.vars[name]
         except KeyError:
+            import difflib
+
+            near = difflib.get_close_matches(name, list(self.vars), n=1, cutoff=0.6)
             raise MdofError(f"{where}: {self.name} ({self.path.name}) has no variable "
-                            f"{name!r}") from None
+                            f"{name!r}" + (f"; did you mean {near[0]!r}?" if near else "")) from None
 
     def _settable(self, name: str, value: Any, where: str) -> tuple[Var, Any]:
         """The variable and the coerced value of a parameter assignment; MdofError if refused."""
@@ -318,9 +344,11 @@ class Instance:
             raise MdofError(f"{where}: {self.name}.{name} is a {v.causality}, not a parameter")
         try:
             return v, coerce(value, v.type, v.items)
-        except (TypeError, ValueError):
+        except TypeError:
             what = v.type + (f" ({', '.join(n for n, _ in v.items)})" if v.items else "")
             raise MdofError(f"{where}: {self.name}.{name} is {what}, got {value!r}") from None
+        except ValueError as exc:
+            raise MdofError(f"{where}: {self.name}.{name} = {value!r}: {exc}") from None
 
     def typed_io(self, kind: str, names: list[str], store: str
                  ) -> tuple[Callable[..., int], Any, Any, int, Any, np.ndarray]:

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from orchestrator.cosim import interrupt
 from orchestrator.cosim import scenario as sc
 from orchestrator.errors import MdofError
 
@@ -297,6 +298,8 @@ class _Problem:
             rows = self.batch.run([(self.scenario, _overrides(self.sets, self.fits, self.params(z)))
                                    for z in todo])
             for z, row in zip(todo, rows, strict=True):
+                if row.get("status") == "interrupted":
+                    interrupt.check()  # SIGINT / SIGTERM: exit 130 / 143, not a failed run
                 if row.get("status") != "ok":
                     pv = ", ".join(f"{f.key}={v:.6g}" for f, v in zip(self.fits, self.params(z),
                                                                        strict=True))
