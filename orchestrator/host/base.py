@@ -407,3 +407,10 @@ def fmt(v: object, typ: str) -> str:
     if typ == "Binary":
         return v.hex() if isinstance(v, bytes) else str(v)
     return str(int(v)) if typ in INT_RANGE or typ == "Enumeration" else str(v)
+
+
+def dependencies(unknowns: Any) -> dict[str, list[str] | None]:
+    """Variable name -> the names it depends on, from fmpy's ModelStructure unknowns (None:
+    undeclared, which the standard reads as "depends on everything")."""
+    return {u.variable.name: None if u.dependencies is None else [d.name for d in u.dependencies]
+            for u in unknowns}

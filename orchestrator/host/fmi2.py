@@ -24,7 +24,7 @@ from fmpy.logging import addLoggerProxy
 
 from orchestrator.errors import MdofError
 from orchestrator.host.archive import Archive, scrub_sys_path
-from orchestrator.host.base import DTYPE, Instance, Var, unit_bases
+from orchestrator.host.base import DTYPE, Instance, Var, dependencies, unit_bases
 
 _libc = ctypes.CDLL(None)
 _libc.calloc.restype = ctypes.c_void_p
@@ -93,14 +93,7 @@ class Instance2(Instance):
     def __init__(self, name: str, archive: Archive) -> None:
         super().__init__(name, archive)
         md = self.md
-        deps: dict[str, list[str] | None] = {}
-        for u in md.outputs:
-            deps[u.variable.name] = (None if u.dependencies is None
-                                     else [d.name for d in u.dependencies])
-        init: dict[str, list[str] | None] = {}
-        for u in md.initialUnknowns:
-            init[u.variable.name] = (None if u.dependencies is None
-                                     else [d.name for d in u.dependencies])
+        deps, init = dependencies(md.outputs), dependencies(md.initialUnknowns)
         bases = unit_bases(md)
         self.vars = {}
         for v in md.modelVariables:

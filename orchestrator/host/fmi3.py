@@ -30,7 +30,7 @@ from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
 from fmu_kit.fmi3_vars import element_names
 from orchestrator.errors import MdofError
 from orchestrator.host.archive import Archive, scrub_sys_path
-from orchestrator.host.base import DTYPE, Instance, Var, unit_bases
+from orchestrator.host.base import DTYPE, Instance, Var, dependencies, unit_bases
 
 #: FMI 3 types the master exchanges (Clock is not supported)
 TYPES = ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64",
@@ -82,14 +82,7 @@ class Instance3(Instance):
         self.vars: dict[str, Var] = {}
         self._var_elems: dict[int, list[int]] = {}  # fmi3 vr -> its element indices
         self._var_type: dict[int, str] = {}
-        deps: dict[str, list[str] | None] = {}
-        for u in md.outputs:
-            deps[u.variable.name] = (None if u.dependencies is None
-                                     else [d.name for d in u.dependencies])
-        init: dict[str, list[str] | None] = {}
-        for u in md.initialUnknowns:
-            init[u.variable.name] = (None if u.dependencies is None
-                                     else [d.name for d in u.dependencies])
+        deps, init = dependencies(md.outputs), dependencies(md.initialUnknowns)
         bases = unit_bases(md)
         sizes = {v.valueReference: v.start for v in md.modelVariables
                  if v.causality == "structuralParameter"}
