@@ -115,6 +115,20 @@ def test_missing_python_is_reported_not_a_crash(host, specs, tmp_path):
     assert "/nonexistent/libpython.so" in proc.stderr
 
 
+def test_a_moved_build_environment_is_named_with_how_to_repoint_it(host, specs, tmp_path):
+    """The executable of resources/mdof_python.txt is gone: the message names it and the fix."""
+    d = tmp_path / "Frame"
+    shutil.copytree(specs["Frame"].dir, d)
+    cfg = d / cshim.CONFIG
+    cfg.write_text(re.sub(r"(?m)^executable = .*$", "executable = /moved/venv/bin/python3",
+                          cfg.read_text()))
+    s = dataclasses.replace(specs["Frame"], dir=d)
+    proc = run_host(host, "serial", [s], steps=1)
+    assert proc.returncode == 6, (proc.returncode, proc.stderr)
+    assert "/moved/venv/bin/python3 not found" in proc.stderr
+    assert "resources/mdof_python.txt" in proc.stderr
+
+
 def test_fmus_state_the_python_they_need(specs):
     needs = cshim.python_needs()
     assert needs is not None

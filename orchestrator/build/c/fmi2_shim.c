@@ -38,6 +38,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "fmi2Functions.h"
 
@@ -269,12 +270,20 @@ static int resolve_python(void *lib, char *err, size_t en) {
     return 0;
 }
 
+#define REPOINT "; if that environment moved, set libpython and executable in the FMU's " \
+    "resources/mdof_python.txt to its new place, or rebuild the FMU (docs/hosts.md)"
+
 static int start_python(const Config *cfg, char *err, size_t en) {
     void *lib = RTLD_DEFAULT;
     if (!dlsym(RTLD_DEFAULT, "Py_IsInitialized")) { /* a host without Python */
         lib = dlopen(cfg->libpython, RTLD_NOW | RTLD_GLOBAL);
         if (!lib) {
-            snprintf(err, en, "this FMU needs Python %s: %s", cfg->python, dlerror());
+            snprintf(err, en, "this FMU needs Python %s: %s" REPOINT, cfg->python, dlerror());
+            return -1;
+        }
+        if (access(cfg->executable, X_OK) != 0) { /* the build environment is gone */
+            snprintf(err, en, "this FMU needs the Python environment of its build: %s not found"
+                     REPOINT, cfg->executable);
             return -1;
         }
     }
