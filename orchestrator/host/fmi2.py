@@ -125,7 +125,7 @@ class Instance2(Instance):
             import fmpy
 
             raise MdofError(f"fmpy {fmpy.__version__} is too old for this master (its FMU2Slave "
-                            "has no _functions table): pip install 'fmpy>=0.3.26'")
+                            "has no _functions table): pip install 'fmpy>=0.3.32'")
         self.c = self.fmu.component
         self.get_real, self.set_real = f["fmi2GetReal"], f["fmi2SetReal"]
         step = f["fmi2DoStep"]
