@@ -101,32 +101,24 @@ def test_frame_alone_serial_superposition(host, specs):
     assert input_value(1.0, 1.0, 0, 0) == np.sin(0.05)  # the input formula the host uses
 
 
-def test_missing_python_is_reported_not_a_crash(host, specs, tmp_path):
-    """A wrong libpython path in resources/mdof_python.txt: fmi2Instantiate returns NULL."""
+@pytest.mark.parametrize("key, value, expected", [
+    ("libpython", "/nonexistent/libpython.so",
+     [f"needs Python {platform.python_version()}", "/nonexistent/libpython.so"]),
+    ("executable", "/moved/venv/bin/python3",
+     ["/moved/venv/bin/python3 not found", "resources/mdof_python.txt"]),
+])
+def test_a_wrong_python_path_is_named_not_a_crash(host, specs, tmp_path, key, value, expected):
+    """A wrong path in resources/mdof_python.txt (a moved build environment): fmi2Instantiate
+    returns NULL, and the message names the path and how to repoint it."""
     d = tmp_path / "Frame"
     shutil.copytree(specs["Frame"].dir, d)
     cfg = d / cshim.CONFIG
-    cfg.write_text(re.sub(r"(?m)^libpython = .*$", "libpython = /nonexistent/libpython.so",
-                          cfg.read_text()))
+    cfg.write_text(re.sub(rf"(?m)^{key} = .*$", f"{key} = {value}", cfg.read_text()))
     s = dataclasses.replace(specs["Frame"], dir=d)
     proc = run_host(host, "serial", [s], steps=1)
     assert proc.returncode == 6, (proc.returncode, proc.stderr)
-    assert f"needs Python {platform.python_version()}" in proc.stderr
-    assert "/nonexistent/libpython.so" in proc.stderr
-
-
-def test_a_moved_build_environment_is_named_with_how_to_repoint_it(host, specs, tmp_path):
-    """The executable of resources/mdof_python.txt is gone: the message names it and the fix."""
-    d = tmp_path / "Frame"
-    shutil.copytree(specs["Frame"].dir, d)
-    cfg = d / cshim.CONFIG
-    cfg.write_text(re.sub(r"(?m)^executable = .*$", "executable = /moved/venv/bin/python3",
-                          cfg.read_text()))
-    s = dataclasses.replace(specs["Frame"], dir=d)
-    proc = run_host(host, "serial", [s], steps=1)
-    assert proc.returncode == 6, (proc.returncode, proc.stderr)
-    assert "/moved/venv/bin/python3 not found" in proc.stderr
-    assert "resources/mdof_python.txt" in proc.stderr
+    for fragment in expected:
+        assert fragment in proc.stderr
 
 
 def test_fmus_state_the_python_they_need(specs):

@@ -189,15 +189,21 @@ def _plan(s: sc.Scenario, insts: dict[str, Instance]) -> Plan:
     return Plan(insts, schedule, actions)
 
 
+def _stores(sch: Schedule, vals: np.ndarray) -> dict[str, np.ndarray]:
+    """The value stores of one run: ``vals`` for floats, one array per other store type."""
+    stores = {"float": vals}
+    for st, size in (sch.typed_sizes or {}).items():
+        stores[st] = np.zeros(size, dtype=DTYPE[st]) if st != "object" else np.full(size, None)
+    return stores
+
+
 def initialize(sch: Schedule, actions: list[_Action]) -> None:
     """The exchange in initialization mode (:func:`~orchestrator.cosim.schedule.init_order`):
     each action once, on value stores of their own, delayed inputs from their prehistory.
     A call returning discard, error or fatal is an error naming the call."""
     vals = np.zeros(sch.n_out + len(sch.delayed_src))
     vals[sch.n_out:] = sch.delayed_init
-    stores = {"float": vals}
-    for st, size in (sch.typed_sizes or {}).items():
-        stores[st] = np.zeros(size, dtype=DTYPE[st]) if st != "object" else np.full(size, None)
+    stores = _stores(sch, vals)
     for a in actions:
         fn = getattr(a, "call", None) or (a.inst.get_real if a.kind == "get" else a.inst.set_real)
         what = getattr(fn, "fmi_name", None) or a.inst.CALLS[a.kind]
@@ -256,9 +262,7 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
     s0 = int(delayed_src[0]) if nd else 0
     okbuf = np.empty(n_out, dtype=bool)
     guard = n_out > 0  # the guard checks floating-point outputs only
-    stores = {"float": vals}
-    for st, size in (sch.typed_sizes or {}).items():
-        stores[st] = np.zeros(size, dtype=DTYPE[st]) if st != "object" else np.full(size, None)
+    stores = _stores(sch, vals)
     # recorded typed values: per store, its take and the slots, into that store's chunk
     tslots: dict[str, list[int]] = {}
     for _, _, st, slot in sch.typed_records:
