@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from orchestrator import paths
-from orchestrator.build.fmi2 import build_all
+from orchestrator.export.fmi2 import build_all
 from orchestrator.host.archive import scrub_sys_path
 
 
@@ -27,7 +27,7 @@ def private_fmu_dir(tmp_path_factory) -> Path:
     processes that share fmus/ (concurrent test runs of other source states) cannot rebuild
     an FMU under the module's feet.
     """
-    from orchestrator.build.fmi3 import build_all3
+    from orchestrator.export.fmi3 import build_all3
 
     d = tmp_path_factory.mktemp("fmus")
     mp = pytest.MonkeyPatch()

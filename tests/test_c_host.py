@@ -21,8 +21,8 @@ import fmpy
 import numpy as np
 import pytest
 
-from orchestrator.build import shim as cshim
-from orchestrator.build.models import all_cores
+from orchestrator.export import shim as cshim
+from orchestrator.export.models import all_cores
 
 from .fmi2_drive import SCALES, input_value, python_host_run, spec
 

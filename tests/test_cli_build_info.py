@@ -14,7 +14,7 @@ def mdof(*args: str) -> subprocess.CompletedProcess:
 def test_build_writes_every_fmu(tmp_path):
     r = mdof("build", "--dest", str(tmp_path))
     assert r.returncode == 0, r.stderr
-    from orchestrator.build.models import all_cores
+    from orchestrator.export.models import all_cores
 
     assert {p.stem for p in tmp_path.glob("*.fmu")} == {c.MODEL for c in all_cores()}
     assert "Python 3." in r.stdout

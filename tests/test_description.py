@@ -121,7 +121,7 @@ def test_description_equals_core(key):
 
 def test_every_core_is_described():
     """Every FMU's core has a description at its defaults (noise-free defaults need no stop)."""
-    from orchestrator.build.models import all_cores
+    from orchestrator.export.models import all_cores
 
     for cls in all_cores():
         desc = cls().describe(H)

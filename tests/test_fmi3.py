@@ -21,12 +21,12 @@ from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
 from fmu_kit.fmi3_vars import element_names, fmi3_variables
-from orchestrator.build.fmi3 import build_fmu3, slave_module3
-from orchestrator.build.models import all_cores
 from orchestrator.cosim import scenario as sc
 from orchestrator.cosim.master import run
 from orchestrator.cosim.resolve import as_fmi3
 from orchestrator.errors import MdofError
+from orchestrator.export.fmi3 import build_fmu3, slave_module3
+from orchestrator.export.models import all_cores
 from structure_fmu.structure import K_SI
 
 CORES = all_cores()

@@ -16,7 +16,7 @@ import pytest
 
 import orchestrator
 from orchestrator import paths
-from orchestrator.build.models import select_cores
+from orchestrator.export.models import select_cores
 
 MODELS = [c.MODEL for c in select_cores(None)]
 

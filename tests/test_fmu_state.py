@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestrator.build.models import all_cores
+from orchestrator.export.models import all_cores
 
 from .fmi2_drive import input_value, instantiate, spec
 

@@ -11,8 +11,8 @@ from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
-from orchestrator.build.fmi2 import build_all, slave_module
-from orchestrator.build.models import CORES, all_cores
+from orchestrator.export.fmi2 import build_all, slave_module
+from orchestrator.export.models import CORES, all_cores
 
 MODELS = [c.MODEL for c in all_cores()]
 

@@ -121,7 +121,7 @@ def _flag(fmu: FMU2Slave) -> tuple[bool, float]:
 
 
 def test_our_fmus_refuse_with_error_and_ask_to_terminate_with_discard(fmu_dir):
-    from orchestrator.build import shim
+    from orchestrator.export import shim
 
     if shim.shim_library()[0] is None:
         pytest.skip("no C shim: pythonfmu alone reports a refusal as discard")

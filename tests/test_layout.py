@@ -22,7 +22,7 @@ PACKAGES = {"fmu_kit": ROOT / "src" / "fmu_kit", "structure_fmu": ROOT / "src" /
 #: any layer below it; the base (errors, paths, version) is below every layer. The package
 #: itself (``orchestrator.run``, the library's entry) sits with ``study``, its ``__main__``
 #: with ``cli``.
-LAYERS = [["cli"], ["study"], ["analysis", "sweep", "interop"], ["cosim"], ["build"], ["host"]]
+LAYERS = [["cli"], ["study"], ["analysis", "sweep", "interop"], ["cosim"], ["export"], ["host"]]
 
 
 def _modules() -> dict[str, Path]:
@@ -137,8 +137,8 @@ def test_imports_follow_the_layers(m):
             continue
         assert mine is not None, f"{m} (base) imports {d}"
         assert theirs >= mine, f"{m} imports {d}, a layer above it"
-        if theirs == LAYERS.index(["build"]) and 0 < mine < theirs:  # the cli runs builds
-            assert m == "orchestrator.cosim.resolve", f"{m} reaches build; only FMU resolution may"
+        if theirs == LAYERS.index(["export"]) and 0 < mine < theirs:  # the cli runs builds
+            assert m == "orchestrator.cosim.resolve", f"{m} reaches export; only FMU resolution may"
 
 
 def test_no_library_module_imports_the_cli():
@@ -164,8 +164,8 @@ def test_a_library_run_leaves_the_cli_unimported(tmp_path):
 
 
 GUIDS = ("import structure_fmu\n"
-         "from orchestrator.build.fmi2 import fmu_contents\n"
-         "from orchestrator.build.models import core_by_model\n"
+         "from orchestrator.export.fmi2 import fmu_contents\n"
+         "from orchestrator.export.models import core_by_model\n"
          "assert structure_fmu.__file__.startswith({root!r}), structure_fmu.__file__\n"
          "print(*(fmu_contents(core_by_model(m))[0] for m in ('Frame', 'IocClosedLoop')))\n")
 
@@ -174,8 +174,8 @@ def test_an_fmu_carries_only_its_closure_and_its_guid_follows_its_own_code(tmp_p
     import re
     import shutil
 
-    from orchestrator.build.fmi2 import fmu_contents
-    from orchestrator.build.models import core_by_model
+    from orchestrator.export.fmi2 import fmu_contents
+    from orchestrator.export.models import core_by_model
 
     def ours(members) -> tuple[str, list[str]]:
         """(prefix, our carried files with the prefix taken off)."""

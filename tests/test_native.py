@@ -26,11 +26,11 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 import orchestrator
-from orchestrator.build import native
-from orchestrator.build.models import all_cores
 from orchestrator.cosim.resolve import as_native
 from orchestrator.cosim.scenario import list_scenarios, load
 from orchestrator.errors import MdofError
+from orchestrator.export import native
+from orchestrator.export.models import all_cores
 
 MODELS = [c.MODEL for c in all_cores()]
 HOST_SRC = Path(__file__).parent / "c_host" / "native_host.c"

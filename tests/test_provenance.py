@@ -49,8 +49,8 @@ def fmus(tmp_path_factory, private_fmu_dir) -> dict[str, Path]:
     (tmp / "mod").mkdir()
     _python("import structure_fmu\n"
             f"assert structure_fmu.__file__.startswith({str(src)!r}), structure_fmu.__file__\n"
-            "from orchestrator.build.fmi2 import build_fmu\n"
-            "from orchestrator.build.models import core_by_model\n"
+            "from orchestrator.export.fmi2 import build_fmu\n"
+            "from orchestrator.export.models import core_by_model\n"
             f"build_fmu(core_by_model('GroundMotion'), __import__('pathlib').Path({str(tmp)!r}))\n",
             tmp, {"PYTHONPATH": str(src)})
     modified = tmp / "GroundMotion.fmu"

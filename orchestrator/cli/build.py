@@ -32,19 +32,19 @@ def _builder(p: argparse.ArgumentParser, dest: str, build: Callable, what: str,
 
 
 def _build_fmi2(dest, models):
-    from orchestrator.build.fmi2 import build_all
+    from orchestrator.export.fmi2 import build_all
 
     return build_all(dest, models)
 
 
 def _build_fmi3(dest, models):
-    from orchestrator.build.fmi3 import build_all3
+    from orchestrator.export.fmi3 import build_all3
 
     return build_all3(dest, models)
 
 
 def _shim() -> str:
-    from orchestrator.build.shim import describe
+    from orchestrator.export.shim import describe
 
     return describe()
 
@@ -69,7 +69,7 @@ def _build(p: argparse.ArgumentParser):
         if a.scenario:
             out = _build_native_scenario(a.scenario, a.sets, a.dest)
         else:
-            from orchestrator.build.native import build_all_native
+            from orchestrator.export.native import build_all_native
 
             try:
                 out = build_all_native(a.dest, a.models or None)
@@ -85,9 +85,9 @@ def _build(p: argparse.ArgumentParser):
 
 
 def _build_native_scenario(scenario: str, sets: list[str], dest: str | None) -> list[Path]:
-    from orchestrator.build.native import native_dir
     from orchestrator.cosim.resolve import model_of, native_fmu
     from orchestrator.cosim.scenario import load
+    from orchestrator.export.native import native_dir
 
     s = load(scenario, sets)
     folder = Path(dest) if dest else native_dir() / s.name

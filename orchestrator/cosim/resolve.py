@@ -1,12 +1,12 @@
 """FMU resolution: a scenario's ``fmu`` entry to an FMU file, built from source when needed.
 
-The only module of the co-simulation layer that reaches :mod:`orchestrator.build`:
+The only module of the co-simulation layer that reaches :mod:`orchestrator.export`:
 
 * ``Frame``: the FMI 2.0 build in the fmus folder (``mdof build``), rebuilt when missing or
   stale (its GUID differs from what the current source gives);
 * ``fmi3:Frame``: the FMI 3.0 build in fmus/fmi3 (``mdof build3``), the same way;
 * ``native:Frame`` / ``native3:Frame``: the native FMI 2.0 / 3.0 build at the default
-  parameters and step in fmus/native (``mdof build --native``, :mod:`orchestrator.build.native`);
+  parameters and step in fmus/native (``mdof build --native``, :mod:`orchestrator.export.native`);
   :func:`as_native` specializes every component of a scenario instead;
 * anything else: a path to a ``.fmu`` file, relative to the scenario's folder.
 """
@@ -17,10 +17,10 @@ import copy
 from pathlib import Path
 
 from orchestrator import paths
-from orchestrator.build import fmi2, fmi3
-from orchestrator.build.models import all_cores
 from orchestrator.cosim.scenario import Scenario
 from orchestrator.errors import MdofError
+from orchestrator.export import fmi2, fmi3
+from orchestrator.export.models import all_cores
 from orchestrator.host.archive import md_attribute
 
 FMI3_PREFIX = "fmi3:"
@@ -50,7 +50,7 @@ def _built(model: str, fmi3_build: bool) -> Path | None:
 
 
 def _native_default(model: str, fmi3_build: bool) -> Path:
-    from orchestrator.build import native
+    from orchestrator.export import native
 
     core = {c.MODEL: c for c in all_cores()}.get(model)
     if core is None:
@@ -143,8 +143,8 @@ def native_fmu(s: Scenario, name: str, model: str, params: dict, multiple: int =
     """The native FMU of ``model`` specialized to ``params`` (file parameters resolved against
     the scenario's folder) at the step ``multiple`` x h of scenario ``s``; built into
     ``dest`` (default: a folder per export key under fmus/native/specialized) unless there."""
-    from orchestrator.build import native
     from orchestrator.cosim.scenario import file_parameter
+    from orchestrator.export import native
 
     core = {c.MODEL: c for c in all_cores()}[model]
     types = {p.name: p.type for p in core.ports()}

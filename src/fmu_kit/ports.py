@@ -2,7 +2,7 @@
 
 A component declares its ports once, as a list of :class:`Port`. The same list drives the
 pure-numpy core (parameter defaults, input/output vectors), the FMU adapter
-(:mod:`fmu_kit.fmi2_slave`) and the modelDescription writer (:mod:`orchestrator.build.fmi2`).
+(:mod:`fmu_kit.fmi2_slave`) and the modelDescription writer (:mod:`orchestrator.export.fmi2`).
 Nothing here imports FMI code.
 
 Co-simulation semantics of a core (the same as an FMI 2 co-simulation slave):

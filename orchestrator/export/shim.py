@@ -13,19 +13,17 @@ binary alone (the FMU then runs in Python hosts only) and says so.
 from __future__ import annotations
 
 import functools
-import hashlib
 import importlib.metadata
-import os
 import platform
-import shutil
-import subprocess
 import sys
 import sysconfig
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import fmpy
+
+from orchestrator import ccompile
+from orchestrator.errors import MdofError
 
 SOURCE = Path(__file__).resolve().parent / "c" / "fmi2_shim.c"
 PYTHONFMU_LIB = "libpythonfmu-export.so"
@@ -78,15 +76,6 @@ def executable() -> str:
     return str(canonical if canonical.is_file() else Path(sys.executable).absolute())
 
 
-def _cache_dir() -> Path:
-    base = os.environ.get("MDOF_CACHE_DIR") or os.environ.get("XDG_CACHE_HOME")
-    return Path(base) / "mdof" if base else Path.home() / ".cache" / "mdof"
-
-
-def _compiler() -> str | None:
-    return os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
-
-
 def _includes() -> tuple[str, str]:
     return sysconfig.get_paths()["include"], str(Path(fmpy.__file__).parent / "c-code")
 
@@ -98,29 +87,22 @@ def shim_library() -> tuple[Path | None, str]:
         return None, f"no shim for {sys.platform}/{platform.machine()} (linux64 only)"
     if python_needs() is None:
         return None, "this Python has no shared libpython"
-    cc = _compiler()
+    cc = ccompile.c_compiler()
     py_inc, fmi_inc = _includes()
     if cc is None:
         return None, "no C compiler (cc/gcc) found"
     if not (Path(py_inc) / "Python.h").is_file():
         return None, f"no Python.h in {py_inc}"
-    key = hashlib.sha256(" ".join((cc, *FLAGS, *LIBS)).encode())
-    for f in (SOURCE, Path(py_inc) / "patchlevel.h", Path(py_inc) / "cpython" / "initconfig.h",
-              *sorted(Path(fmi_inc).glob("fmi2*.h"))):
-        key.update(hashlib.sha256(f.read_bytes()).digest())
-    out = _cache_dir() / f"fmi2_shim-{key.hexdigest()[:20]}.so"
-    if out.is_file():
-        return out, ""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=".fmi2_shim.", suffix=".so")
-    os.close(fd)
-    # compiled from a fixed relative name in the source folder: no paths in the binary
-    cmd = [cc, *FLAGS, "-I", py_inc, "-I", fmi_inc, "-o", tmp, SOURCE.name, *LIBS]
-    proc = subprocess.run(cmd, cwd=SOURCE.parent, capture_output=True, text=True)
-    if proc.returncode != 0:
-        Path(tmp).unlink(missing_ok=True)
-        return None, f"compiling {SOURCE.name} failed: {proc.stderr.strip()[:500]}"
-    os.replace(tmp, out)  # atomic: concurrent builds each write a complete file
+    extra = [f.read_bytes() for f in (Path(py_inc) / "patchlevel.h",
+                                      Path(py_inc) / "cpython" / "initconfig.h",
+                                      *sorted(Path(fmi_inc).glob("fmi2*.h")))]
+    # compiled from a fixed relative name in a temporary folder: no paths in the binary
+    try:
+        out = ccompile.shared_library({SOURCE.name: SOURCE.read_bytes()}, SOURCE.name, cc, FLAGS,
+                                      "", includes=[py_inc, fmi_inc], libs=LIBS,
+                                      key_extra=extra)
+    except MdofError as exc:
+        return None, str(exc)[:500]
     return out, ""
 
 

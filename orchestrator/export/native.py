@@ -29,7 +29,6 @@ import io
 import math
 import os
 import shutil
-import subprocess
 import tempfile
 import warnings
 from collections.abc import Iterable
@@ -55,11 +54,11 @@ from fmu_kit.description import (
 )
 from fmu_kit.fmi3_vars import fmi3_variables
 from fmu_kit.ports import Core
-from orchestrator import paths
-from orchestrator.build import fmi2, fmi3
-from orchestrator.build.model_description import content_guid
-from orchestrator.build.models import select_cores
+from orchestrator import ccompile, paths
 from orchestrator.errors import MdofError
+from orchestrator.export import fmi2, fmi3
+from orchestrator.export.model_description import content_guid
+from orchestrator.export.models import select_cores
 from orchestrator.host.archive import write_archive
 from orchestrator.version import __version__
 
@@ -598,14 +597,13 @@ def fmi_headers() -> Path:
 
 
 def _cache_dir() -> Path:
-    base = os.environ.get("MDOF_CACHE_DIR") or os.environ.get("XDG_CACHE_HOME")
-    return (Path(base) / "mdof" if base else Path.home() / ".cache" / "mdof") / "native"
+    return ccompile.cache_dir() / "native"
 
 
 def compilers() -> dict[str, str]:
     """platform folder (FMI 2 name) -> C compiler found on this machine."""
     out = {}
-    cc = os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
+    cc = ccompile.c_compiler()
     if cc:
         out["linux64"] = cc
     mingw = shutil.which(MINGW)
@@ -616,31 +614,14 @@ def compilers() -> dict[str, str]:
 
 def compile_sources(sources: dict[str, bytes], main: str, platform: str, cc: str) -> bytes:
     """Compile ``main`` (with the other ``sources`` beside it) to a shared library; cached by the
-    hash of the sources, compiler and flags."""
+    hash of the sources, compiler, flags and FMI headers."""
     ext = ".dll" if platform == "win64" else ".so"
     flags = [*FLAGS] if platform == "linux64" else [f for f in FLAGS if f != "-fPIC"] + [
         "-static-libgcc"]
-    key = hashlib.sha256(" ".join([cc, *flags, main]).encode())
-    for name in sorted(sources):
-        key.update(name.encode() + b"\0" + sources[name])
-    for h in sorted(fmi_headers().glob("fmi[23]*.h")):
-        key.update(h.read_bytes())
-    out = _cache_dir() / f"{Path(main).stem}-{key.hexdigest()[:24]}{ext}"
-    if out.is_file():
-        return out.read_bytes()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="mdof_native_") as tmp:
-        for name, data in sources.items():
-            (Path(tmp) / name).write_bytes(data)
-        cmd = [cc, *flags, "-I", str(fmi_headers()), "-o", f"lib{ext}", main, "-lm"]
-        proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise MdofError(f"compiling {main} for {platform} failed: {proc.stderr[-2000:]}")
-        fd, tmp_out = tempfile.mkstemp(dir=out.parent, suffix=ext)
-        os.close(fd)
-        shutil.copyfile(Path(tmp) / f"lib{ext}", tmp_out)
-        os.replace(tmp_out, out)
-    return out.read_bytes()
+    headers = [h.read_bytes() for h in sorted(fmi_headers().glob("fmi[23]*.h"))]
+    lib = ccompile.shared_library(sources, main, cc, flags, "native", ext=ext,
+                                  includes=[fmi_headers()], libs=["-lm"], key_extra=headers)
+    return lib.read_bytes()
 
 
 # -- the reference result, by the pythonfmu twin ---------------------------------------------
@@ -753,7 +734,7 @@ def export_key(core: type[Core], params: dict[str, Any], h: float, start: float,
                stop: float) -> str:
     """What an export depends on: the core's carried sources, the runtime and this builder,
     the parameters (a file parameter by its content), the step and the experiment."""
-    from orchestrator.build.closure import carried_files
+    from orchestrator.export.closure import carried_files
 
     d = hashlib.sha256(repr((core.MODEL, h, start, stop)).encode())
     for rel, f in carried_files([core.__module__]):

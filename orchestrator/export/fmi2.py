@@ -3,7 +3,7 @@
 The FMU layout is pythonfmu's (its C++ binary, ``resources/slavemodule.txt``, the slave script,
 pythonfmu's Python files) plus copies of our core packages, so an FMU runs in any Python host
 that has numpy and scipy. The Python code it carries runs under module names of its own
-(``mdof_<8 hex of the content>_structure_fmu``, :mod:`orchestrator.build.closure`), so the FMU
+(``mdof_<8 hex of the content>_structure_fmu``, :mod:`orchestrator.export.closure`), so the FMU
 runs that code and not a package of the same name that the host imported (docs/hosts.md).
 The modelDescription is written here from the cores' port
 declarations, with UnitDefinitions, descriptions, dependencies and a content-derived GUID;
@@ -20,15 +20,15 @@ import pythonfmu
 
 from fmu_kit.ports import Core
 from orchestrator import paths
-from orchestrator.build import shim as cshim
-from orchestrator.build.closure import carried_contents
-from orchestrator.build.model_description import (
+from orchestrator.errors import MdofError
+from orchestrator.export import shim as cshim
+from orchestrator.export.closure import carried_contents
+from orchestrator.export.model_description import (
     common_elements,
     content_guid,
     variability,
 )
-from orchestrator.build.models import select_cores
-from orchestrator.errors import MdofError
+from orchestrator.export.models import select_cores
 from orchestrator.host.archive import write_archive
 from orchestrator.host.base import fmt
 from orchestrator.version import __version__
@@ -41,7 +41,7 @@ def carried(core: type[Core], adapter: str, tool: object, skip: tuple[str, ...] 
     """(prefix, {archive name: bytes}) of the Python code an FMU of ``core`` carries: the
     import closure of ``core`` and ``adapter`` (our modules and their data) and the Python
     files of ``tool`` (pythonfmu or pythonfmu3), under ``resources/<prefix><package>/``
-    (:func:`orchestrator.build.closure.carried_contents`)."""
+    (:func:`orchestrator.export.closure.carried_contents`)."""
     prefix, files = carried_contents([core.__module__, adapter], Path(tool.__file__).parent,
                                      skip, f"{core.__module__}.{core.__name__} {core.MODEL}")
     return prefix, {f"resources/{rel}": blob for rel, blob in files.items()}
@@ -135,7 +135,7 @@ def model_description(core: type[Core], guid: str) -> bytes:
 
 
 def _binaries(model: str) -> Iterable[tuple[str, Path]]:
-    """pythonfmu's binaries; on linux64 behind the C shim of :mod:`orchestrator.build.shim`."""
+    """pythonfmu's binaries; on linux64 behind the C shim of :mod:`orchestrator.export.shim`."""
     src = Path(pythonfmu.__file__).parent / "resources" / "binaries"
     shim, _ = cshim.shim_library()
     for platform, ext in (("linux64", ".so"), ("win64", ".dll")):

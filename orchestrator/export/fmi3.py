@@ -1,6 +1,6 @@
 """``mdof build3``: package every core as an FMI 3.0 co-simulation FMU (pythonfmu3).
 
-The same cores and port declarations as the FMI 2 build (:mod:`orchestrator.build.fmi2`); the
+The same cores and port declarations as the FMI 2 build (:mod:`orchestrator.export.fmi2`); the
 ports are grouped into FMI 3 arrays by :mod:`fmu_kit.fmi3_vars` (``x`` of shape (3,),
 ``K`` of shape (3, 3)). The FMU layout is pythonfmu3's: its C++ binary under
 ``binaries/x86_64-linux`` and ``binaries/x86_64-windows``, ``resources/slavemodule.txt``, the
@@ -26,9 +26,9 @@ import pythonfmu3
 from fmu_kit.fmi3_vars import FMI3_TYPE, Var3, fmi3_variables
 from fmu_kit.ports import Core
 from orchestrator import paths
-from orchestrator.build.fmi2 import carried, eager_imports
-from orchestrator.build.model_description import common_elements, content_guid, variability
-from orchestrator.build.models import select_cores
+from orchestrator.export.fmi2 import carried, eager_imports
+from orchestrator.export.model_description import common_elements, content_guid, variability
+from orchestrator.export.models import select_cores
 from orchestrator.host.archive import write_archive
 from orchestrator.host.base import fmt
 from orchestrator.version import __version__
