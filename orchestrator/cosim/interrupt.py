@@ -10,13 +10,15 @@ honoured raises :class:`~orchestrator.errors.Interrupted` at once.
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from typing import Any
 
 from orchestrator.errors import Interrupted
 
@@ -69,12 +71,44 @@ def handled() -> Iterator[None]:
         _received.clear()
 
 
-def test_hook(point: str) -> None:
-    """Pause here while ``MDOF_TEST_HOOK`` names ``point`` (see the module docstring)."""
+def test_hook(point: str, poll: Callable[[], int] | None = None) -> None:
+    """Pause here while ``MDOF_TEST_HOOK`` names ``point`` (see the module docstring);
+    ``poll``: another place a signal shows up (the compiled engine's handler)."""
     if os.environ.get("MDOF_TEST_HOOK") != point:
         return
     sys.stderr.write(f"mdof-test-hook: {point}\n")
     sys.stderr.flush()
     t0 = time.monotonic()
-    while not _received and time.monotonic() - t0 < 60:
+    while not _received and not (poll and poll()) and time.monotonic() - t0 < 60:
         time.sleep(0.01)
+
+
+def catching() -> bool:
+    """Whether SIGINT goes to this module's handler now (inside :func:`handled`)."""
+    return (threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is _handler)
+
+
+@contextmanager
+def in_c(lib: Any) -> Iterator[None]:
+    """While the compiled engine runs: when :func:`catching`, SIGINT and SIGTERM go to its C
+    handler (``mdof_signals_install``), which only counts them, so that Python code called
+    from C (pythonfmu) never sees a KeyboardInterrupt; after it, the old handlers are back and
+    the first signal is recorded here as if this module's handler had received it (a second
+    one raises :class:`~orchestrator.errors.Interrupted`, as the handler does)."""
+    if not catching():
+        yield
+        return
+    if lib.mdof_signals_install(_received[0] if _received else 0) != 0:
+        yield
+        return
+    try:
+        yield
+    finally:
+        lib.mdof_signals_restore()
+        count = ctypes.c_int(0)
+        signum = lib.mdof_signal_received(ctypes.byref(count))
+        if signum and not _received:
+            _received.append(signum)
+            if count.value > 1:
+                raise Interrupted(signum)

@@ -19,6 +19,17 @@ import numpy as np
 
 from orchestrator.cosim import interrupt
 from orchestrator.cosim import scenario as sc
+from orchestrator.cosim.engine import (
+    R_CHUNK,
+    R_DIVERGED,
+    R_DONE,
+    R_HOOK,
+    R_INTERRUPTED,
+    R_STATUS,
+    Engine,
+    library,
+    unsupported,
+)
 from orchestrator.cosim.realtime import Pacer
 from orchestrator.cosim.recorder import Columns, MemorySink, Recorder, check_fits
 from orchestrator.cosim.resolve import resolve_fmu
@@ -31,6 +42,9 @@ from orchestrator.host.fmi2 import Instance2
 from orchestrator.host.fmi3 import Instance3
 
 log = logging.getLogger("mdof")
+
+#: the engine a run uses unless told otherwise (``mdof run --engine``, ``execute(engine=)``)
+DEFAULT_ENGINE = "c"
 
 
 @dataclass
@@ -46,6 +60,10 @@ class _Action:
     idx: np.ndarray  # get: slots in the value vector; set: sources
     n: int
     store: str = "float"  # the value store ``idx`` indexes (schedule.Transfer.store)
+    #: the same transfer as plain data for the compiled engine: (kind, names, store,
+    #: to_store, the unwrapped call (call, c, vrs, n, buf, view), gain, offset)
+    spec: tuple = ()
+    what: str = ""  # the FMI function, for messages
 
 
 @dataclass
@@ -118,16 +136,24 @@ def _bind(transfers: tuple[Transfer, ...], insts: dict[str, Instance],
             buf = (ctypes.c_double * n)()
             view = np.ctypeslib.as_array(buf)
             a = _Action(tr.kind, inst, tr.multiple, vrs, buf, view, np.array(tr.slots), n)
+            raw = (inst.get_real if tr.kind == "get" else inst.set_real, inst.c, vrs, n, buf,
+                   view)
         else:
-            call, _, vrs, n, buf, view = inst.typed_io(tr.kind, list(tr.names), tr.to_store)
+            raw = inst.typed_io(tr.kind, list(tr.names), tr.to_store)
+            call, _, vrs, n, buf, view = raw
             a = _Action(tr.kind, inst, tr.multiple, vrs, buf, view, np.array(tr.slots), n,
                         tr.to_store)
             a.call = call
+        what = getattr(getattr(a, "call", None), "fmi_name", None) or inst.CALLS[tr.kind]
         if tr.kind == "set" and tr.store != tr.to_store:  # a lossless converting connection
             a = _converting(a, tr.store)
         ab = [(scales or {}).get(f"{tr.comp}.{v}", (1.0, 0.0)) for v in tr.names]
+        gain = offset = None
         if tr.kind == "set" and tr.to_store == "float" and any(x != (1.0, 0.0) for x in ab):
-            a = _scaled(a, np.array([x[0] for x in ab]), np.array([x[1] for x in ab]))
+            gain, offset = np.array([x[0] for x in ab]), np.array([x[1] for x in ab])
+            a = _scaled(a, gain, offset)
+        a.spec = (tr.kind, tr.names, tr.store, tr.to_store, raw, gain, offset)
+        a.what = what
         actions.append(a)
     return actions
 
@@ -229,12 +255,15 @@ def _names(a: _Action) -> list[str]:
 
 
 def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
-            sink: Any = None, realtime: float | None = None) -> Result:
+            sink: Any = None, realtime: float | None = None, engine: str | None = None,
+            profile: bool = False) -> Result:
     """Step the plan from start to stop; a failure, divergence or interrupt keeps what was
     computed. Rows go to ``sink`` (default: in memory; :mod:`orchestrator.cosim.recorder`).
 
     ``realtime``: pace the loop at that many simulated seconds per wall second
-    (:mod:`orchestrator.cosim.realtime`); None: as fast as possible."""
+    (:mod:`orchestrator.cosim.realtime`); None: as fast as possible. ``engine``: "c" (the
+    compiled engine, :mod:`orchestrator.cosim.engine`; the default) or "python" (this loop,
+    the reference); ``profile``: the C engine times its FMU calls (``Result.profile``)."""
     h, t0 = s.step, s.start
     n_steps = sc.multiple_of(s.stop - s.start, h) or int(np.ceil((s.stop - s.start) / h))
     rec_every = sc.multiple_of(s.output_interval or h, h)
@@ -292,8 +321,11 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
     k = 0
     ci = 0  # rows in the chunk
     vtake = vals.take  # the bound method: np.take's Python wrapper costs a microsecond a call
+    ceng = _c_engine(engine, s, plan, stores, ring, rec, t0, h, n_steps, hook_k, pacer, profile)
     try:
-        for k in range(n_steps + 1):
+        if ceng is not None:  # the compiled engine executes the same plan; then no Python loop
+            status, error = _run_c(ceng, rec, bar, sch, okbuf, t0, h)
+        for k in range(n_steps + 1) if ceng is None else ():
             if pacer is not None:
                 pacer.wait(k)
             if nd == 1:  # the common case: one delayed connection, plain indexing
@@ -362,6 +394,8 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
             terminated = (f"terminated by {exc.inst.name} at t = {reached:.6g} s"
                           + (f": {exc.log}" if exc.log else ""))
     finally:
+        if ceng is not None:
+            k, ci = ceng.k, ceng.ci
         if pacer is not None:
             pacer.finish()
         bar.close()
@@ -381,7 +415,65 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
                   stats=rec.stats(), rows=rec.rows,
                   t_last=t0 + (rec.k0 - 1) * h if rec.k0 else None,
                   notes=list(sch.notes),
-                  realtime=pacer.summary() if pacer is not None else None)
+                  realtime=pacer.summary() if pacer is not None else None,
+                  engine="c" if ceng is not None else "python",
+                  profile=ceng.profile(wall) if ceng is not None and profile else None)
+
+
+def _c_engine(engine: str | None, s: sc.Scenario, plan: Plan, stores: dict[str, np.ndarray],
+              ring: np.ndarray, rec: Recorder, t0: float, h: float, n_steps: int, hook_k: int,
+              pacer: Pacer | None, profile: bool) -> Engine | None:
+    """The compiled engine for this run, or None for the Python loop: ``engine="python"``, a
+    plan the engine cannot run (String, Binary) or no C compiler, each said in one line."""
+    engine = engine or DEFAULT_ENGINE
+    if engine not in ("c", "python"):
+        raise MdofError(f"engine must be 'c' or 'python', got {engine!r}")
+    if engine == "python":
+        return None
+    why = unsupported(stores)
+    if why is not None:
+        log.warning("%s: %s: the master runs its Python loop", s.name, why)
+        return None
+    lib = library()
+    if lib is None:
+        return None
+    sch = plan.schedule
+    steppers = [(plan.instances[name], m) for name, m in sch.steps]
+    chunks = [{"float": rec.chunk, **rec.tchunk}]
+    return Engine(lib, plan.actions, steppers, stores, sch, ring, chunks, t0, h, n_steps,
+                  hook_k, pacer, profile)
+
+
+def _run_c(eng: Engine, rec: Recorder, bar: _Progress, sch: Schedule, okbuf: np.ndarray,
+           t0: float, h: float) -> tuple[str, str | None]:
+    """Run the compiled engine to the end: flush its full chunks, apply the status rules to the
+    calls it returns with (a warning is counted, anything worse raises :class:`_StepError`),
+    pause at the test hook. SIGINT and SIGTERM go to a C handler for the run when the master
+    is catching them (:func:`orchestrator.cosim.interrupt.catching`). (status, message)."""
+    vals = eng.stores_float
+    with interrupt.in_c(eng.lib):
+        while True:
+            r = eng.run()
+            if r == R_CHUNK:
+                rec.flush(eng.ci)
+                eng.e.ci = 0
+                bar.update(eng.k)
+            elif r == R_HOOK:
+                interrupt.test_hook("step", poll=lambda: eng.lib.mdof_signal_received(None))
+            elif r == R_STATUS:
+                inst, what, st, t, _ = eng.call()
+                _status(inst, what, st, t)
+            elif r == R_DIVERGED:
+                return "diverged", _divergence(sch, vals[:sch.n_out], sch.bounds, okbuf,
+                                               t0 + eng.k * h)
+            elif r == R_INTERRUPTED:
+                signum = eng.lib.mdof_signal_received(None)
+                return "interrupted", (f"interrupted by {interrupt.signal_name(signum)} at "
+                                       f"t = {t0 + eng.k * h:.6g} s")
+            elif r == R_DONE:
+                return "finished", None
+            else:
+                raise MdofError(f"the compiled engine returned {r}")
 
 
 def _status(inst: Instance, what: str, status: int, t: float) -> None:
@@ -455,7 +547,7 @@ class _Progress:
 
 def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None = None,
         progress: bool | None = False, sink: Any = None,
-        realtime: float | None = None) -> Result:
+        realtime: float | None = None, engine: str | None = None) -> Result:
     """Run a scenario; returns a :class:`~orchestrator.cosim.results.Result`.
 
     Parameters
@@ -471,11 +563,13 @@ def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None =
     sink : optional
         Where the rows go (default: in memory); ``mdof run`` streams them to results.csv
         (:class:`orchestrator.cosim.output.CsvSink`).
+    engine : {"c", "python"} or None
+        The stepping engine (None: :data:`DEFAULT_ENGINE`, the compiled one; docs/master.md).
     """
     s = scenario if isinstance(scenario, sc.Scenario) else sc.load(scenario, overrides)
     plan = build_plan(s)
     try:
-        return execute(s, plan, progress, sink, realtime)
+        return execute(s, plan, progress, sink, realtime, engine)
     finally:
         for inst in plan.instances.values():
             inst.free()

@@ -60,6 +60,8 @@ class Result:
     columns: list[str] = field(default_factory=list)  # every column, in record order
     notes: list[str] = field(default_factory=list)  # what the master did (unit conversions)
     realtime: dict[str, Any] | None = None  # a paced run's lateness statistics
+    engine: str = "python"  # the stepping engine that ran: "c" or "python"
+    profile: dict[str, Any] | None = None  # execute(profile=True): where the time went
     #: per variable over every step: peak, t_peak, rms (floats); type, last, min, max (typed)
     stats: dict[str, dict[str, Any]] | None = None
     rows: int | None = None  # rows written to results.csv (streamed runs: more than kept)
@@ -143,14 +145,15 @@ class Result:
         return {"status": self.status, "rows": len(self.time) if self.rows is None else self.rows,
                 "t_last": t_last, "variables": self._variables(), "diverged": self.diverged,
                 "error": self.error, "message": self.message, "warnings": self.warnings,
-                "notes": self.notes, "steps": self.steps, "wall_time_s": self.wall_time_s,
+                "notes": self.notes, "engine": self.engine, "steps": self.steps,
+                "wall_time_s": self.wall_time_s,
                 "realtime_factor": simulated / self.wall_time_s if self.wall_time_s else None,
                 **({"realtime": self.realtime} if self.realtime is not None else {})}
 
     def run_info(self) -> dict[str, Any]:
         """run.json: the resolved scenario, each FMU's GUID and hash, package versions."""
         return {"scenario": self.scenario.to_dict(), "fmus": self.fmus, "notes": self.notes,
-                "versions": package_versions()}
+                "engine": self.engine, "versions": package_versions()}
 
     def write(self, out: str | Path) -> Path:
         """Write results.csv, summary.json, run.json and displacements.png into ``out`` (the

@@ -11,7 +11,12 @@ An :class:`Instance` exposes scalar variables by name (FMI 3 array elements as `
   behind them, for messages;
 * status: :meth:`~Instance.note` records what a call returned (warnings are counted, error and
   fatal decide which calls remain allowed), :meth:`~Instance.terminated_at` answers whether a
-  discarded step was the FMU's request to end the simulation.
+  discarded step was the FMU's request to end the simulation;
+* the same hot path for the compiled engine (:mod:`orchestrator.cosim.engine`):
+  :meth:`~Instance.c_io` and :meth:`~Instance.c_step` describe each call as C makes it. Here
+  they wrap the Python callables in ctypes thunks with FMI 2 signatures, so that the engine runs
+  any instance; FMI 2 and FMI 3 instances give the FMU's own function pointers instead
+  (``docs/master.md``, "Instances the engine can run").
 
 After ``error`` only the calls the standards allow follow (FMI 2: get, reset, free; FMI 3:
 free, reset): :meth:`~Instance.free` then frees without terminating; after ``fatal`` no call
@@ -20,6 +25,7 @@ follows at all.
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import math
 from collections.abc import Callable
@@ -114,6 +120,63 @@ STORE = {**dict.fromkeys(FLOAT_BITS, "float"), **dict.fromkeys(INT_RANGE, "int")
          "UInt64": "uint", "Enumeration": "int", "Boolean": "bool", "String": "object",
          "Binary": "object"}
 DTYPE = {"float": "float64", "int": "int64", "uint": "uint64", "bool": "bool", "object": "object"}
+
+
+#: the C types of value buffers, numbered as the engine numbers them (orchestrator/cosim/
+#: engine.c): "bool8" is a one-byte boolean (fmi3Boolean, numpy bool), "bool32" fmi2Boolean
+VTYPES = ("float64", "float32", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64",
+          "uint64", "bool8", "bool32")
+#: the buffer type of each value store
+STORE_VTYPE = {"float": "float64", "int": "int64", "uint": "uint64", "bool": "bool8"}
+#: calling conventions of the engine: FMI 2 (and the thunks) ``fn(c, vr, nvr, values)``, FMI 3
+#: ``fn(c, vr, nvr, values, nvalues)``; steps: fmi2DoStep, fmi3DoStep, ``thunk(c, t, h)``
+FMI2, FMI3, THUNK = range(3)
+IO_THUNK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t,
+                            ctypes.c_void_p)
+STEP_THUNK = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double)
+
+
+@dataclass
+class CCall:
+    """One batched get or set as the compiled engine makes it.
+
+    ``fn(c, vrs, nvr, values[, nvalues])`` by the convention ``api``. A get moves element i of
+    the call from ``values[pick[i]]`` (``pick`` None: ``values[i]``) into the master's store; a
+    set writes element i into ``shadow[pick[i]]`` and sends ``values[j] = shadow[whole[j]]`` (the
+    whole FMI 3 arrays), or without a shadow writes ``values[i]``. ``keep`` holds what must live
+    as long as the run (a thunk)."""
+
+    api: int
+    fn: int
+    c: int | None
+    vrs: Any
+    nvr: int
+    values: Any  # a ctypes array or a numpy array of ``vtype``
+    vtype: str
+    nvalues: int
+    pick: np.ndarray | None = None
+    shadow: np.ndarray | None = None
+    whole: np.ndarray | None = None
+    keep: tuple = ()
+
+
+@dataclass
+class CStep:
+    """One component's doStep as the compiled engine calls it (``api``: FMI2, FMI3, THUNK);
+    FMI 3: the flags (eventHandlingNeeded, terminateSimulation, earlyReturn) and
+    lastSuccessfulTime the call writes."""
+
+    api: int
+    fn: int
+    c: int | None
+    flags: Any = None
+    last: Any = None
+    keep: tuple = ()
+
+
+def address(fn: Any) -> int:
+    """The address of a ctypes function (an FMI function of a loaded library, or a thunk)."""
+    return ctypes.cast(fn, ctypes.c_void_p).value or 0
 
 
 def store_of(v: Var) -> str:
@@ -358,6 +421,32 @@ class Instance:
         its status; ``call.fmi_name`` names the FMI function (for messages)."""
         raise NotImplementedError
 
+    # -- the compiled engine's view of the hot path -----------------------------------------
+    def c_io(self, kind: str, names: list[str], store: str, py: tuple,
+             shared: dict) -> CCall | None:
+        """How C makes the get or set whose Python call is ``py = (call, c, vrs, n, buf, view)``
+        (``view``: the buffer's numpy array, of ``store``'s dtype). Here: a thunk that calls
+        ``call(c, vrs, n, buf)`` with those very objects, so that C moves values through
+        ``view``. ``shared``: one dict per instance and run; an exception raised by the call
+        goes to ``shared["failures"]`` and the thunk returns -1. None: C cannot make it."""
+        call, c, vrs, n, buf, view = py
+        if store not in STORE_VTYPE:
+            return None
+        thunk = IO_THUNK(_io_body(call, (c, vrs, n, buf), shared["failures"]))
+        return CCall(THUNK, address(thunk), None, None, n, view, STORE_VTYPE[store], n,
+                     keep=(thunk, py))
+
+    def c_step(self, shared: dict) -> CStep:
+        """How C makes this instance's doStep: here a thunk calling ``do_step(c, t, h)``."""
+        thunk = STEP_THUNK(_step_body(self.do_step, self.c, shared["failures"]))
+        return CStep(THUNK, address(thunk), None, keep=(thunk,))
+
+    def step_outcome(self, status: int, flagged: bool) -> int:
+        """The status of a step the engine made, for the master; ``flagged``: an FMI 3 step
+        returned ok or warning with terminateSimulation or earlyReturn set, which
+        :class:`~orchestrator.host.fmi3.Instance3` remaps as its :meth:`do_step` does."""
+        return status
+
     # -- to implement -----------------------------------------------------------------------
     def set_parameter(self, name: str, value: Any, where: str) -> None:
         """Set a parameter (or an input's start) before initialization."""
@@ -396,6 +485,34 @@ class Instance:
 
     def _free_instance(self) -> None:
         raise NotImplementedError
+
+
+def _io_body(call: Callable[..., Any], args: tuple, failures: list) -> Callable[..., int]:
+    """A get/set thunk's body: ``call(*args)`` with the call's own objects (C's arguments point
+    at the same buffers); an exception goes to ``failures`` and returns -1, which makes the
+    engine return to the master (it re-raises it)."""
+
+    def body(_c, _vr, _n, _values):
+        try:
+            return int(call(*args) or 0)
+        except BaseException as exc:  # noqa: B036 (re-raised by the master)
+            failures.append(exc)
+            return -1
+
+    return body
+
+
+def _step_body(step: Callable[..., Any], c: Any, failures: list) -> Callable[..., int]:
+    """A doStep thunk's body: ``step(c, t, h)``; exceptions as :func:`_io_body`."""
+
+    def body(_c, t, h):
+        try:
+            return int(step(c, t, h) or 0)
+        except BaseException as exc:  # noqa: B036
+            failures.append(exc)
+            return -1
+
+    return body
 
 
 def fmt(v: object, typ: str) -> str:

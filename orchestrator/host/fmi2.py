@@ -24,7 +24,17 @@ from fmpy.logging import addLoggerProxy
 
 from orchestrator.errors import MdofError
 from orchestrator.host.archive import Archive, scrub_sys_path
-from orchestrator.host.base import DTYPE, Instance, Var, dependencies, unit_bases
+from orchestrator.host.base import (
+    DTYPE,
+    FMI2,
+    CCall,
+    CStep,
+    Instance,
+    Var,
+    address,
+    dependencies,
+    unit_bases,
+)
 
 _libc = ctypes.CDLL(None)
 _libc.calloc.restype = ctypes.c_void_p
@@ -65,6 +75,10 @@ def _repoint() -> None:
     tmp = fmi2CallbackFunctions()
     tmp.logger = _LOGGER
     addLoggerProxy(ctypes.byref(tmp))
+
+
+#: the C type of an FMI 2 type's values, as the engine names it
+_VTYPE = {"Real": "float64", "Integer": "int32", "Boolean": "bool32"}
 
 
 def _items(v: Any) -> tuple[tuple[str, int], ...]:
@@ -140,33 +154,53 @@ class Instance2(Instance):
 
     def typed_io(self, kind: str, names: list[str], store: str
                  ) -> tuple[Any, Any, Any, int, Any, np.ndarray]:
-        """Integer, Enumeration, Boolean and String variables through fmpy's typed calls."""
-        vs = [self.vars[n] for n in names]
-        typ = {"Enumeration": "Integer"}.get(vs[0].type, vs[0].type)
-        vrs = [v.vr for v in vs]
-        view = np.empty(len(vs), dtype=DTYPE[store])
+        """Integer, Enumeration, Boolean and String variables through fmpy's FMI functions on
+        buffers of the FMU's types (``vrs`` and ``buf`` are those ctypes arrays)."""
+        vs = [self.vars[n].vr for n in names]
+        typ = {"Enumeration": "Integer"}.get(self.vars[names[0]].type, self.vars[names[0]].type)
+        n = len(vs)
+        vrs = (ctypes.c_uint * n)(*vs)
+        buf = ({"Integer": ctypes.c_int, "Boolean": ctypes.c_int,
+                "String": ctypes.c_char_p}[typ] * n)()
+        vals = np.ctypeslib.as_array(buf) if typ != "String" else None
+        view = np.empty(n, dtype=DTYPE[store])
+        fn = getattr(self.fmu, f"fmi2{kind.title()}{typ}")  # raises above warning
         if kind == "get":
-            getter = getattr(self.fmu, f"get{typ}")
-            decode = typ == "String"
-
             def call(c, _vrs, _n, _buf):
                 try:
-                    vals = getter(vrs)
+                    st = fn(c, vrs, n, buf)
                 except FMICallException as exc:
                     return exc.status
-                view[:] = [x.decode() for x in vals] if decode else vals
-                return 0
+                view[:] = vals if vals is not None else [x.decode() for x in buf]
+                return st
         else:
-            setter = getattr(self.fmu, f"set{typ}")
-
             def call(c, _vrs, _n, _buf):
+                if vals is not None:
+                    vals[:] = view
+                else:
+                    for i, x in enumerate(view.tolist()):
+                        buf[i] = x.encode()
                 try:
-                    setter(vrs, view.tolist())
+                    return fn(c, vrs, n, buf)
                 except FMICallException as exc:
                     return exc.status
-                return 0
         call.fmi_name = f"fmi2{kind.title()}{typ}"
-        return call, self.c, vrs, len(vrs), None, view
+        return call, self.c, vrs, n, buf, view
+
+    def c_io(self, kind: str, names: list[str], store: str, py: tuple,
+             shared: dict) -> CCall | None:
+        """The FMU's own fmi2Get/Set{Real, Integer, Boolean} on the Python path's buffers
+        (None for a String)."""
+        typ = {"Enumeration": "Integer"}.get(self.vars[names[0]].type, self.vars[names[0]].type)
+        if typ not in _VTYPE:
+            return None
+        _, c, vrs, n, buf, _ = py
+        fn = self.fmu._functions[f"fmi2{kind.title()}{typ}"]
+        return CCall(FMI2, address(fn), c, vrs, n, buf, _VTYPE[typ], n, keep=(py,))
+
+    def c_step(self, shared: dict) -> CStep:
+        """fmi2DoStep itself (noSetFMUStatePriorToCurrentPoint = true, as :attr:`do_step`)."""
+        return CStep(FMI2, address(self.fmu._functions["fmi2DoStep"]), self.c)
 
     def enter_initialization(self, start: float) -> None:
         _repoint()

@@ -30,7 +30,18 @@ from fmpy.fmi3 import FMU3Slave, fmi3Boolean, fmi3Float64
 from fmu_kit.fmi3_vars import element_names
 from orchestrator.errors import MdofError
 from orchestrator.host.archive import Archive, scrub_sys_path
-from orchestrator.host.base import DTYPE, Instance, Var, dependencies, unit_bases
+from orchestrator.host.base import (
+    DTYPE,
+    FMI3,
+    STORE,
+    CCall,
+    CStep,
+    Instance,
+    Var,
+    address,
+    dependencies,
+    unit_bases,
+)
 
 #: FMI 3 types the master exchanges (Clock is not supported)
 TYPES = ("Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64",
@@ -53,6 +64,14 @@ def _parse_start(text: Any, typ: str, n: int) -> list[Any]:
 
 #: fmpy's method suffix of an FMI 3 type (an Enumeration is an Int64)
 _FMPY_TYPE = {"Enumeration": "Int64"}
+#: the C type of an FMI 3 type's values, as the engine names it (fmi3Boolean: one byte)
+_VTYPE = {"Float64": "float64", "Float32": "float32", "Int8": "int8", "UInt8": "uint8",
+          "Int16": "int16", "UInt16": "uint16", "Int32": "int32", "UInt32": "uint32",
+          "Int64": "int64", "UInt64": "uint64", "Enumeration": "int64", "Boolean": "bool8"}
+_CTYPE = {"float64": ctypes.c_double, "float32": ctypes.c_float, "int8": ctypes.c_int8,
+          "uint8": ctypes.c_uint8, "int16": ctypes.c_int16, "uint16": ctypes.c_uint16,
+          "int32": ctypes.c_int32, "uint32": ctypes.c_uint32, "int64": ctypes.c_int64,
+          "uint64": ctypes.c_uint64, "bool8": ctypes.c_bool}
 
 
 class _Io(NamedTuple):
@@ -155,7 +174,9 @@ class Instance3(Instance):
         f = raw._functions
         self.c = raw.component
         self._get, self._set, self._step = f["fmi3GetFloat64"], f["fmi3SetFloat64"], f["fmi3DoStep"]
-        self._flags = [fmi3Boolean(False) for _ in range(3)]
+        self._flag_buf = (fmi3Boolean * 3)()  # contiguous: the engine writes them too
+        self._flags = [fmi3Boolean.from_buffer(self._flag_buf, i * ctypes.sizeof(fmi3Boolean))
+                       for i in range(3)]
         self._last = fmi3Float64(0.0)
         self._step_refs = (*[ctypes.byref(b) for b in self._flags], ctypes.byref(self._last))
 
@@ -205,13 +226,59 @@ class Instance3(Instance):
         master asks :meth:`terminated_at`; ``earlyReturn`` (which we do not allow) as error.
         """
         st = self._step(c, t, h, True, *self._step_refs)
-        if st <= 1 and (self._flags[1].value or self._flags[2].value):
-            if self._flags[1].value:
-                return 2
-            self._log(3, f"fmi3DoStep returned early at {self._last.value:.17g} although the "
-                         "instance was created with earlyReturnAllowed = false")
-            return 3
-        return st
+        return self.step_outcome(st, st <= 1 and bool(self._flags[1].value
+                                                      or self._flags[2].value))
+
+    def step_outcome(self, status: int, flagged: bool) -> int:
+        """A step's status with its flags: terminateSimulation as discard, earlyReturn as
+        error (see :meth:`do_step`)."""
+        if not flagged:
+            return status
+        if self._flags[1].value:
+            return 2
+        self._log(3, f"fmi3DoStep returned early at {self._last.value:.17g} although the "
+                     "instance was created with earlyReturnAllowed = false")
+        return 3
+
+    # -- the compiled engine's view of the hot path -----------------------------------------
+    def c_io(self, kind: str, names: list[str], store: str, py: tuple,
+             shared: dict) -> CCall | None:
+        """fmi3Get/Set of the whole arrays holding ``names``, elements picked (get) or updated
+        in a shadow of the inputs and sent whole (set): Float64 through the Python path's own
+        plan and shadow, the other types through buffers and a per-run shadow of their own
+        (from the Python shadow's current values). None for String and Binary."""
+        typ = self.vars[names[0]].type
+        if typ not in _VTYPE:
+            return None
+        fn = address(self.fmu._functions[f"fmi3{kind.title()}{_FMPY_TYPE.get(typ, typ)}"])
+        if typ == "Float64":
+            _, c, vrs, n, buf, _ = py
+            io = self._plans.get(id(vrs)) or self._plan_for(vrs, n, buf)
+            if kind == "get":
+                return CCall(FMI3, fn, c, io.fvrs, io.n_fvrs, io.values, "float64",
+                             io.n_values, pick=io.pick, keep=(py, io))
+            return CCall(FMI3, fn, c, io.fvrs, io.n_fvrs, io.values, "float64", io.n_values,
+                         pick=io.elements, shadow=self._shadow, whole=io.whole, keep=(py, io))
+        elements = [self.vars[n].vr for n in names]
+        fvrs = self._variables_of(elements)
+        whole = [k for vr in fvrs for k in self._var_elems[vr]]
+        vt = _VTYPE[typ]
+        values = (_CTYPE[vt] * len(whole))()
+        cvrs = (ctypes.c_uint32 * len(fvrs))(*fvrs)
+        if kind == "get":
+            return CCall(FMI3, fn, self.c, cvrs, len(fvrs), values, vt, len(whole),
+                         pick=np.array([whole.index(k) for k in elements]), keep=(py,))
+        if store not in shared:
+            shared[store] = np.array(
+                [x if x is not None and STORE.get(self._var_type[self._elem_vr[k]]) == store
+                 else 0 for k, x in enumerate(self._shadow_py)], dtype=DTYPE[store])
+        return CCall(FMI3, fn, self.c, cvrs, len(fvrs), values, vt, len(whole),
+                     pick=np.array(elements), shadow=shared[store], whole=np.array(whole),
+                     keep=(py,))
+
+    def c_step(self, shared: dict) -> CStep:
+        """fmi3DoStep itself, writing this instance's flags and lastSuccessfulTime."""
+        return CStep(FMI3, address(self._step), self.c, flags=self._flags, last=self._last)
 
     def terminated_at(self, t: float) -> float | None:
         """``terminateSimulation`` of the last fmi3DoStep: its ``lastSuccessfulTime``."""
