@@ -23,6 +23,9 @@ def _run(p: argparse.ArgumentParser):
     p.add_argument("--native", action="store_true",
                    help="every component as a native FMU specialized to its parameters and step "
                         "(docs/native.md)")
+    p.add_argument("--engine", choices=("c", "python"), default=None,
+                   help="stepping engine: c (compiled, the default) or python (the reference "
+                        "loop); docs/master.md")
     p.add_argument("--realtime", nargs="?", type=float, const=1.0, default=None,
                    metavar="FACTOR", help="pace the run: FACTOR simulated s per wall s "
                    "(default 1.0); lateness statistics in summary.json (docs/master.md)")
@@ -51,7 +54,8 @@ def _run(p: argparse.ArgumentParser):
             print(pre["warning"], file=sys.stderr, flush=True)
         with claim(Path(a.out) if a.out else default_out(s.name)) as held:
             res = run_scenario(s, progress=False if a.no_progress else None,
-                               sink=CsvSink(held.out), realtime=a.realtime)
+                               sink=CsvSink(held.out), realtime=a.realtime,
+                               engine=a.engine)
             res.write_meta(held.out)
             _add_verdicts(held.out / "summary.json", pre, res)
         out = held.out
