@@ -66,7 +66,7 @@ def test_fmi2_terminate_cli_exit_0_and_summary(cfmu, tmp_path):
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "terminated by a at t = 0.5 s" and s["error"] is None
-    assert len((out / "results.csv").read_text().splitlines()) == 1 + 4
+    assert len((out / "results.csv").read_text().splitlines()) == 1 + 5  # the row at 0.5 too
 
 
 def test_fmi2_discard_without_terminated_stops_with_exit_2(cfmu, tmp_path):
@@ -220,7 +220,46 @@ def test_fmi3_messages_name_fmi3_calls(cfmu):
 def test_fmi3_terminate_simulation_is_a_clean_stop(cfmu, tmp_path):
     r = orchestrator.run(one(cfmu("Types3"), terminate_at=0.5))
     assert r.ok and r.status == "terminated by a at t = 0.5 s"
-    assert list(r.time) == [0.0, 0.125, 0.25, 0.375]
+    assert list(r.time) == [0.0, 0.125, 0.25, 0.375, 0.5]  # the row at the requested stop
+
+
+@pytest.mark.parametrize("name", ["Types2", "Types3"])
+@pytest.mark.parametrize("engine", ["c", "python"])
+def test_a_stop_on_a_communication_point_records_that_row_as_fmpy(cfmu, tmp_path, name, engine):
+    """terminate_at on a communication point: the last row is there, equal to fmpy's."""
+    log = tmp_path / "calls.log"
+    r = orchestrator.run(one(cfmu(name), record=["a.y", "a.counter"], terminate_at=0.5,
+                             logfile=str(log)), engine=engine)
+    assert r.ok and r.engine == engine and r.status == "terminated by a at t = 0.5 s"
+    ref = fmpy.simulate_fmu(str(cfmu(name)), stop_time=1.0, output_interval=H,
+                            start_values={"terminate_at": 0.5}, output=["y", "counter"])
+    assert list(r.time) == list(ref["time"]) == [0.0, 0.125, 0.25, 0.375, 0.5]
+    assert list(r["a.y"]) == list(ref["y"]) and list(r["a.counter"]) == list(ref["counter"])
+    lines = log_lines(log)
+    assert not any(ln.startswith("FORBIDDEN") for ln in lines)
+    assert sum(ln.startswith(("fmi2DoStep", "fmi3DoStep")) for ln in lines) == 4
+
+
+@pytest.mark.parametrize("engine", ["c", "python"])
+def test_with_several_components_the_others_finish_the_step(cfmu, tmp_path, engine):
+    """a stops at 0.5; b (after a in stepping order) still steps to 0.5, the row at 0.5 is read
+    with no set into a (its call log: no call after the step that asked to stop but gets)."""
+    log = tmp_path / "a.log"
+    t2 = str(cfmu("Types2"))
+    r = orchestrator.run({"name": "two", "experiment": {"stop": 1.0, "step": H}, "components": {
+        "a": {"fmu": t2, "parameters": {"terminate_at": 0.5, "logfile": str(log)}},
+        "b": {"fmu": t2, "parameters": {"k": 3.0}}},
+        "connections": [{"from": "b.y", "to": "a.u"}, {"from": "a.y", "to": "b.u"}],
+        "record": ["a.y", "b.y", "a.u_copy", "b.u_copy"]}, engine=engine)
+    assert r.ok and r.engine == engine and r.status == "terminated by a at t = 0.5 s"
+    assert list(r.time) == [0.0, 0.125, 0.25, 0.375, 0.5]
+    assert r["b.y"][-1] == 1.0 + 3.0 * 0.5  # b finished the step to 0.5
+    assert r["b.u_copy"][-1] == r["a.y"][-1] == 2.0  # a's outputs at 0.5 read
+    assert r["a.u_copy"][-1] == r["b.y"][-2]  # a's input not set at 0.5
+    lines = log_lines(log)
+    last_step = max(i for i, ln in enumerate(lines) if ln.startswith("fmi2DoStep"))
+    after = [ln.split()[0] for ln in lines[last_step + 1:]]
+    assert "fmi2SetReal" not in after and "fmi2DoStep" not in after and "fmi2GetReal" in after
 
 
 def _pair(src: str, dst: str, fmu2: Path, fmu3: Path | None = None, **kw) -> dict:

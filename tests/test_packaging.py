@@ -3,6 +3,7 @@ package data and imports that only work from the source tree fail here."""
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -33,3 +34,9 @@ def test_wheel_in_a_fresh_venv_builds_and_runs(tmp_path):
     _run([mdof, "run", "uncontrolled", "--set", "experiment.stop=0.5", "--out", "r"], work)
     rows = (work / "r" / "results.csv").read_text().splitlines()
     assert len(rows) == 1 + 501
+    # the compiled engine (its C source from the wheel) ran, and so do native FMUs
+    assert json.loads((work / "r" / "summary.json").read_text())["engine"] == "c"
+    _run([mdof, "run", "uncontrolled", "--native", "--set", "experiment.stop=0.5", "--out", "n"],
+         work)
+    assert json.loads((work / "n" / "summary.json").read_text())["engine"] == "c"
+    assert len((work / "n" / "results.csv").read_text().splitlines()) == 1 + 501

@@ -274,16 +274,24 @@ class Engine:
     def ci(self) -> int:
         return int(self.e.ci)
 
-    def call(self) -> tuple[Instance, str, int, float, bool]:
-        """The call that returned a status: (instance, FMI function, status, t, is a step);
-        an FMI 3 step's flags are remapped as the instance's Python doStep does."""
+    def call(self) -> tuple[Instance, str, int, float, int]:
+        """The call that returned a status: (instance, FMI function, status, t, the step
+        multiple of a doStep, 0 for a get or set); an FMI 3 step's flags are remapped as the
+        instance's Python doStep does."""
         e = self.e
         if e.where >= 0:
             inst, what = self.op_of[e.where]
-            return inst, what, int(e.status), float(e.t_call), False
-        inst = self.step_of[-1 - e.where]
+            return inst, what, int(e.status), float(e.t_call), 0
+        j = -1 - e.where
+        inst = self.step_of[j]
         st = inst.step_outcome(int(e.status), bool(e.flagged))
-        return inst, inst.CALLS["step"], st, float(e.t_call), True
+        return inst, inst.CALLS["step"], st, float(e.t_call), int(self.steppers[j].multiple)
+
+    def stop(self, inst: Instance, final_k: int) -> None:
+        """``inst`` asked to end the run at the end of its step: no more sets into it nor steps
+        of it; the run ends at point ``final_k``."""
+        self.stopped[self.insts.index(inst)] = 1
+        self.e.final_k = final_k
 
     def profile(self, wall: float) -> dict[str, float]:
         """Where the time went (s): the whole run, inside the engine, inside the FMU calls

@@ -322,9 +322,11 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
     ci = 0  # rows in the chunk
     vtake = vals.take  # the bound method: np.take's Python wrapper costs a microsecond a call
     ceng = _c_engine(engine, s, plan, stores, ring, rec, t0, h, n_steps, hook_k, pacer, profile)
+    stopped: dict[Instance, _StepError] = {}  # asked to end the run at the end of a step
+    final_k = n_steps  # the last communication point
     try:
         if ceng is not None:  # the compiled engine executes the same plan; then no Python loop
-            status, error = _run_c(ceng, rec, bar, sch, okbuf, t0, h)
+            status, error = _run_c(ceng, rec, bar, sch, okbuf, t0, h, stopped)
         for k in range(n_steps + 1) if ceng is None else ():
             if pacer is not None:
                 pacer.wait(k)
@@ -333,7 +335,7 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
             elif nd:
                 vals[n_out:] = ring[rows, (k - delayed_n) % ring_len]
             for is_get, m, fn, c, vrs, n, buf, view, slots, inst, what, store, take in acts:
-                if m != 1 and k % m:
+                if m != 1 and k % m or stopped and not is_get and inst in stopped:
                     continue
                 if is_get:
                     st = fn(c, vrs, n, buf)
@@ -367,7 +369,7 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
                 ring[0, k % ring_len] = vals[s0]
             elif nd:
                 ring[:, k % ring_len] = vals[delayed_src]
-            if k == n_steps:
+            if k == final_k:
                 break
             if signalled:
                 status = "interrupted"
@@ -376,30 +378,30 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
                 break
             t = t0 + k * h
             for do_step, c, m, inst in steppers:
-                if m == 1 or k % m == 0:
+                if (m == 1 or k % m == 0) and not (stopped and inst in stopped):
                     st = do_step(c, t, m * h)
                     if st:
-                        _status(inst, inst.CALLS["step"], st, t)
+                        final_k = _step_status(inst, st, t, k, m, h, stopped, final_k)
             if not k & 255:
                 bar.update(k)
                 if k >= hook_k >= 0:
                     interrupt.test_hook("step")
                     hook_k = -1
+        if stopped:
+            terminated = _terminated(next(iter(stopped.values())))
     except _StepError as exc:
-        reached = exc.terminated_at()
-        if reached is None:
+        if exc.terminated_at() is None:
             error = str(exc)
             status = "error"
         else:
-            terminated = (f"terminated by {exc.inst.name} at t = {reached:.6g} s"
-                          + (f": {exc.log}" if exc.log else ""))
+            terminated = _terminated(exc)
     finally:
         if ceng is not None:
             k, ci = ceng.k, ceng.ci
         if pacer is not None:
             pacer.finish()
         bar.close()
-        rec.flush(ci, last=status in ("diverged", "interrupted"))
+        rec.flush(ci, last=status in ("diverged", "interrupted") or bool(stopped))
     wall = time.perf_counter() - wall0
     times, data, typed = sink.close()
     return Result(s, times, data, sch.record_names, steps=k, wall_time_s=wall,
@@ -445,7 +447,7 @@ def _c_engine(engine: str | None, s: sc.Scenario, plan: Plan, stores: dict[str, 
 
 
 def _run_c(eng: Engine, rec: Recorder, bar: _Progress, sch: Schedule, okbuf: np.ndarray,
-           t0: float, h: float) -> tuple[str, str | None]:
+           t0: float, h: float, stopped: dict[Instance, _StepError]) -> tuple[str, str | None]:
     """Run the compiled engine to the end: flush its full chunks, apply the status rules to the
     calls it returns with (a warning is counted, anything worse raises :class:`_StepError`),
     pause at the test hook. SIGINT and SIGTERM go to a C handler for the run when the master
@@ -461,8 +463,13 @@ def _run_c(eng: Engine, rec: Recorder, bar: _Progress, sch: Schedule, okbuf: np.
             elif r == R_HOOK:
                 interrupt.test_hook("step", poll=lambda: eng.lib.mdof_signal_received(None))
             elif r == R_STATUS:
-                inst, what, st, t, _ = eng.call()
-                _status(inst, what, st, t)
+                inst, what, st, t, m = eng.call()
+                if not m:
+                    _status(inst, what, st, t)
+                    continue
+                final_k = _step_status(inst, st, t, eng.k, m, h, stopped, int(eng.e.final_k))
+                if inst in stopped:
+                    eng.stop(inst, final_k)
             elif r == R_DIVERGED:
                 return "diverged", _divergence(sch, vals[:sch.n_out], sch.bounds, okbuf,
                                                t0 + eng.k * h)
@@ -474,6 +481,29 @@ def _run_c(eng: Engine, rec: Recorder, bar: _Progress, sch: Schedule, okbuf: np.
                 return "finished", None
             else:
                 raise MdofError(f"the compiled engine returned {r}")
+
+
+def _step_status(inst: Instance, status: int, t: float, k: int, m: int, h: float,
+                 stopped: dict[Instance, _StepError], final_k: int) -> int:
+    """A step from point ``k`` (multiple ``m``) returned ``status`` != ok: as :func:`_status`,
+    except that an FMU asking to end the run at the end of its step (it reached t + m h) stops
+    there: it is neither set nor stepped any more, the others finish the step, and the run
+    records point k + m and ends (docs/master.md, "A requested stop"). Returns the last
+    point."""
+    try:
+        _status(inst, inst.CALLS["step"], status, t)
+    except _StepError as exc:
+        reached = exc.terminated_at()
+        if reached is None or abs(reached - (t + m * h)) > 1e-9 * h:
+            raise
+        stopped.setdefault(inst, exc)
+        return min(final_k, k + m)
+    return final_k
+
+
+def _terminated(exc: _StepError) -> str:
+    return f"terminated by {exc.inst.name} at t = {exc.terminated_at():.6g} s" + (
+        f": {exc.log}" if exc.log else "")
 
 
 def _status(inst: Instance, what: str, status: int, t: float) -> None:
@@ -507,10 +537,13 @@ class _StepError(Exception):
                          + (f": {self.log}" if self.log else ""))
 
     def terminated_at(self) -> float | None:
-        """A discarded step that was the FMU's request to end the run: the time it reached."""
+        """A discarded step that was the FMU's request to end the run: the time it reached
+        (asked of the FMU once)."""
         if self.status != 2 or self.what != self.inst.CALLS["step"]:
             return None
-        return self.inst.terminated_at(self.t)
+        if not hasattr(self, "reached"):
+            self.reached = self.inst.terminated_at(self.t)
+        return self.reached
 
 
 class _Progress:
