@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from orchestrator.cosim.realtime import SPIN
 from orchestrator.ccompile import c_compiler, shared_library
+from orchestrator.cosim.realtime import SPIN
 from orchestrator.errors import MdofError
 from orchestrator.host.base import VTYPES, CCall, CStep, Instance
 
