@@ -61,3 +61,24 @@ def test_cli_realtime(tmp_path):
                           "--realtime", "0", "--out", str(tmp_path / "x")],
                          capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "must be > 0" in bad.stderr
+
+
+def test_a_paced_c_run_writes_off_thread_and_equals_the_python_loop(tmp_path):
+    """3001 points at factor 20: full chunks go to the writer thread (double buffer) while C
+    steps on; the streamed file equals the unpaced Python loop's, byte for byte."""
+    from orchestrator.cosim import master
+    from orchestrator.cosim.output import CsvSink
+
+    files = {}
+    for engine, factor in (("c", 20.0), ("python", None)):
+        out = tmp_path / engine
+        out.mkdir()
+        r = master.run("uncontrolled", ["experiment.stop=3"], sink=CsvSink(out),
+                       realtime=factor, engine=engine)
+        assert r.ok and r.engine == engine
+        files[engine] = (out / "results.csv").read_bytes()
+        if factor:
+            rt = r.realtime
+            assert rt["points"] == 3001 and rt["achieved_factor"] <= 20.0 * 1.01
+            assert r.wall_time_s >= 3.0 / 20.0 - 1e-3
+    assert files["c"] == files["python"] and files["c"].count(b"\n") == 3002

@@ -29,6 +29,8 @@ def _run(p: argparse.ArgumentParser):
     p.add_argument("--realtime", nargs="?", type=float, const=1.0, default=None,
                    metavar="FACTOR", help="pace the run: FACTOR simulated s per wall s "
                    "(default 1.0); lateness statistics in summary.json (docs/master.md)")
+    p.add_argument("--realtime-priority", action="store_true",
+                   help="with --realtime: ask for SCHED_FIFO and mlockall (one line if refused)")
 
     def run(a):
         if a.scenario is None:
@@ -45,6 +47,8 @@ def _run(p: argparse.ArgumentParser):
             from orchestrator.cosim.resolve import as_native
 
             s = as_native(s)
+        if a.realtime_priority and a.realtime is None:
+            raise MdofError("--realtime-priority needs --realtime")
         if a.realtime is not None and not a.realtime > 0:
             raise MdofError(f"--realtime: the factor must be > 0, got {a.realtime}")
         with warnings.catch_warnings():  # numpy's notices on values the run then refuses
@@ -55,7 +59,7 @@ def _run(p: argparse.ArgumentParser):
         with claim(Path(a.out) if a.out else default_out(s.name)) as held:
             res = run_scenario(s, progress=False if a.no_progress else None,
                                sink=CsvSink(held.out), realtime=a.realtime,
-                               engine=a.engine)
+                               engine=a.engine, priority=a.realtime_priority)
             res.write_meta(held.out)
             _add_verdicts(held.out / "summary.json", pre, res)
         out = held.out

@@ -17,6 +17,7 @@ from __future__ import annotations
 import ctypes
 import logging
 import os
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +37,8 @@ FLAGS = ("-O2", "-std=c99", "-fPIC", "-shared", "-ffp-contract=off", "-Wall", "-
 STORES = ("float", "int", "uint", "bool")
 #: why mdof_run returned
 R_DONE, R_STATUS, R_DIVERGED, R_INTERRUPTED, R_HOOK, R_CHUNK, R_ABORTED = range(7)
+#: the SCHED_FIFO priority of a paced run with --realtime-priority
+PRIORITY = 80
 P_POINT = 0
 
 _P = ctypes.c_void_p
@@ -101,6 +104,7 @@ def library() -> ctypes.CDLL | None:
               "mdof_chunk_drain"):
         getattr(lib, f).argtypes = [ctypes.c_void_p] + ([ctypes.c_int]
                                                         if f == "mdof_chunk_release" else [])
+    lib.mdof_fifo.argtypes = [ctypes.c_int]
     lib.mdof_chunk_wait.argtypes = [ctypes.c_void_p, ctypes.c_int]
     lib.mdof_chunk_wait.restype = ctypes.c_int64
     _LIB.append(lib)
@@ -299,3 +303,67 @@ class Engine:
         calls = float(self.e.call_s)
         return {"wall_s": wall, "engine_s": float(self.e.run_s), "fmu_calls_s": calls,
                 "master_s": wall - calls, "writer_waits": int(self.e.writer_waits)}
+
+    # -- the writer thread of a paced run ------------------------------------------------
+    def start_writer(self, rec: Any) -> None:
+        """Write full chunks off the stepping thread: C hands a full buffer over and steps on
+        in the other one; this thread flushes it through ``rec`` (holding the GIL, which the
+        stepping thread does not need with native FMUs) and gives it back."""
+        lib = self.lib
+        sync = self.sync = lib.mdof_sync_new()
+        if not sync:
+            raise MemoryError("mdof_sync_new")
+        self.e.sync = sync
+        self.writer_error: BaseException | None = None
+        bufs = self.chunks
+
+        def loop() -> None:
+            b = 0
+            try:
+                while True:
+                    n = lib.mdof_chunk_wait(sync, b)
+                    if n == 0:
+                        return
+                    rec.chunk, rec.tchunk = bufs[b]["float"], {
+                        k: v for k, v in bufs[b].items() if k != "float"}
+                    rec.flush(n)
+                    lib.mdof_chunk_release(sync, b)
+                    b ^= 1
+            except BaseException as exc:  # noqa: B036 (raised in the stepping thread)
+                self.writer_error = exc
+                lib.mdof_chunk_abort(sync)
+
+        self.writer = threading.Thread(target=loop, name="mdof-writer", daemon=True)
+        self.writer.start()
+
+    def finish(self, rec: Any) -> None:
+        """After the run: the writer writes what is full and stops; ``rec`` is left on the
+        buffer the engine was filling (the master flushes its rows). A writer's failure is
+        raised here."""
+        if getattr(self, "sync", None) is None:
+            return
+        self.lib.mdof_chunk_close(self.sync)
+        self.writer.join()
+        self.lib.mdof_sync_free(self.sync)
+        self.sync = self.e.sync = None
+        cur = self.chunks[int(self.e.buf)]
+        rec.chunk, rec.tchunk = cur["float"], {k: v for k, v in cur.items() if k != "float"}
+        if self.writer_error is not None:
+            raise self.writer_error
+
+    def prioritize(self) -> bool:
+        """SCHED_FIFO and mlockall for the stepping thread where permitted; one log line when
+        refused. True if SCHED_FIFO was granted."""
+        fifo, lock = self.lib.mdof_fifo(PRIORITY), self.lib.mdof_mlockall()
+        refused = [f"{what} ({os.strerror(err)})" for what, err in
+                   ((f"SCHED_FIFO {PRIORITY}", fifo), ("mlockall", lock)) if err]
+        if refused:
+            log.warning("mdof: --realtime-priority: %s refused; needs CAP_SYS_NICE or an "
+                        "RLIMIT_RTPRIO / RLIMIT_MEMLOCK allowance (ulimit -r, -l)",
+                        " and ".join(refused))
+        self.prioritized = not fifo or not lock
+        return not fifo
+
+    def unprioritize(self) -> None:
+        if getattr(self, "prioritized", False):
+            self.lib.mdof_unprioritize()

@@ -11,6 +11,8 @@ import ctypes
 import logging
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,6 +22,7 @@ import numpy as np
 from orchestrator.cosim import interrupt
 from orchestrator.cosim import scenario as sc
 from orchestrator.cosim.engine import (
+    R_ABORTED,
     R_CHUNK,
     R_DIVERGED,
     R_DONE,
@@ -256,14 +259,15 @@ def _names(a: _Action) -> list[str]:
 
 def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
             sink: Any = None, realtime: float | None = None, engine: str | None = None,
-            profile: bool = False) -> Result:
+            profile: bool = False, priority: bool = False) -> Result:
     """Step the plan from start to stop; a failure, divergence or interrupt keeps what was
     computed. Rows go to ``sink`` (default: in memory; :mod:`orchestrator.cosim.recorder`).
 
     ``realtime``: pace the loop at that many simulated seconds per wall second
     (:mod:`orchestrator.cosim.realtime`); None: as fast as possible. ``engine``: "c" (the
     compiled engine, :mod:`orchestrator.cosim.engine`; the default) or "python" (this loop,
-    the reference); ``profile``: the C engine times its FMU calls (``Result.profile``)."""
+    the reference); ``profile``: the C engine times its FMU calls (``Result.profile``);
+    ``priority``: a paced C run asks for SCHED_FIFO and mlockall (``--realtime-priority``)."""
     h, t0 = s.step, s.start
     n_steps = sc.multiple_of(s.stop - s.start, h) or int(np.ceil((s.stop - s.start) / h))
     rec_every = sc.multiple_of(s.output_interval or h, h)
@@ -326,7 +330,7 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
     final_k = n_steps  # the last communication point
     try:
         if ceng is not None:  # the compiled engine executes the same plan; then no Python loop
-            status, error = _run_c(ceng, rec, bar, sch, okbuf, t0, h, stopped)
+            status, error = _run_c(ceng, rec, bar, sch, okbuf, t0, h, stopped, priority)
         for k in range(n_steps + 1) if ceng is None else ():
             if pacer is not None:
                 pacer.wait(k)
@@ -398,7 +402,8 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
     finally:
         if ceng is not None:
             k, ci = ceng.k, ceng.ci
-        if pacer is not None:
+            ceng.finish(rec)
+        elif pacer is not None:  # (C notes the end of the last point's work itself)
             pacer.finish()
         bar.close()
         rec.flush(ci, last=status in ("diverged", "interrupted") or bool(stopped))
@@ -442,18 +447,36 @@ def _c_engine(engine: str | None, s: sc.Scenario, plan: Plan, stores: dict[str, 
     sch = plan.schedule
     steppers = [(plan.instances[name], m) for name, m in sch.steps]
     chunks = [{"float": rec.chunk, **rec.tchunk}]
-    return Engine(lib, plan.actions, steppers, stores, sch, ring, chunks, t0, h, n_steps,
-                  hook_k, pacer, profile)
+    if pacer is not None:  # a second buffer: the writer thread writes one, C fills the other
+        chunks.append({k: np.zeros_like(v) for k, v in chunks[0].items()})
+    eng = Engine(lib, plan.actions, steppers, stores, sch, ring, chunks, t0, h, n_steps,
+                 hook_k, pacer, profile)
+    if pacer is not None:
+        eng.start_writer(rec)
+    return eng
+
+
+@contextmanager
+def _priority(eng: Engine, wanted: bool) -> Iterator[None]:
+    """``--realtime-priority``: SCHED_FIFO and mlockall for the stepping thread, then back."""
+    if wanted:
+        eng.prioritize()
+    try:
+        yield
+    finally:
+        if wanted:
+            eng.unprioritize()
 
 
 def _run_c(eng: Engine, rec: Recorder, bar: _Progress, sch: Schedule, okbuf: np.ndarray,
-           t0: float, h: float, stopped: dict[Instance, _StepError]) -> tuple[str, str | None]:
+           t0: float, h: float, stopped: dict[Instance, _StepError],
+           priority: bool = False) -> tuple[str, str | None]:
     """Run the compiled engine to the end: flush its full chunks, apply the status rules to the
     calls it returns with (a warning is counted, anything worse raises :class:`_StepError`),
     pause at the test hook. SIGINT and SIGTERM go to a C handler for the run when the master
     is catching them (:func:`orchestrator.cosim.interrupt.catching`). (status, message)."""
     vals = eng.stores_float
-    with interrupt.in_c(eng.lib):
+    with interrupt.in_c(eng.lib), _priority(eng, priority):
         while True:
             r = eng.run()
             if r == R_CHUNK:
@@ -479,6 +502,8 @@ def _run_c(eng: Engine, rec: Recorder, bar: _Progress, sch: Schedule, okbuf: np.
                                        f"t = {t0 + eng.k * h:.6g} s")
             elif r == R_DONE:
                 return "finished", None
+            elif r == R_ABORTED:
+                eng.finish(rec)  # raises the writer's error
             else:
                 raise MdofError(f"the compiled engine returned {r}")
 
@@ -580,7 +605,8 @@ class _Progress:
 
 def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None = None,
         progress: bool | None = False, sink: Any = None,
-        realtime: float | None = None, engine: str | None = None) -> Result:
+        realtime: float | None = None, engine: str | None = None,
+        priority: bool = False) -> Result:
     """Run a scenario; returns a :class:`~orchestrator.cosim.results.Result`.
 
     Parameters
@@ -598,11 +624,13 @@ def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None =
         (:class:`orchestrator.cosim.output.CsvSink`).
     engine : {"c", "python"} or None
         The stepping engine (None: :data:`DEFAULT_ENGINE`, the compiled one; docs/master.md).
+    priority : bool
+        With ``realtime`` and the C engine: ask for SCHED_FIFO and mlockall.
     """
     s = scenario if isinstance(scenario, sc.Scenario) else sc.load(scenario, overrides)
     plan = build_plan(s)
     try:
-        return execute(s, plan, progress, sink, realtime, engine)
+        return execute(s, plan, progress, sink, realtime, engine, priority=priority)
     finally:
         for inst in plan.instances.values():
             inst.free()
