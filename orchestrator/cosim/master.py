@@ -571,8 +571,17 @@ class _StepError(Exception):
         return self.reached
 
 
+def _duration(s: float) -> str:
+    """Seconds as a short duration: 42.0 s, 12 min, 3.5 h, 40 d."""
+    for unit, size in (("d", 86400), ("h", 3600), ("min", 60)):
+        if s >= 2 * size:
+            return f"{s / size:.3g} {unit}"
+    return f"{s:5.1f} s"
+
+
 class _Progress:
-    """A one-line progress bar on a terminal, shown once a run has taken 2 s."""
+    """A one-line progress bar on a terminal (the steps of the run and the estimated time
+    left), shown once a run has taken 0.5 s."""
 
     def __init__(self, total: int, enabled: bool | None, pacer: Pacer | None = None) -> None:
         self.pacer = pacer  # paced: shows the live lateness too
@@ -586,7 +595,7 @@ class _Progress:
         if not self.enabled:
             return
         now = time.perf_counter()
-        if now - self.t0 < (0.5 if self.pacer else 2.0) or now - self.last < 0.2:
+        if now - self.t0 < 0.5 or now - self.last < 0.2:  # C: from the first chunk on
             return
         self.last, self.shown = now, True
         frac = k / self.total
@@ -594,12 +603,13 @@ class _Progress:
         bar = "#" * int(30 * frac)
         late = (f"  late {1e3 * self.pacer.current():7.3f} ms"
                 if self.pacer is not None else "")
-        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f} %  eta {eta:5.1f} s{late}")
+        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f} % of {self.total} steps  "
+                         f"eta {_duration(eta)}{late}")
         sys.stderr.flush()
 
     def close(self) -> None:
         if self.shown:
-            sys.stderr.write("\r" + " " * 80 + "\r")
+            sys.stderr.write("\r" + " " * 100 + "\r")
             sys.stderr.flush()
 
 

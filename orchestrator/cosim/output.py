@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import errno
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -143,6 +144,31 @@ def _text(col: np.ndarray, typ: str) -> list[str]:
     return [f"{x:.17g}" for x in col]
 
 
+#: bytes per value in results.csv, separator included, for the pre-flight estimate: a float
+#: as %.17g (about 23 characters with sign and exponent), an integer, a Boolean, other text
+_BYTES = {"float": 24, "int": 12, "uint": 12, "bool": 6, "object": 16}
+
+
+def estimate_bytes(cols: Columns, n_rows: int) -> int:
+    """About the size of a results.csv of ``n_rows`` rows of ``cols`` (plus the time)."""
+    per_row = _BYTES["float"] * (1 + len(cols.names)) + sum(_BYTES[st] for _, _, st in cols.typed)
+    return n_rows * per_row
+
+
+def check_disk(out: Path, cols: Columns, n_rows: int) -> None:
+    """Refuse a run whose results.csv would not fit into the free space of ``out``."""
+    need = estimate_bytes(cols, n_rows)
+    try:
+        free = shutil.disk_usage(out).free
+    except OSError:
+        return
+    if need > free:
+        raise MdofError(f"results.csv would take about {need / 1e9:.3g} GB ({n_rows} rows x "
+                        f"{1 + len(cols.order)} columns), more than the {free / 1e9:.3g} GB "
+                        f"free in {out}; raise experiment.output_interval, shorten the run "
+                        "(experiment.stop) or record fewer variables (record)")
+
+
 class CsvSink:
     """Streams the rows of a run to ``out/results.csv`` (see the module docstring)."""
 
@@ -163,6 +189,7 @@ class CsvSink:
                          f"rows written so far are in {self.part}")
 
     def open(self, cols: Columns, n_rows: int) -> None:
+        check_disk(self.path.parent, cols, n_rows)
         self.cols = cols
         self.ncol = len(cols.names)
         self.kept_typed = {name: [] for name, _, _ in cols.typed}
