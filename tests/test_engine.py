@@ -21,7 +21,9 @@ import pytest
 
 from orchestrator.cosim import master
 from orchestrator.cosim.output import CsvSink
-from orchestrator.cosim.scenario import list_scenarios
+from orchestrator.cosim.scenario import list_scenarios, load
+from orchestrator.host.base import Instance
+from orchestrator.host.fmi2 import Instance2
 
 TIMING = ("wall_time_s", "realtime_factor", "engine")
 
@@ -159,3 +161,51 @@ def test_a_string_plan_keeps_the_python_loop_and_says_so(cfmu, caplog):
     r = master.run(d)  # every output recorded: s_echo is a String
     assert r.engine == "python" and list(r["a.s_echo"]) == ["hello"] * 5
     assert "String or Binary values" in caplog.text and "Python loop" in caplog.text
+
+
+class _Thunked(Instance2):
+    """An FMI 2 instance the engine calls back into Python for every get, set and doStep
+    (the generic CFUNCTYPE thunks of :class:`orchestrator.host.base.Instance`, as a
+    Python-implemented instance gets them)."""
+
+    c_io = Instance.c_io
+    c_step = Instance.c_step
+
+
+def test_python_instances_run_in_the_engine_through_thunks(tmp_path):
+    s = load("lqr-3modes-35ms", ["experiment.stop=1", "controller.step_multiple=5"])
+    ref = master.run(s, engine="python")
+    plan = master.build_plan(s)
+    try:
+        for inst in plan.instances.values():
+            inst.__class__ = _Thunked
+        r = master.execute(s, plan, engine="c")
+    finally:
+        for inst in plan.instances.values():
+            inst.free()
+    assert r.engine == "c" and r.ok
+    assert (r.data == ref.data).all() and (r.time == ref.time).all()
+
+
+def test_an_exception_in_a_thunk_is_raised_by_the_master():
+    s = load("uncontrolled", ["experiment.stop=1"])
+    plan = master.build_plan(s)
+    calls = []
+    try:
+        inst = plan.instances["frame"]
+        inst.__class__ = _Thunked
+        step = inst.do_step
+
+        def failing(c, t, h):
+            calls.append(t)
+            if len(calls) == 100:
+                raise RuntimeError("the model broke")
+            return step(c, t, h)
+
+        inst.do_step = failing
+        with pytest.raises(RuntimeError, match="the model broke"):
+            master.execute(s, plan, engine="c")
+    finally:
+        for inst in plan.instances.values():
+            inst.free()
+    assert len(calls) == 100
