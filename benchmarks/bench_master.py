@@ -1,11 +1,13 @@
 """Master speed and memory: `uncontrolled` plus a delayed feedback loop, 6 FMUs, 31.18 s at 1 ms.
 
-Prints the master's wall time and per-step cost with the pythonfmu FMUs and with the native
-FMUs (docs/native.md) and, in the same run, a plain numpy loop of the same discrete system
-(same matrices, same order of operations), the ratios (targets <= 8x pythonfmu, <= 3x native),
-the native loop's breakdown (FMI calls per step and their cost through ctypes, the master's
-own bookkeeping, libcosim on the same FMUs, each FMU's doStep in a C host) and the master's
-peak memory (target <= 300 MB, measured in a fresh subprocess).
+Prints, in one run, the master's wall time and per-step cost with the native FMUs
+(docs/native.md) and the pythonfmu FMUs, each with the compiled engine and the Python loop
+(docs/master.md), a plain numpy loop of the same discrete system (same matrices, same order of
+operations), libcosim on the same native FMUs and the C-host floor (each FMU's doStep in a C
+host). Targets: native with the C engine <= 0.3x the numpy loop; with pythonfmu FMUs the
+master's own share (wall time minus the time the engine spends inside FMU calls, timed by the
+engine in a profiled run) <= 5 %. Also the master's peak memory (target <= 300 MB, measured in
+a fresh subprocess).
 
     python benchmarks/bench_master.py
 """
@@ -37,18 +39,27 @@ SCENARIO = {
 }
 
 
-def master_run(native: bool = False) -> tuple[float, int, dict]:
-    import orchestrator
+def master_run(native: bool = False, engine: str = "c", profile: bool = False
+               ) -> tuple[float, int, dict]:
+    import orchestrator.cosim.master as m
     from orchestrator.cosim.resolve import as_native
     from orchestrator.cosim.scenario import load
 
     s = load(SCENARIO)
     if native:
         s = as_native(s)  # specialized native FMUs (exported once, cached)
-    orchestrator.run(s, ["experiment.stop=0.5"])  # warm: build, extract, import
-    r = orchestrator.run(s)
+    m.run(load(SCENARIO, ["experiment.stop=0.5"]) if not native else
+          as_native(load(SCENARIO, ["experiment.stop=0.5"])), engine=engine)  # warm
+    plan = m.build_plan(s)
+    try:
+        r = m.execute(s, plan, progress=False, engine=engine, profile=profile)
+    finally:
+        for inst in plan.instances.values():
+            inst.free()
     assert r.ok, r.message
-    return r.wall_time_s, r.steps, {"x3_peak": r.peak("frame.x[3]"), "n_fmus": len(r.fmus)}
+    assert r.engine == engine, f"asked for the {engine} engine, {r.engine} ran"
+    return r.wall_time_s, r.steps, {"x3_peak": r.peak("frame.x[3]"), "n_fmus": len(r.fmus),
+                                    "profile": r.profile}
 
 
 def numpy_loop() -> tuple[float, int, float]:
@@ -204,44 +215,65 @@ def peak_memory_mb() -> float:
 
 
 def main() -> None:
-    wall_m, steps, info = master_run()
-    wall_v, _, info_v = master_run(native=True)
+    import os
+
+    load0 = os.getloadavg()
+    runs = {}
+    for native in (True, False):
+        for engine in ("c", "python"):
+            runs[native, engine] = master_run(native, engine)
     wall_n, _, x3 = numpy_loop()
-    nb = native_breakdown(steps)
+    _, _, prof_py = master_run(False, "c", profile=True)  # where the time goes (pythonfmu)
+    _, _, prof_nat = master_run(True, "c", profile=True)
+    nb = native_breakdown(runs[True, "c"][1])
     mem = peak_memory_mb()
     per_call, calls = fmi_call_floor()
-    ratio = wall_m / wall_n
-    print(f"master     : {wall_m:7.3f} s for {steps} steps of {info['n_fmus']} FMUs "
-          f"= {1e6 * wall_m / steps:6.1f} us/step (peak |x3| {info['x3_peak']:.6g} m)")
-    print(f"numpy loop : {wall_n:7.3f} s = {1e6 * wall_n / steps:6.1f} us/step "
+    load1 = os.getloadavg()
+    steps = runs[True, "c"][1]
+
+    def us(w: float) -> float:
+        return 1e6 * w / steps
+
+    print(f"{steps} steps of {runs[True, 'c'][2]['n_fmus']} FMUs, 1 ms; load average "
+          f"{load0[0]:.2f} before, {load1[0]:.2f} after ({os.cpu_count()} CPUs)")
+    print(f"numpy loop              : {wall_n:7.3f} s = {us(wall_n):6.2f} us/step "
           f"(peak |x3| {x3:.6g} m)")
-    print(f"ratio      : {ratio:5.2f}x  (target <= 8x)")
-    print(f"FMI floor  : {calls} FMI calls/step x {1e6 * per_call:.2f} us per empty call through "
-          f"pythonfmu = {1e6 * calls * per_call:.1f} us/step "
-          f"({calls * per_call * steps / wall_n:.1f}x the numpy loop before any model work)")
-    print(f"native     : {wall_v:7.3f} s = {1e6 * wall_v / steps:6.1f} us/step (peak |x3| "
-          f"{info_v['x3_peak']:.6g} m): {wall_v / wall_n:5.2f}x the numpy loop (target <= 3x)")
-    calls_us = nb["calls_per_step"] * nb["get_us"]
-    sum(nb["doStep_ctypes_us"].values())
-    print(f"  FMI calls: {nb['calls_per_step']}/step x {nb['get_us']:.2f} us (ctypes, native) = "
-          f"{calls_us:.1f} us/step; doStep through ctypes per FMU (us): "
-          + ", ".join(f"{k} {v:.2f}" for k, v in nb["doStep_ctypes_us"].items()))
-    book = 1e6 * wall_v / steps - calls_us
-    print(f"  master's own bookkeeping (native per-step cost minus the FMI calls): {book:.1f} "
-          "us/step")
+    for (native, engine), (w, _, info) in runs.items():
+        print(f"{'native' if native else 'pythonfmu':9s} FMUs, {engine:6s} : {w:7.3f} s = "
+              f"{us(w):6.2f} us/step = {w / wall_n:5.2f}x the numpy loop "
+              f"(peak |x3| {info['x3_peak']:.6g} m)")
+    ratio_c = runs[True, "c"][0] / wall_n
+    print(f"target: native with the C engine <= 0.3x the numpy loop: {ratio_c:.2f}x "
+          f"({'met' if ratio_c <= 0.3 else 'MISSED'})")
+    if nb.get("libcosim_s") is not None:
+        print(f"libcosim, the same native FMUs (no loop delay): {nb['libcosim_s']:.3f} s = "
+              f"{us(nb['libcosim_s']):.2f} us/step; the C engine is "
+              f"{nb['libcosim_s'] / runs[True, 'c'][0]:.1f}x faster")
     if nb.get("doStep_c_host_us"):
         c_sum = sum(nb["doStep_c_host_us"].values())
-        print("  doStep in a C host (us, incl. set/get of the inputs): "
+        print("C-host floor (each FMU's doStep in a C host, us): "
               + ", ".join(f"{k} {v:.3f}" for k, v in nb["doStep_c_host_us"].items())
-              + f"; sum {c_sum:.2f} us/step: a compiled stepping path would take about "
-                f"{c_sum * steps / 1e6:.3f} s = {c_sum * steps / 1e6 / wall_n:.2f}x the numpy loop")
-    if nb.get("libcosim_s") is not None:
-        print(f"  libcosim, the same native FMUs (no loop delay): {nb['libcosim_s']:.3f} s = "
-              f"{1e6 * nb['libcosim_s'] / steps:.1f} us/step")
+              + f"; sum {c_sum:.2f} us/step")
+    for name, prof in (("native", prof_nat["profile"]), ("pythonfmu", prof_py["profile"])):
+        share = prof["master_s"] / prof["wall_s"]
+        print(f"breakdown, {name} with the C engine (profiled run): wall {prof['wall_s']:.3f} s"
+              f" = inside FMU calls {prof['fmu_calls_s']:.3f} s + the master "
+              f"{prof['master_s']:.3f} s ({100 * share:.1f} %; of which in C outside the calls "
+              f"{prof['engine_s'] - prof['fmu_calls_s']:.3f} s, Python "
+              f"{prof['wall_s'] - prof['engine_s']:.3f} s)"
+              + (f"; target <= 5 %: {'met' if share <= 0.05 else 'MISSED'}"
+                 if name == "pythonfmu" else ""))
+    print(f"python loop, native: {nb['calls_per_step']} FMI calls/step x {nb['get_us']:.2f} us "
+          f"through ctypes; pythonfmu: {calls} x {1e6 * per_call:.2f} us per empty call")
     print(f"peak memory: {mem:6.1f} MB (master process, target <= 300 MB)")
-    print(json.dumps({"master_s": wall_m, "native_s": wall_v, "native_ratio": wall_v / wall_n,
-                      "native": nb, "numpy_s": wall_n, "ratio": ratio, "peak_mb": mem,
-                      "fmi_call_us": 1e6 * per_call, "fmi_calls_per_step": calls,
+    print(json.dumps({"steps": steps, "numpy_s": wall_n,
+                      **{f"{'native' if n else 'pythonfmu'}_{e}_s": w
+                         for (n, e), (w, _, _) in runs.items()},
+                      "native_c_ratio": ratio_c, "libcosim_s": nb.get("libcosim_s"),
+                      "doStep_c_host_us": nb.get("doStep_c_host_us"),
+                      "profile_native": prof_nat["profile"],
+                      "profile_pythonfmu": prof_py["profile"], "peak_mb": mem,
+                      "load": [load0, load1],
                       "self_maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
 
 

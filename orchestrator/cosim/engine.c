@@ -355,7 +355,18 @@ static int run_op(Engine *e, const Op *op) {
     int64_t i;
     int st, svt = STORE_VT[op->to_store];
     double t = 0.0;
-    if (!op->get) {
+    if (!op->get && op->store == S_FLOAT && op->to_store == S_FLOAT && op->vtype == V_F64 &&
+        !op->shadow) { /* the common case: float64 sources into a float64 buffer */
+        const double *src = (const double *)e->stores[S_FLOAT];
+        double *dst = (double *)op->values;
+        if (op->gain)
+            for (i = 0; i < op->n; i++) {
+                double y = src[op->slots[i]] * op->gain[i];
+                dst[i] = y + op->offset[i];
+            }
+        else
+            for (i = 0; i < op->n; i++) dst[i] = src[op->slots[i]];
+    } else if (!op->get) {
         const void *src = e->stores[op->store];
         int vt = STORE_VT[op->store];
         for (i = 0; i < op->n; i++) {
