@@ -209,3 +209,15 @@ def test_an_exception_in_a_thunk_is_raised_by_the_master():
         for inst in plan.instances.values():
             inst.free()
     assert len(calls) == 100
+
+
+@pytest.mark.parametrize("build", ["fmi3", "native", "native-fmi3"])
+def test_other_builds_are_identical(tmp_path, build):
+    """The FMI 3 builds (arrays: element maps, shadows) and the native ones, shortened; full
+    length in benchmarks/compare_engines.py."""
+    from orchestrator.cosim.resolve import as_fmi3, as_native
+
+    s = load("lqr-3modes-35ms", ["experiment.stop=1"])
+    s = {"fmi3": as_fmi3, "native": as_native,
+         "native-fmi3": lambda x: as_native(x, fmi3_build=True)}[build](s)
+    assert same(tmp_path, s)["status"] == "finished"
