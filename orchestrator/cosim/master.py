@@ -392,7 +392,7 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
                     interrupt.test_hook("step")
                     hook_k = -1
         if stopped:
-            terminated = _terminated(next(iter(stopped.values())))
+            terminated = _terminated(min(stopped.values(), key=_StepError.terminated_at))
     except _StepError as exc:
         if exc.terminated_at() is None:
             error = str(exc)
