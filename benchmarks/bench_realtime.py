@@ -1,12 +1,17 @@
-"""The six-FMU loop of bench_master.py paced in real time: lateness per step.
+"""The six-FMU loop of bench_master.py paced in real time, through ``mdof run``: lateness.
 
-    python benchmarks/bench_realtime.py [--seconds 30] [--factor 1.0]
+    python benchmarks/bench_realtime.py [--seconds 30] [--factor 1.0] [--engine c]
+                                        [--builds native,pythonfmu] [--beside-tests]
+                                        [--priority]
 
 Runs bench_master.SCENARIO (``uncontrolled`` plus a delayed feedback loop through Sensors,
-VelocityFeedback, Butterworth and ActiveTendon) at h = 1 ms, paced at FACTOR simulated seconds
-per wall second for SECONDS simulated seconds (``mdof run --realtime``), and prints the
-lateness statistics of the run's summary (mean, p99, max, missed deadlines, achieved factor)
-with the machine's load average. Target: p99 < 1 ms at factor 1.0 on a quiet machine.
+VelocityFeedback, Butterworth and ActiveTendon) at h = 1 ms with ``mdof run --realtime FACTOR
+--out DIR`` (so results.csv is written as the run goes), for SECONDS simulated seconds, with
+native FMUs and with pythonfmu FMUs, and prints the lateness statistics of each run's
+summary.json (mean, p99, max, missed deadlines, achieved factor) with the load average.
+Targets (native FMUs, factor 1.0, 30 s, quiet machine): max lateness <= 2 ms, p99 <= 100 us,
+missed deadlines <= 0.1 %. ``--beside-tests`` runs part of the test suite at the same time
+(figures without targets).
 """
 
 from __future__ import annotations
@@ -14,35 +19,93 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_master import SCENARIO  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _toml(d: dict) -> str:
+    """SCENARIO as TOML (its few shapes only)."""
+    q = json.dumps
+    lines = [f"name = {q(d['name'])}", f"extends = {q(d['extends'])}"]
+    for name, comp in d["components"].items():
+        lines += [f"[components.{name}]", f"fmu = {q(comp['fmu'])}"]
+        if comp.get("parameters"):
+            lines.append(f"[components.{name}.parameters]")
+            lines += [f"{q(k)} = {v!r}" for k, v in comp["parameters"].items()]
+    for c in d["connections"]:
+        lines += ["[[connections]]", f"from = {q(c['from'])}", f"to = {q(c['to'])}"]
+        if "delay" in c:
+            lines.append(f"delay = {c['delay']!r}")
+    return "\n".join(lines) + "\n"
+
+
+def paced(toml: Path, out: Path, seconds: float, factor: float, native: bool, engine: str,
+          priority: bool) -> dict:
+    cmd = [sys.executable, "-m", "orchestrator", "run", str(toml), "--set",
+           f"experiment.stop={seconds}", "--set", "experiment.step=0.001", "--realtime",
+           str(factor), "--engine", engine, "--out", str(out), "--no-progress"]
+    cmd += ["--native"] if native else []
+    cmd += ["--realtime-priority"] if priority else []
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)}: exit {r.returncode}\n{r.stderr}")
+    s = json.loads((out / "summary.json").read_text())
+    rows = sum(1 for _ in open(out / "results.csv")) - 1
+    return {**s["realtime"], "status": s["status"], "steps": s["steps"], "rows": rows,
+            "engine": s["engine"], "stderr": r.stderr.strip()}
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=30.0, help="simulated seconds")
     ap.add_argument("--factor", type=float, default=1.0, help="simulated s per wall s")
+    ap.add_argument("--engine", default="c", choices=("c", "python"))
+    ap.add_argument("--builds", default="native,pythonfmu")
+    ap.add_argument("--beside-tests", action="store_true",
+                    help="run tests/test_master.py and tests/test_sweep.py at the same time")
+    ap.add_argument("--priority", action="store_true", help="mdof run --realtime-priority")
     a = ap.parse_args()
-    import orchestrator
-
-    orchestrator.run(SCENARIO, ["experiment.stop=0.5"])  # warm: build, extract, import
-    load0 = os.getloadavg()
-    r = orchestrator.run(SCENARIO, [f"experiment.stop={a.seconds}", "experiment.step=0.001"],
-                         realtime=a.factor)
-    load1 = os.getloadavg()
-    rt = r.realtime
-    print(json.dumps({**rt, "status": r.status, "steps": r.steps,
-                      "load_before": load0, "load_after": load1,
-                      "cpus": os.cpu_count()}, indent=2))
-    print(f"lateness per step: mean {rt['lateness_mean_ms']:.3f} ms, p99 "
-          f"{rt['lateness_p99_ms']:.3f} ms, max {rt['lateness_max_ms']:.3f} ms; "
-          f"{rt['missed_deadlines']} of {rt['points']} steps missed their deadline; achieved "
-          f"factor {rt['achieved_factor']:.4f}; load average {load1[0]:.2f} "
-          f"({os.cpu_count()} CPUs)")
+    tests = None
+    with tempfile.TemporaryDirectory(prefix="mdof_rt_") as tmp:
+        toml = Path(tmp) / "bench.toml"
+        toml.write_text(_toml(SCENARIO))
+        for native in (True, False):  # warm: build, export, compile
+            paced(toml, Path(tmp) / f"warm{native}", 0.05, 1.0, native, a.engine, False)
+        if a.beside_tests:
+            tests = subprocess.Popen([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                                      "tests/test_master.py", "tests/test_sweep.py"], cwd=ROOT,
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        for build in a.builds.split(","):
+            load0 = os.getloadavg()
+            rt = paced(toml, Path(tmp) / build, a.seconds, a.factor, build == "native",
+                       a.engine, a.priority)
+            load1 = os.getloadavg()
+            miss = 100.0 * rt["missed_deadlines"] / max(rt["points"], 1)
+            print(json.dumps({"build": build, **rt, "load_before": load0, "load_after": load1,
+                              "cpus": os.cpu_count(), "beside_tests": a.beside_tests}))
+            target = ""
+            if build == "native" and a.factor == 1.0 and not a.beside_tests:
+                ok = (rt["lateness_max_ms"] <= 2.0 and rt["lateness_p99_ms"] <= 0.1
+                      and miss <= 0.1)
+                target = (f"; targets max <= 2 ms, p99 <= 0.1 ms, missed <= 0.1 %: "
+                          f"{'met' if ok else 'MISSED'}")
+            print(f"{build:9s} ({rt['engine']} engine): lateness mean "
+                  f"{rt['lateness_mean_ms']:.4f} ms, p99 {rt['lateness_p99_ms']:.4f} ms, max "
+                  f"{rt['lateness_max_ms']:.3f} ms; {rt['missed_deadlines']} of {rt['points']} "
+                  f"missed ({miss:.3f} %); achieved factor {rt['achieved_factor']:.4f}; "
+                  f"{rt['rows']} rows written; load average {load1[0]:.2f} "
+                  f"({os.cpu_count()} CPUs){target}")
+    if tests is not None:
+        tests.kill()
+        tests.wait()
 
 
 if __name__ == "__main__":
