@@ -16,13 +16,14 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
 from orchestrator.errors import Interrupted
 
 _received: list[int] = []
+_in_c: list[Any] = []  # the engine library while its C handler is installed (in_c)
 
 
 def _handler(signum, _frame) -> None:
@@ -71,16 +72,23 @@ def handled() -> Iterator[None]:
         _received.clear()
 
 
-def test_hook(point: str, poll: Callable[[], int] | None = None) -> None:
-    """Pause here while ``MDOF_TEST_HOOK`` names ``point`` (see the module docstring);
-    ``poll``: another place a signal shows up (the compiled engine's handler)."""
+def test_hook(point: str) -> None:
+    """Pause here while ``MDOF_TEST_HOOK`` names ``point`` (see the module docstring); while
+    the compiled engine's handler is installed (:func:`in_c`), until it received a signal."""
     if os.environ.get("MDOF_TEST_HOOK") != point:
         return
     sys.stderr.write(f"mdof-test-hook: {point}\n")
     sys.stderr.flush()
     t0 = time.monotonic()
-    while not _received and not (poll and poll()) and time.monotonic() - t0 < 60:
+    while not requested_in_c() and time.monotonic() - t0 < 60:
         time.sleep(0.01)
+
+
+def requested_in_c() -> int | None:
+    """:func:`requested`, or while the compiled engine's handler is installed, its signal."""
+    if _received:
+        return _received[0]
+    return (_in_c[0].mdof_signal_received(None) or None) if _in_c else None
 
 
 def catching() -> bool:
@@ -102,9 +110,11 @@ def in_c(lib: Any) -> Iterator[None]:
     if lib.mdof_signals_install(_received[0] if _received else 0) != 0:
         yield
         return
+    _in_c.append(lib)
     try:
         yield
     finally:
+        _in_c.clear()
         lib.mdof_signals_restore()
         count = ctypes.c_int(0)
         signum = lib.mdof_signal_received(ctypes.byref(count))

@@ -484,7 +484,7 @@ def _run_c(eng: Engine, rec: Recorder, bar: _Progress, sch: Schedule, okbuf: np.
                 eng.e.ci = 0
                 bar.update(eng.k)
             elif r == R_HOOK:
-                interrupt.test_hook("step", poll=lambda: eng.lib.mdof_signal_received(None))
+                interrupt.test_hook("step")
             elif r == R_STATUS:
                 inst, what, st, t, m = eng.call()
                 if not m:
