@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ctypes
 import logging
+import os
 import sys
 import time
 from collections.abc import Iterator
@@ -46,7 +47,8 @@ from orchestrator.host.fmi3 import Instance3
 
 log = logging.getLogger("mdof")
 
-#: the engine a run uses unless told otherwise (``mdof run --engine``, ``execute(engine=)``)
+#: the engine a run uses unless told otherwise (``mdof run --engine``, ``execute(engine=)``,
+#: else ``$MDOF_ENGINE``: sweeps, studies, calibration and the report)
 DEFAULT_ENGINE = "c"
 
 
@@ -432,9 +434,10 @@ def _c_engine(engine: str | None, s: sc.Scenario, plan: Plan, stores: dict[str, 
               pacer: Pacer | None, profile: bool) -> Engine | None:
     """The compiled engine for this run, or None for the Python loop: ``engine="python"``, a
     plan the engine cannot run (String, Binary) or no C compiler, each said in one line."""
-    engine = engine or DEFAULT_ENGINE
+    engine = engine or os.environ.get("MDOF_ENGINE") or DEFAULT_ENGINE
     if engine not in ("c", "python"):
-        raise MdofError(f"engine must be 'c' or 'python', got {engine!r}")
+        raise MdofError(f"engine must be 'c' or 'python' (--engine, MDOF_ENGINE), got "
+                        f"{engine!r}")
     if engine == "python":
         return None
     why = unsupported(stores)
