@@ -82,3 +82,25 @@ def test_a_paced_c_run_writes_off_thread_and_equals_the_python_loop(tmp_path):
             assert rt["points"] == 3001 and rt["achieved_factor"] <= 20.0 * 1.01
             assert r.wall_time_s >= 3.0 / 20.0 - 1e-3
     assert files["c"] == files["python"] and files["c"].count(b"\n") == 3002
+
+
+def test_realtime_priority_refused_says_so_in_one_line(tmp_path):
+    """Without CAP_SYS_NICE / CAP_IPC_LOCK and with zero RLIMIT_RTPRIO: one line, the run
+    goes on at normal priority."""
+    import shutil
+
+    if not (shutil.which("setpriv") and shutil.which("prlimit")):
+        pytest.skip("needs setpriv and prlimit (util-linux)")
+    drop = "-sys_nice,-ipc_lock"
+    r = subprocess.run(["setpriv", f"--inh-caps={drop}", f"--bounding-set={drop}", "prlimit",
+                        "--rtprio=0", "--memlock=65536", "--", sys.executable, "-m",
+                        "orchestrator", "run", "uncontrolled", "--set", "experiment.stop=0.1",
+                        "--realtime", "1", "--realtime-priority", "--out", str(tmp_path / "o"),
+                        "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if "--realtime-priority" in ln]
+    assert len(lines) == 1 and "SCHED_FIFO" in lines[0] and "refused" in lines[0]
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["realtime"]["points"] == 101
+    bad = subprocess.run([sys.executable, "-m", "orchestrator", "run", "uncontrolled",
+                          "--realtime-priority"], capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and "--realtime-priority needs --realtime" in bad.stderr
