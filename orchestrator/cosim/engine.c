@@ -49,7 +49,7 @@ typedef struct {
     int32_t n, nvr, store, to_store; /* store: of the slots; to_store: of the inputs (set) */
     int32_t vtype, pad;
     int64_t nvalues;
-    void *fn;
+    mdof_fn fn; /* a function pointer of its own type (ctypes: a c_void_p of the same size) */
     void *c;
     const uint32_t *vrs;
     void *values;          /* the call's buffer, nvalues of vtype */
@@ -64,7 +64,7 @@ typedef struct {
 /* one component's doStep (engine.py: Stepper) */
 typedef struct {
     int32_t api, inst, multiple, pad;
-    void *fn;
+    mdof_fn fn;
     void *c;
     _Bool *flags[3]; /* FMI 3: eventHandlingNeeded, terminateSimulation, earlyReturn */
     double *last;    /* FMI 3: lastSuccessfulTime */
