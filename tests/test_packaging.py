@@ -34,7 +34,10 @@ def test_wheel_in_a_fresh_venv_builds_and_runs(tmp_path):
     _run([mdof, "run", "uncontrolled", "--set", "experiment.stop=0.5", "--out", "r"], work)
     rows = (work / "r" / "results.csv").read_text().splitlines()
     assert len(rows) == 1 + 501
-    # the compiled engine (its C source from the wheel) ran, and so do native FMUs
+    # the C sources the package compiles come with the wheel: the native FMUs, the engine
+    _run([mdof, "build", "--native"], work)
+    assert len(list((work / "fmus" / "native").glob("*.fmu"))) == 12
+    assert len(list((work / "fmus" / "native" / "fmi3").glob("*.fmu"))) == 12
     assert json.loads((work / "r" / "summary.json").read_text())["engine"] == "c"
     _run([mdof, "run", "uncontrolled", "--native", "--set", "experiment.stop=0.5", "--out", "n"],
          work)
