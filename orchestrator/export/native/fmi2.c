@@ -1,6 +1,7 @@
-/* FMI 2.0 co-simulation plumbing of the mdof native runtime (one translation unit:
- * the runtime and the generated model data are included). FMI2_FUNCTION_PREFIX renames
- * the exported functions for static linking. */
+/* FMI 2.0 co-simulation plumbing of the mdof native runtime (one translation unit: the
+ * description reader and the runtime are included). FMI2_FUNCTION_PREFIX renames the
+ * exported functions for static linking. Value reference k < number of ports is port k of
+ * the description; the next one is the String parameter description_file. */
 #include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
@@ -13,8 +14,41 @@
 #define mdof_paste2(a, b) mdof_paste(a, b)
 #define fmi2FullName(name) mdof_paste2(FMI2_FUNCTION_PREFIX, name)
 #endif
+#include "mdof_data.c"
 #include "mdof_runtime.c"
-#include "model_data.c"
+
+/* the folder of an FMI 2 fmuResourceLocation URI (file:///dir, file:/dir, file://host/dir;
+ * %XX decoded), with a trailing '/'; NULL if it is not a file URI */
+static char *mdof_uri_folder(const char *uri) {
+    const char *p;
+    char *out, *d;
+    if (!uri || strncmp(uri, "file:", 5) != 0) return NULL;
+    p = uri + 5;
+    if (p[0] == '/' && p[1] == '/') {  /* an authority: empty or localhost */
+        p += 2;
+        if (strncmp(p, "localhost", 9) == 0) p += 9;
+        if (*p != '/') return NULL;
+    }
+    if (p[0] == '/' && ((p[1] >= 'A' && p[1] <= 'Z') || (p[1] >= 'a' && p[1] <= 'z'))
+        && p[2] == ':')
+        p++;  /* /C:/dir */
+    d = out = (char *)malloc(strlen(p) + 2);
+    if (!out) return NULL;
+    for (; *p; p++) {
+        if (*p == '%' && mdof_hexdigit(p[1]) >= 0 && mdof_hexdigit(p[2]) >= 0) {
+            *d++ = (char)(16 * mdof_hexdigit(p[1]) + mdof_hexdigit(p[2]));
+            p += 2;
+        } else {
+            *d++ = *p;
+        }
+    }
+    if (d == out || (d[-1] != '/' && d[-1] != '\\')) *d++ = '/';
+    *d = 0;
+    return out;
+}
+
+#define MDOF_MODEL (*RT->m)
+#define FILE_VR (RT->m->n_ports)
 
 static int mdof_port_index(mdof_inst *in, int vr, const char *what) {
     if (vr < 0 || vr >= in->m->n_ports) {
@@ -68,21 +102,18 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
                               const fmi2CallbackFunctions *functions, fmi2Boolean visible,
                               fmi2Boolean loggingOn) {
     inst2 *c;
-    (void)fmuResourceLocation; (void)visible;
+    (void)visible;
     if (fmuType != fmi2CoSimulation) {
         fail2(functions, instanceName, "this native FMU supports co-simulation only");
-        return NULL;
-    }
-    if (!fmuGUID || strcmp(fmuGUID, MDOF_MODEL.token) != 0) {
-        fail2(functions, instanceName, "GUID mismatch: the modelDescription and the binary "
-              "come from different exports");
         return NULL;
     }
     c = (inst2 *)calloc(1, sizeof *c);
     if (!c) return NULL;
     if (functions) c->cb = *functions;
     c->logging = loggingOn;
-    c->rt = mdof_new(&MDOF_MODEL, instanceName ? instanceName : "", mdof_log2, c);
+    /* the description: resources/description.txt, its token checked against fmuGUID */
+    c->rt = mdof_new(instanceName ? instanceName : "", fmuGUID,
+                     mdof_uri_folder(fmuResourceLocation), mdof_log2, c);
     if (!c->rt) { free(c); return NULL; }
     return c;
 }
@@ -124,9 +155,8 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 
 fmi2Status fmi2Reset(fmi2Component c) {
     CHECK;
-    memset(RT->mem, 0, mdof_state_size(RT) * sizeof(double));
     mdof_load_defaults(RT);
-    return fmi2OK;
+    return RT->mem ? fmi2OK : fmi2Error;
 }
 
 static fmi2Status get2(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -184,7 +214,9 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     size_t k;
     CHECK;
     for (k = 0; k < nvr; k++) {
-        int i = mdof_port_index(RT, (int)vr[k], "get");
+        int i;
+        if ((int)vr[k] == FILE_VR) { value[k] = RT->file; continue; }
+        i = mdof_port_index(RT, (int)vr[k], "get");
         if (i < 0 || MDOF_MODEL.ports[i].type != MDOF_STRING) return fmi2Error;
         value[k] = RT->ps[i];
     }
@@ -207,30 +239,25 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     size_t k;
     CHECK;
     for (k = 0; k < nvr; k++) {
-        int i = mdof_port_index(RT, (int)vr[k], "set");
+        int i;
+        if ((int)vr[k] == FILE_VR) {
+            if (mdof_set_file(RT, value[k])) return fmi2Error;
+            continue;
+        }
+        i = mdof_port_index(RT, (int)vr[k], "set");
         if (i < 0 || mdof_set_string(RT, i, value[k])) return fmi2Error;
     }
     return fmi2OK;
 }
 
-/* FMU state: a copy of the state vector (header, signals, block states) */
+/* FMU state: the description's identity and a copy of the state vector (mdof_runtime.c) */
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) {
-    size_t n;
     CHECK;
-    n = mdof_state_size(RT);
-    if (!*s) *s = malloc((n + 1) * sizeof(double));
-    if (!*s) return fmi2Error;
-    ((double *)*s)[0] = (double)RT->phase;
-    memcpy((double *)*s + 1, RT->mem, n * sizeof(double));
-    return fmi2OK;
+    return mdof_state_get(RT, s) ? fmi2Error : fmi2OK;
 }
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) {
     CHECK;
-    if (!s) return fmi2Error;
-    RT->phase = (int)((double *)s)[0];
-    memcpy(RT->mem, (double *)s + 1, mdof_state_size(RT) * sizeof(double));
-    RT->mem[2] = 1;
-    return fmi2OK;
+    return mdof_state_set(RT, s) ? fmi2Error : fmi2OK;
 }
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
     CHECK;
@@ -240,30 +267,20 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) {
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *size) {
     (void)s;
     CHECK;
-    *size = (mdof_state_size(RT) + 1) * sizeof(double);
+    *size = mdof_state_bytes(RT);
     return fmi2OK;
 }
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte data[],
                                  size_t size) {
     CHECK;
-    if (!s || size < (mdof_state_size(RT) + 1) * sizeof(double)) return fmi2Error;
-    memcpy(data, s, (mdof_state_size(RT) + 1) * sizeof(double));
+    if (!s || size < mdof_state_bytes(RT)) return fmi2Error;
+    memcpy(data, s, mdof_state_bytes(RT));
     return fmi2OK;
 }
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte data[], size_t size,
                                    fmi2FMUstate *s) {
-    size_t n;
     CHECK;
-    n = (mdof_state_size(RT) + 1) * sizeof(double);
-    if (size != n) {
-        mdof_log(RT, MDOF_ERROR, "%s: serialized FMU state of the wrong size",
-                 MDOF_MODEL.identifier);
-        return fmi2Error;
-    }
-    if (!*s) *s = malloc(n);
-    if (!*s) return fmi2Error;
-    memcpy(*s, data, n);
-    return fmi2OK;
+    return mdof_state_read(RT, (const unsigned char *)data, size, s) ? fmi2Error : fmi2OK;
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[],

@@ -1,13 +1,24 @@
-/* FMI 3.0 co-simulation plumbing of the mdof native runtime (one translation unit:
- * the runtime and the generated model data are included). FMI3_FUNCTION_PREFIX renames
- * the exported functions for static linking. Value reference 0 is time; reference k is
- * the variable vars3[k - 1], an array of consecutive ports. */
+/* FMI 3.0 co-simulation plumbing of the mdof native runtime (one translation unit: the
+ * description reader and the runtime are included). FMI3_FUNCTION_PREFIX renames the
+ * exported functions for static linking. Value reference 0 is time; reference k is the
+ * variable vars3[k - 1] of the description, an array of consecutive ports; the next one
+ * is the String parameter description_file. */
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi3Functions.h"
+#include "mdof_data.c"
 #include "mdof_runtime.c"
-#include "model_data.c"
+
+/* a folder path with a trailing separator (FMI 3 resourcePath) */
+static char *mdof_folder(const char *p) {
+    size_t n = strlen(p);
+    char *d = (char *)malloc(n + 2);
+    if (!d) return NULL;
+    memcpy(d, p, n + 1);
+    if (!n || (p[n - 1] != '/' && p[n - 1] != '\\')) { d[n] = '/'; d[n + 1] = 0; }
+    return d;
+}
 
 typedef struct {
     mdof_inst *rt;
@@ -24,6 +35,8 @@ static void mdof_log3(void *env, int status, const char *message) {
 }
 
 #define RT (((inst3 *)instance)->rt)
+#define MDOF_MODEL (*RT->m)
+#define FILE_VR ((fmi3ValueReference)RT->m->n_vars3 + 1)
 #define CHECK if (!instance) return fmi3Error
 #define UNUSED(x) (void)(x)
 
@@ -58,16 +71,9 @@ fmi3Instance fmi3InstantiateCoSimulation(
     size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
     fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
     inst3 *c;
-    UNUSED(resourcePath); UNUSED(visible); UNUSED(earlyReturnAllowed);
+    UNUSED(visible); UNUSED(earlyReturnAllowed);
     UNUSED(requiredIntermediateVariables); UNUSED(nRequiredIntermediateVariables);
     UNUSED(intermediateUpdate);
-    if (!instantiationToken || strcmp(instantiationToken, MDOF_MODEL.token) != 0) {
-        if (logMessage)
-            logMessage(instanceEnvironment, fmi3Error, "logStatusError",
-                       "instantiationToken mismatch: the modelDescription and the binary come "
-                       "from different exports");
-        return NULL;
-    }
     if (eventModeUsed) {
         if (logMessage)
             logMessage(instanceEnvironment, fmi3Error, "logStatusError",
@@ -79,7 +85,10 @@ fmi3Instance fmi3InstantiateCoSimulation(
     c->env = instanceEnvironment;
     c->logger = logMessage;
     c->logging = loggingOn;
-    c->rt = mdof_new(&MDOF_MODEL, instanceName ? instanceName : "", mdof_log3, c);
+    /* the description: resources/description.txt, its token checked against
+     * instantiationToken */
+    c->rt = mdof_new(instanceName ? instanceName : "", instantiationToken,
+                     resourcePath ? mdof_folder(resourcePath) : NULL, mdof_log3, c);
     if (!c->rt) { free(c); return NULL; }
     return c;
 }
@@ -126,9 +135,8 @@ fmi3Status fmi3Terminate(fmi3Instance instance) {
 
 fmi3Status fmi3Reset(fmi3Instance instance) {
     CHECK;
-    memset(RT->mem, 0, mdof_state_size(RT) * sizeof(double));
     mdof_load_defaults(RT);
-    return fmi3OK;
+    return RT->mem ? fmi3OK : fmi3Error;
 }
 
 /* the ports of value reference vr (time: -1) */
@@ -214,6 +222,11 @@ fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], s
     CHECK;
     for (k = 0; k < nvr; k++) {
         int first, count, e;
+        if (vr[k] == FILE_VR) {
+            if (at >= nValues) return fmi3Error;
+            values[at++] = RT->file;
+            continue;
+        }
         if (var3(instance, vr[k], MDOF_STRING, &first, &count) || first < 0) return fmi3Error;
         for (e = 0; e < count; e++, at++) {
             if (at >= nValues) return fmi3Error;
@@ -240,6 +253,10 @@ fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], s
     CHECK;
     for (k = 0; k < nvr; k++) {
         int first, count, e;
+        if (vr[k] == FILE_VR) {
+            if (at >= nValues || mdof_set_file(RT, values[at++])) return fmi3Error;
+            continue;
+        }
         if (var3(instance, vr[k], MDOF_STRING, &first, &count) || first < 0) return fmi3Error;
         for (e = 0; e < count; e++, at++) {
             if (at >= nValues || mdof_set_string(RT, first + e, values[at])) return fmi3Error;
@@ -320,23 +337,14 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
     return fmi3Error;
 }
 
+/* FMU state: the description's identity and a copy of the state vector (mdof_runtime.c) */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *s) {
-    size_t n;
     CHECK;
-    n = mdof_state_size(RT);
-    if (!*s) *s = malloc((n + 1) * sizeof(double));
-    if (!*s) return fmi3Error;
-    ((double *)*s)[0] = (double)RT->phase;
-    memcpy((double *)*s + 1, RT->mem, n * sizeof(double));
-    return fmi3OK;
+    return mdof_state_get(RT, s) ? fmi3Error : fmi3OK;
 }
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState s) {
     CHECK;
-    if (!s) return fmi3Error;
-    RT->phase = (int)((double *)s)[0];
-    memcpy(RT->mem, (double *)s + 1, mdof_state_size(RT) * sizeof(double));
-    RT->mem[2] = 1;
-    return fmi3OK;
+    return mdof_state_set(RT, s) ? fmi3Error : fmi3OK;
 }
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *s) {
     CHECK;
@@ -346,26 +354,20 @@ fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *s) {
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState s, size_t *size) {
     UNUSED(s);
     CHECK;
-    *size = (mdof_state_size(RT) + 1) * sizeof(double);
+    *size = mdof_state_bytes(RT);
     return fmi3OK;
 }
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState s,
                                  fmi3Byte serializedState[], size_t size) {
     CHECK;
-    if (!s || size < (mdof_state_size(RT) + 1) * sizeof(double)) return fmi3Error;
-    memcpy(serializedState, s, (mdof_state_size(RT) + 1) * sizeof(double));
+    if (!s || size < mdof_state_bytes(RT)) return fmi3Error;
+    memcpy(serializedState, s, mdof_state_bytes(RT));
     return fmi3OK;
 }
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
                                    size_t size, fmi3FMUState *s) {
-    size_t n;
     CHECK;
-    n = (mdof_state_size(RT) + 1) * sizeof(double);
-    if (size != n) return fmi3Error;
-    if (!*s) *s = malloc(n);
-    if (!*s) return fmi3Error;
-    memcpy(*s, serializedState, n);
-    return fmi3OK;
+    return mdof_state_read(RT, serializedState, size, s) ? fmi3Error : fmi3OK;
 }
 
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance,

@@ -1,6 +1,9 @@
 /* mdof native runtime: the evaluation order of docs/native.md ("Evaluation order"), the
  * sample rule of src/fmu_kit/sampling.py, the parameter rules of docs/native.md
- * ("What is tunable"). Included by fmi2.c / fmi3.c: everything here is static. */
+ * ("What is tunable"). An instance runs one description at a time: the FMU's own
+ * (resources/description.txt, read at instantiation) or the one its String parameter
+ * description_file names (read when that is set). Included by fmi2.c / fmi3.c after
+ * mdof_data.c: everything here is static. */
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -12,15 +15,19 @@
 #define MDOF_TOL 1e-9
 /* header of the state vector: time, step index, outputs stale, terminated */
 #define MDOF_HDR 4
+/* header of an FMU state: phase, the description's CRC-32, the state vector's length */
+#define MDOF_STATE_HDR 3
 
 struct mdof_inst {
-    const mdof_model *m;
-    char *name;
+    mdof_model *def;    /* the FMU's own description */
+    mdof_model *own;    /* the one description_file names; NULL: the default */
+    const mdof_model *m;  /* the one in use */
+    char *name, *token, *resources, *file;  /* instance, GUID/token, resources folder, file */
     mdof_logger log;
     void *env;
     int phase;          /* 0 instantiated, 1 initialization, 2 stepping, 3 terminated */
     double start;
-    double *pv;         /* per port: parameter / calculated values */
+    double *pv;         /* per port: parameter / calculated values, input values */
     char **ps;          /* per port: String values */
     double *P;          /* the parameter pool after the rules */
     double *mem;        /* state vector: header, signals, block states */
@@ -28,7 +35,7 @@ struct mdof_inst {
     double *scratch;
     double **tl, **vl;  /* per block: scaled table breakpoints and values */
     int *seg;           /* per block: table segment of the last query */
-    char msg[600];
+    char msg[1200];
 };
 
 static void mdof_log(mdof_inst *in, int status, const char *fmt, ...) {
@@ -47,87 +54,180 @@ static char *mdof_strdup(const char *s) {
     return d;
 }
 
-static void mdof_load_defaults(mdof_inst *in) {
+/* the per-description buffers */
+static void mdof_free_buffers(mdof_inst *in) {
     int i;
-    const mdof_model *m = in->m;
-    for (i = 0; i < m->n_ports; i++) {
-        in->pv[i] = m->ports[i].start;
-        if (m->ports[i].type == MDOF_STRING) {
-            free(in->ps[i]);
-            in->ps[i] = mdof_strdup(m->ports[i].start_string);
-        }
-        if (m->ports[i].causality == MDOF_INPUT) in->sig[m->ports[i].signal] = m->ports[i].start;
-    }
-    in->phase = 0;
-}
-
-static void mdof_free_inst(mdof_inst *in) {
-    int i;
-    if (!in) return;
-    if (in->ps)
-        for (i = 0; i < in->m->n_ports; i++) free(in->ps[i]);
-    if (in->tl)
+    if (in->tl && in->m)
         for (i = 0; i < in->m->n_blocks; i++) { free(in->tl[i]); free(in->vl[i]); }
-    free(in->tl); free(in->vl); free(in->seg);
-    free(in->ps); free(in->pv); free(in->P); free(in->mem); free(in->scratch); free(in->name);
-    free(in);
+    free(in->tl); free(in->vl); free(in->seg); free(in->P); free(in->mem); free(in->scratch);
+    in->tl = in->vl = NULL; in->seg = NULL; in->P = in->mem = in->scratch = NULL;
 }
 
-static mdof_inst *mdof_new(const mdof_model *m, const char *name, mdof_logger log, void *env) {
-    mdof_inst *in = (mdof_inst *)calloc(1, sizeof *in);
+/* make ``m`` the description in use: buffers sized for it, the inputs' values kept */
+static int mdof_use(mdof_inst *in, const mdof_model *m) {
     size_t nmem = (size_t)(MDOF_HDR + m->n_signals + m->n_states);
-    if (!in) return NULL;
-    in->m = m; in->log = log; in->env = env;
-    in->name = mdof_strdup(name);
-    in->pv = (double *)calloc((size_t)m->n_ports + 1, sizeof(double));
-    in->ps = (char **)calloc((size_t)m->n_ports + 1, sizeof(char *));
+    int i;
+    mdof_free_buffers(in);
+    in->m = m;
     in->P = (double *)calloc((size_t)m->n_pool + 1, sizeof(double));
     in->mem = (double *)calloc(nmem, sizeof(double));
     in->scratch = (double *)calloc((size_t)m->n_scratch + 1, sizeof(double));
     in->tl = (double **)calloc((size_t)m->n_blocks + 1, sizeof(double *));
     in->vl = (double **)calloc((size_t)m->n_blocks + 1, sizeof(double *));
     in->seg = (int *)calloc((size_t)m->n_blocks + 1, sizeof(int));
-    if (!in->name || !in->pv || !in->ps || !in->P || !in->mem || !in->scratch || !in->tl ||
-        !in->vl || !in->seg) {
-        mdof_free_inst(in);
-        return NULL;
+    if (!in->P || !in->mem || !in->scratch || !in->tl || !in->vl || !in->seg) {
+        mdof_log(in, MDOF_ERROR, "%s: out of memory", m->identifier);
+        return MDOF_ERROR;
     }
     in->sig = in->mem + MDOF_HDR;
     in->st = in->sig + m->n_signals;
+    for (i = 0; i < m->n_ports; i++) {
+        const mdof_port *p = &m->ports[i];
+        if (p->causality == MDOF_INPUT) in->sig[p->signal] = in->pv[i];
+        else if (p->causality == MDOF_CALCULATED) in->pv[i] = p->start;
+    }
+    return MDOF_OK;
+}
+
+/* read and check a description file; NULL after logging why */
+static mdof_model *mdof_load(mdof_inst *in, const char *value) {
+    char err[600], *path = mdof_path(in->resources, value), *text;
+    size_t n = 0;
+    mdof_model *m = NULL;
+    const mdof_model *d = in->def;
+    int i;
+    if (!path) return NULL;
+    text = mdof_read_file(path, &n, err, sizeof err);
+    if (text) {
+        m = mdof_parse(text, n, err, sizeof err);
+        free(text);
+    }
+    if (m && d) {  /* the interface of the FMU: same model, same export, same ports */
+        int same = strcmp(m->identifier, d->identifier) == 0 && m->n_ports == d->n_ports
+                   && m->n_vars3 == d->n_vars3;
+        for (i = 0; same && i < m->n_ports; i++)
+            same = strcmp(m->ports[i].name, d->ports[i].name) == 0
+                   && m->ports[i].causality == d->ports[i].causality
+                   && m->ports[i].type == d->ports[i].type;
+        for (i = 0; same && i < m->n_vars3; i++)
+            same = strcmp(m->vars3[i].name, d->vars3[i].name) == 0
+                   && m->vars3[i].first == d->vars3[i].first
+                   && m->vars3[i].count == d->vars3[i].count;
+        if (!same) snprintf(err, sizeof err, "it describes model %.100s, not the interface of "
+                            "this FMU (%.100s)", m->identifier, d->identifier);
+        else if (strcmp(m->token, in->token) != 0)
+            snprintf(err, sizeof err, "it was made for the FMU with GUID/token %.100s, this "
+                     "FMU is %.100s", m->token, in->token);
+        if (!same || strcmp(m->token, in->token) != 0) { mdof_model_free(m); m = NULL; }
+    } else if (m && strcmp(m->token, in->token) != 0) {
+        snprintf(err, sizeof err, "GUID/token mismatch: the modelDescription (%.100s) and "
+                 "the description (%.100s) come from different exports", in->token, m->token);
+        mdof_model_free(m);
+        m = NULL;
+    }
+    if (!m)
+        mdof_log(in, MDOF_ERROR, "%s: description file %.500s: %s",
+                 d ? d->identifier : "native FMU", path, err);
+    free(path);
+    return m;
+}
+
+static void mdof_load_defaults(mdof_inst *in) {
+    int i;
+    const mdof_model *m = in->def;
+    for (i = 0; i < m->n_ports; i++) {
+        in->pv[i] = m->ports[i].start;
+        if (m->ports[i].type == MDOF_STRING) {
+            free(in->ps[i]);
+            in->ps[i] = mdof_strdup(m->ports[i].start_string);
+        }
+    }
+    free(in->file);
+    in->file = mdof_strdup(MDOF_DEFAULT_FILE);
+    mdof_use(in, m);
+    mdof_model_free(in->own);
+    in->own = NULL;
+    in->phase = 0;
+}
+
+static void mdof_free_inst(mdof_inst *in) {
+    int i;
+    if (!in) return;
+    mdof_free_buffers(in);
+    if (in->ps && in->def)
+        for (i = 0; i < in->def->n_ports; i++) free(in->ps[i]);
+    mdof_model_free(in->own);
+    mdof_model_free(in->def);
+    free(in->ps); free(in->pv); free(in->name); free(in->token); free(in->resources);
+    free(in->file);
+    free(in);
+}
+
+/* an instance running the FMU's own description, read from resources/description.txt and
+ * checked against the host's GUID / instantiation token; NULL after logging why */
+static mdof_inst *mdof_new(const char *name, const char *token, char *resources,
+                           mdof_logger log, void *env) {
+    mdof_inst *in = (mdof_inst *)calloc(1, sizeof *in);
+    if (!in) { free(resources); return NULL; }
+    in->log = log; in->env = env;
+    in->resources = resources;
+    in->name = mdof_strdup(name);
+    in->token = mdof_strdup(token ? token : "");
+    if (!in->resources) {
+        mdof_log(in, MDOF_ERROR, "native FMU: no resources folder (fmuResourceLocation / "
+                 "resourcePath): its description is resources/%s", MDOF_DEFAULT_FILE);
+        mdof_free_inst(in);
+        return NULL;
+    }
+    if (!in->name || !in->token || !(in->def = mdof_load(in, MDOF_DEFAULT_FILE))) {
+        mdof_free_inst(in);
+        return NULL;
+    }
+    in->pv = (double *)calloc((size_t)in->def->n_ports + 1, sizeof(double));
+    in->ps = (char **)calloc((size_t)in->def->n_ports + 1, sizeof(char *));
+    if (!in->pv || !in->ps) { mdof_free_inst(in); return NULL; }
     mdof_load_defaults(in);
+    if (!in->mem) { mdof_free_inst(in); return NULL; }
     return in;
 }
 
-/* set a numeric port (Real, Integer, Boolean as 0/1) */
+/* description_file: read now (a missing or malformed file is refused at this call); the
+ * parameters are checked against it at ExitInitializationMode */
+static int mdof_set_file(mdof_inst *in, const char *value) {
+    mdof_model *m;
+    if (in->phase >= 2) {
+        mdof_log(in, MDOF_ERROR, "%s: description_file cannot be set after initialization",
+                 in->def->identifier);
+        return MDOF_ERROR;
+    }
+    if (!value || !*value) value = MDOF_DEFAULT_FILE;
+    if (strcmp(value, MDOF_DEFAULT_FILE) == 0) {
+        m = NULL;
+    } else if (!(m = mdof_load(in, value))) {
+        return MDOF_ERROR;
+    }
+    if (mdof_use(in, m ? m : in->def) && !m) return MDOF_ERROR;
+    mdof_model_free(in->own);
+    in->own = m;
+    if (!in->mem) return MDOF_ERROR;
+    free(in->file);
+    in->file = mdof_strdup(value);
+    return in->file ? MDOF_OK : MDOF_ERROR;
+}
+
+/* set a numeric port (Real, Integer, Boolean as 0/1); parameters are checked at
+ * ExitInitializationMode, against the description in use then */
 static int mdof_set_value(mdof_inst *in, int i, double v) {
     const mdof_port *p = &in->m->ports[i];
     if (p->causality == MDOF_INPUT) {
         in->sig[p->signal] = v;
+        in->pv[i] = v;
         in->mem[2] = 1.0;
         return MDOF_OK;
     }
     if (p->causality != MDOF_PARAMETER || in->phase >= 2) {
         mdof_log(in, MDOF_ERROR, "%s is not an input: it cannot be set after initialization"
                  " (or at all)", p->name);
-        return MDOF_ERROR;
-    }
-    if ((p->flags & MDOF_FIXED) && v != p->start) {
-        snprintf(in->msg, sizeof in->msg, "%s: %s = %.17g differs from %.17g, the value this "
-                 "native FMU was exported for, and needs the design step in Python: re-export "
-                 "with %s --set COMPONENT.%s=%.17g", in->m->identifier, p->name, v, p->start,
-                 in->m->reexport, p->name, v);
-        if (in->log) in->log(in->env, MDOF_ERROR, in->msg);
-        return MDOF_ERROR;
-    }
-    if ((p->flags & MDOF_NO_ZERO) && v == 0 && p->start != 0) {
-        snprintf(in->msg, sizeof in->msg, "%s: %s = 0 changes the model's structure: re-export "
-                 "with %s --set COMPONENT.%s=0", in->m->identifier, p->name, in->m->reexport,
-                 p->name);
-        if (in->log) in->log(in->env, MDOF_ERROR, in->msg);
-        return MDOF_ERROR;
-    }
-    if ((p->flags & MDOF_NO_NEGATIVE) && v < 0) {
-        mdof_log(in, MDOF_ERROR, "%s must not be negative, got %g", p->name, v);
         return MDOF_ERROR;
     }
     in->pv[i] = v;
@@ -147,17 +247,51 @@ static int mdof_set_string(mdof_inst *in, int i, const char *v) {
         mdof_log(in, MDOF_ERROR, "%s: not a String parameter settable now", p->name);
         return MDOF_ERROR;
     }
-    if (!v) v = "";
-    /* a String is baked at export; a file name is compared without its folder */
-    if (strcmp(v, p->start_string) != 0 && strcmp(mdof_base(v), mdof_base(p->start_string)) != 0) {
-        snprintf(in->msg, sizeof in->msg, "%s: %s = '%.200s' differs from '%.200s', the value "
-                 "this native FMU was exported for: re-export with %s --set COMPONENT.%s=...",
-                 in->m->identifier, p->name, v, p->start_string, in->m->reexport, p->name);
-        if (in->log) in->log(in->env, MDOF_ERROR, in->msg);
-        return MDOF_ERROR;
-    }
     free(in->ps[i]);
-    in->ps[i] = mdof_strdup(v);
+    in->ps[i] = mdof_strdup(v ? v : "");
+    return in->ps[i] ? MDOF_OK : MDOF_ERROR;
+}
+
+/* every parameter against the description in use (its flags, the values it was made for) */
+static int mdof_check_parameters(mdof_inst *in) {
+    const mdof_model *m = in->m;
+    const char *which = in->own ? in->file : "resources/" MDOF_DEFAULT_FILE;
+    int i;
+    for (i = 0; i < m->n_ports; i++) {
+        const mdof_port *p = &m->ports[i];
+        double v = in->pv[i];
+        if (p->causality != MDOF_PARAMETER) continue;
+        if (p->type == MDOF_STRING) {
+            /* a String is baked into the description; a file name is compared without its
+             * folder (the data are in the description) */
+            const char *s = in->ps[i];
+            if (strcmp(s, p->start_string) != 0
+                && strcmp(mdof_base(s), mdof_base(p->start_string)) != 0) {
+                mdof_log(in, MDOF_ERROR, "%s: %s = '%.200s' differs from '%.200s', the value "
+                         "its description (%.300s) was made for: make one for it (mdof run "
+                         "--native, --fmus native) or re-export with %s --set COMPONENT.%s=...",
+                         m->identifier, p->name, s, p->start_string, which, m->reexport,
+                         p->name);
+                return MDOF_ERROR;
+            }
+        } else if ((p->flags & MDOF_FIXED) && v != p->start) {
+            mdof_log(in, MDOF_ERROR, "%s: %s = %.17g differs from %.17g, the value its "
+                     "description (%.300s) was made for, and needs the design step in Python: "
+                     "make a description for it (mdof run --native, --fmus native) or re-export "
+                     "with %s --set COMPONENT.%s=%.17g", m->identifier, p->name, v, p->start,
+                     which, m->reexport, p->name, v);
+            return MDOF_ERROR;
+        } else if ((p->flags & MDOF_NO_ZERO) && v == 0 && p->start != 0) {
+            mdof_log(in, MDOF_ERROR, "%s: %s = 0 changes the model's structure: re-export "
+                     "with %s --set COMPONENT.%s=0", m->identifier, p->name, m->reexport,
+                     p->name);
+            return MDOF_ERROR;
+        } else if ((p->flags & MDOF_NO_NEGATIVE) && v < 0) {
+            mdof_log(in, MDOF_ERROR, "%s: %s must not be negative, got %g", m->identifier,
+                     p->name, v);
+            return MDOF_ERROR;
+        }
+    }
     return MDOF_OK;
 }
 
@@ -169,7 +303,7 @@ static double mdof_interp(mdof_inst *in, int b, double t) {
     double w;
     if (!(tl[0] <= t && t <= tl[n - 1])) return 0.0;
     if (!(tl[i] <= t)) i = 0;
-    while (tl[i + 1] < t) i++;
+    while (i + 2 < n && tl[i + 1] < t) i++;
     in->seg[b] = i;
     if (t == tl[i + 1]) return vl[i + 1];
     w = (t - tl[i]) / (tl[i + 1] - tl[i]);
@@ -326,10 +460,12 @@ static void mdof_update(mdof_inst *in, int first, int count, double t, double h)
 static int mdof_exit_init(mdof_inst *in) {
     const mdof_model *m = in->m;
     int i;
+    if (mdof_check_parameters(in)) return MDOF_ERROR;
     memcpy(in->P, m->pool, (size_t)m->n_pool * sizeof(double));
     for (i = 0; i < m->n_rules; i++) {
         const mdof_rule *r = &m->rules[i];
         double p = in->pv[r->port], v;
+        if (p == m->ports[r->port].start) continue;  /* the pool holds it, exactly */
         if (r->kind == MDOF_RATIO) v = r->v0 * p / r->p0;
         else if (r->zero_inf && p == 0) v = r->kind == MDOF_NEG ? -INFINITY : INFINITY;
         else v = r->kind == MDOF_NEG ? -p : p;
@@ -437,4 +573,54 @@ static int mdof_step(mdof_inst *in, double t, double H) {
 
 static size_t mdof_state_size(const mdof_inst *in) {
     return (size_t)(MDOF_HDR + in->m->n_signals + in->m->n_states);
+}
+
+/* an FMU state: phase, the description's CRC-32, the length, the state vector */
+static size_t mdof_state_bytes(const mdof_inst *in) {
+    return (MDOF_STATE_HDR + mdof_state_size(in)) * sizeof(double);
+}
+
+static int mdof_state_get(mdof_inst *in, void **s) {
+    double *d;
+    if (!*s) *s = malloc(mdof_state_bytes(in));
+    if (!*s) return MDOF_ERROR;
+    d = (double *)*s;
+    d[0] = (double)in->phase;
+    d[1] = (double)in->m->crc;
+    d[2] = (double)mdof_state_size(in);
+    memcpy(d + MDOF_STATE_HDR, in->mem, mdof_state_size(in) * sizeof(double));
+    return MDOF_OK;
+}
+
+static int mdof_state_check(mdof_inst *in, const double *d) {
+    if (d[1] != (double)in->m->crc || d[2] != (double)mdof_state_size(in)) {
+        mdof_log(in, MDOF_ERROR, "%s: the FMU state was taken under another description",
+                 in->m->identifier);
+        return MDOF_ERROR;
+    }
+    return MDOF_OK;
+}
+
+static int mdof_state_set(mdof_inst *in, const void *s) {
+    const double *d = (const double *)s;
+    if (!s || mdof_state_check(in, d)) return MDOF_ERROR;
+    in->phase = (int)d[0];
+    memcpy(in->mem, d + MDOF_STATE_HDR, mdof_state_size(in) * sizeof(double));
+    in->mem[2] = 1;
+    return MDOF_OK;
+}
+
+/* a serialized state is the FMU state's bytes */
+static int mdof_state_read(mdof_inst *in, const unsigned char *data, size_t size, void **s) {
+    double hdr[MDOF_STATE_HDR];
+    if (size != mdof_state_bytes(in)) {
+        mdof_log(in, MDOF_ERROR, "%s: serialized FMU state of the wrong size", in->m->identifier);
+        return MDOF_ERROR;
+    }
+    memcpy(hdr, data, sizeof hdr);
+    if (mdof_state_check(in, hdr)) return MDOF_ERROR;
+    if (!*s) *s = malloc(size);
+    if (!*s) return MDOF_ERROR;
+    memcpy(*s, data, size);
+    return MDOF_OK;
 }

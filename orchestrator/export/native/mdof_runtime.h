@@ -1,7 +1,8 @@
-/* mdof native runtime: executes a core's exported description (docs/native.md).
- * Plain C99, libc and libm only, no platform calls. One translation unit per FMU:
- * fmi2.c or fmi3.c includes this runtime and the generated model_data.c, so every
- * symbol but the FMI functions is static (several FMUs can be linked together). */
+/* mdof native runtime: executes a core's description (docs/native.md). Plain C99, libc and
+ * libm only, no platform calls. One translation unit per FMU: fmi2.c or fmi3.c includes
+ * mdof_data.c (the description file) and mdof_runtime.c (the evaluator), so every symbol but
+ * the FMI functions is static (several FMUs can be linked together). The binary is the same
+ * for every model: what a model is comes from its description file, read at run time. */
 #ifndef MDOF_RUNTIME_H
 #define MDOF_RUNTIME_H
 
@@ -14,9 +15,14 @@ enum { MDOF_SET = 1, MDOF_NEG, MDOF_RATIO };
 /* status codes, the FMI numbering */
 enum { MDOF_OK = 0, MDOF_WARNING = 1, MDOF_DISCARD = 2, MDOF_ERROR = 3 };
 /* port flags */
-#define MDOF_FIXED 1        /* baked at export: only the exported value is accepted */
+#define MDOF_FIXED 1        /* only the value the description was made for is accepted */
 #define MDOF_NO_ZERO 2      /* 0 needs the design step */
 #define MDOF_NO_NEGATIVE 4  /* a negative value is refused by the core */
+
+/* the format version of the description file (mdof_data.c) */
+#define MDOF_FORMAT 1
+/* the FMU's own description: a file of its resources folder */
+#define MDOF_DEFAULT_FILE "description.txt"
 
 typedef struct {
     int type;
@@ -30,16 +36,16 @@ typedef struct {
                         time_scale; Sequence: scale; Delay: init; Trip: threshold; Sampled:
                         period start y0) */
     int big[2];      /* offsets in the constant data (Table: times values; Sequence: values) */
-    const char *name;
-    const char *message; /* Trip */
+    char *name;
+    char *message;   /* Trip */
 } mdof_block;
 
 typedef struct {
-    const char *name;
+    char *name;
     int causality, type;
     int signal;          /* inputs, outputs: signal index */
-    double start;        /* parameters, calculated parameters (not String) */
-    const char *start_string;
+    double start;        /* the value the description was made for (not String) */
+    char *start_string;  /* String parameters */
     int flags;
 } mdof_port;
 
@@ -52,25 +58,27 @@ typedef struct {
 } mdof_rule;
 
 typedef struct {                 /* FMI 3 variables: consecutive ports */
-    const char *name;
+    char *name;
     int first, count;
 } mdof_var3;
 
+/* a parsed description file (mdof_data.c); owned by the instances that read it */
 typedef struct {
-    const char *identifier, *token, *reexport;
-    double h, start, stop;        /* the step it was discretized for; the exported experiment */
-    int n_blocks, n_top, n_signals, n_states, n_scratch;
-    const mdof_block *blocks;
-    const int *ints;
-    int n_pool;
-    const double *pool;
-    const double *big;
+    char *identifier, *token, *reexport;
+    double h, start, stop;        /* the step it was discretized for; the experiment */
+    int n_blocks, n_top, n_signals, n_states, n_scratch, n_ints;
+    mdof_block *blocks;
+    int *ints;
+    int n_pool, n_big;
+    double *pool;
+    double *big;
     int n_ports;
-    const mdof_port *ports;
+    mdof_port *ports;
     int n_rules;
-    const mdof_rule *rules;
+    mdof_rule *rules;
     int n_vars3;
-    const mdof_var3 *vars3;
+    mdof_var3 *vars3;
+    unsigned long crc;            /* CRC-32 of the file: its identity in an FMU state */
 } mdof_model;
 
 typedef void (*mdof_logger)(void *env, int status, const char *message);

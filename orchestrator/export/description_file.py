@@ -1,0 +1,108 @@
+"""The description file a native FMU runs (``resources/description.txt``, docs/native.md).
+
+One text file holds everything a model is to the generic native runtime: the block records of
+:func:`orchestrator.export.native.flatten`, the signal lists, the parameter pool, the constant
+data (record tables, pre-drawn noise), the ports with the values the description was made for
+(and their flags), the parameter rules and the FMI 3 variables. The C reader
+(``native/mdof_data.c``) is strict: keywords in a fixed order, counts that must match, every
+double as a hexadecimal float (``float.hex``: exact, no locale), every index checked, and a
+CRC-32 of the text before ``end``.
+
+The binary is the same for every model; a design point is a file, not a compile.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from fmu_kit.fmi3_vars import fmi3_variables
+
+if TYPE_CHECKING:
+    from orchestrator.export.native import Export
+
+FORMAT = 1
+DEFAULT_FILE = "description.txt"
+CAUSALITY = {"parameter": 1, "calculatedParameter": 2, "input": 3, "output": 4}
+TYPES = {"Real": 1, "Integer": 2, "Boolean": 3, "String": 4}
+FIXED = 1
+FIELDS = ("type", "n_in", "in", "n_out", "out", "n", "first", "in2", "out2", "s")
+
+
+def hexfloat(v: float) -> str:
+    """``v`` as the reader takes it: ``float.hex``, ``inf``, ``-inf``, ``nan``."""
+    v = float(v)
+    if math.isnan(v):
+        return "nan"
+    if math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return v.hex()
+
+
+def quoted(s: str) -> str:
+    out = str(s).replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n")
+    return f'"{out}"'
+
+
+def _rows(items: list[str], per_line: int) -> str:
+    return "".join(" ".join(items[i:i + per_line]) + "\n" for i in range(0, len(items), per_line))
+
+
+def description_text(ex: Export, token: str, all_fixed: bool = False) -> str:
+    """The description file of ``ex`` for the FMU of GUID / instantiation token ``token``.
+
+    Parameters
+    ----------
+    ex : Export
+        The core described at its parameters, with the flags and rules found by probing.
+    token : str
+        The FMU's GUID (FMI 2) or instantiation token (FMI 3): the runtime refuses a file made
+        for another FMU.
+    all_fixed : bool
+        A design point's file: every parameter accepts only the value the file was made for
+        (no rules; the numbers are the point's own), so a disagreeing parameter is refused.
+    """
+    f = ex.flat
+    ports = ex.core.ports()
+    out = [f"mdof-description {FORMAT}\n",
+           f"model {quoted(ex.model)}\ntoken {quoted(token)}\nreexport {quoted(ex.reexport)}\n",
+           f"experiment {hexfloat(ex.h)} {hexfloat(ex.start)} {hexfloat(ex.stop)}\n"]
+    big = np.concatenate(f.big) if f.big else np.zeros(0)
+    rules = [] if all_fixed else ex.rules
+    vars3 = fmi3_variables(ports)
+    counts = (len(f.blocks), f.n_top, len(f.signals), f.n_states, len(f.ints), len(f.pool),
+              big.size, len(ports), len(rules), len(vars3))
+    out.append("counts " + " ".join(map(str, counts)) + "\n")
+    for b in f.blocks:
+        nums = [*(b[k] for k in FIELDS), *b["p"], *b["big"]]
+        out.append("block " + " ".join(map(str, nums)) + f" {quoted(b['name'])} "
+                   f"{quoted(b['message'])}\n")
+    out.append("ints\n" + _rows([str(i) for i in f.ints], 32))
+    out.append("pool\n" + _rows([hexfloat(v) for v in f.pool], 8))
+    out.append("big\n" + _rows([hexfloat(v) for v in big.tolist()], 8))
+    for p in ports:
+        out.append(_port(ex, p, all_fixed))
+    for r in rules:
+        out.append(f"rule {r.port} {r.kind} {r.target} {int(r.zero_inf)} {hexfloat(r.v0)} "
+                   f"{hexfloat(r.p0)}\n")
+    for v in vars3:
+        out.append(f"var3 {quoted(v.name)} {v.index[0]} {v.size}\n")
+    body = "".join(out)
+    return body + f"end {zlib.crc32(body.encode()) & 0xFFFFFFFF:08x}\n"
+
+
+def _port(ex: Export, p: Any, all_fixed: bool) -> str:
+    if p.causality == "parameter":
+        value = ex.value(p.name)
+        flags = FIXED if all_fixed else ex.flags.get(p.name, 0)
+    elif p.causality == "calculatedParameter":
+        value, flags = ex.calc[p.name], 0
+    else:
+        value, flags = p.start, 0
+    sig = ex.flat.signals.get(p.name, -1) if p.causality in ("input", "output") else -1
+    shown = quoted(str(value)) if p.type == "String" else hexfloat(float(value))
+    return (f"port {quoted(p.name)} {CAUSALITY[p.causality]} {TYPES[p.type]} {sig} {flags} "
+            f"{shown}\n")
