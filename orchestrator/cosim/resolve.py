@@ -143,17 +143,10 @@ def native_fmu(s: Scenario, name: str, model: str, params: dict, multiple: int =
     """The native FMU of ``model`` specialized to ``params`` (file parameters resolved against
     the scenario's folder) at the step ``multiple`` x h of scenario ``s``; built into
     ``dest`` (default: a folder per export key under fmus/native/specialized) unless there."""
-    from orchestrator.cosim.scenario import file_parameter
     from orchestrator.export import native
 
     core = {c.MODEL: c for c in all_cores()}[model]
-    types = {p.name: p.type for p in core.ports()}
-    full = {}
-    for k, v in params.items():
-        if types.get(k) == "String":
-            f = file_parameter(v, s.base_dir)
-            v = str(f) if f is not None else v
-        full[k] = v
+    full = _resolved(s, core, params)
     h = s.step * multiple
     reexport = f"mdof build --native --scenario {s.name} (with your --set overrides)"
     if dest is None:
@@ -166,15 +159,43 @@ def native_fmu(s: Scenario, name: str, model: str, params: dict, multiple: int =
     return out3 if fmi3_build else out2
 
 
-def as_native(s: Scenario, fmi3_build: bool = False, dest: Path | None = None) -> Scenario:
-    """A copy of scenario ``s`` whose components built from this source tree are native FMUs
-    specialized to their resolved parameters and communication step (``mdof run --native``).
-    FMUs given by path are kept."""
+def _resolved(s: Scenario, core, params: dict) -> dict:
+    """``params`` with every String file parameter as an absolute path."""
+    from orchestrator.cosim.scenario import file_parameter
+
+    types = {p.name: p.type for p in core.ports()}
+    full = {}
+    for k, v in params.items():
+        if types.get(k) == "String":
+            f = file_parameter(v, s.base_dir)
+            v = str(f) if f is not None else v
+        full[k] = v
+    return full
+
+
+def as_native(s: Scenario, fmi3_build: bool = False) -> Scenario:
+    """A copy of scenario ``s`` whose components built from this source tree run on native
+    FMUs, a design point as data (docs/native.md): each component's FMU is the one native FMU
+    of its model at its communication step (:func:`orchestrator.export.native.step_fmus`,
+    compiled never more than once per FMI version and platform), and its parameter
+    ``description_file`` names the description file of its resolved parameters (written by
+    :func:`orchestrator.export.native.point_file`, milliseconds). FMUs given by path are kept.
+    """
+    from orchestrator.export import native
+
     out = copy.deepcopy(s)
+    cores = {c.MODEL: c for c in all_cores()}
     for name, comp in out.components.items():
         model = model_of(comp.fmu)
         if model is None:
             continue
-        comp.fmu = str(native_fmu(s, name, model, comp.parameters, comp.step_multiple,
-                                  fmi3_build, dest))
+        core = cores[model]
+        params = _resolved(s, core, comp.parameters)
+        h = s.step * comp.step_multiple
+        reexport = f"mdof build --native --scenario {s.name} (with your --set overrides)"
+        f2, f3 = native.step_fmus(core, h, reexport, params)
+        fmu = f3 if fmi3_build else f2
+        comp.fmu = str(fmu)
+        comp.parameters[native.FILE_PARAMETER] = str(
+            native.point_file(fmu, core, params, h, s.start, s.stop, reexport))
     return out

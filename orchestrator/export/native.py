@@ -739,3 +739,101 @@ def ensure_native(core: type[Core], params: dict[str, Any] | None, h: float | No
     ex = make_export(core, params, h, start, stop, reexport)
     return (write_archive(native_contents(ex, 2, full)[1], out2),
             write_archive(native_contents(ex, 3, full)[1], out3))
+
+
+# -- design points: one FMU per model and step, a description file per point ------------------
+_STEP_FMUS: dict[tuple, tuple[Path, Path]] = {}
+
+
+def step_fmus(core: type[Core], h: float, reexport: str,
+              params: dict[str, Any] | None = None) -> tuple[Path, Path]:
+    """The FMI 2 and FMI 3 native FMUs of ``core`` for the step ``h``, in
+    fmus/native/step/<export key>/: its own description at the defaults (at ``params`` when
+    the defaults cannot be described at ``h``), this machine's binary, no twin reference run.
+    Every design point of the model at this step runs on them with its own description file
+    (:func:`point_file`); built once (the binary comes from the compile cache)."""
+    memo = (core.MODEL, float(h), reexport)
+    got = _STEP_FMUS.get(memo)
+    if got is not None and got[0].is_file() and got[1].is_file():
+        return got
+    t0, t1, _ = core.DEFAULT_EXPERIMENT
+    defaults = {p.name: p.start for p in core.ports() if p.causality == "parameter"}
+    for own in (None, params):
+        values = {**defaults, **(own or {})}
+        dest = native_dir() / "step" / export_key(core, values, h, t0, t1, False)
+        try:
+            got = ensure_native(core, own, h, t0, t1, dest / f"{core.MODEL}.fmu",
+                                dest / "fmi3" / f"{core.MODEL}.fmu", reexport, full=False)
+        except MdofError:
+            if own is not None or params is None:
+                raise
+            continue
+        if own is None:
+            _STEP_FMUS[memo] = got
+        return got
+    raise AssertionError("unreachable")
+
+
+def point_export(core: type[Core], params: dict[str, Any], h: float, start: float,
+                 stop: float, reexport: str) -> Export:
+    """``core`` described at a design point, without probing: in its description file every
+    parameter is fixed at the point's value (:func:`description_text` ``all_fixed``)."""
+    full = {p.name: p.start for p in core.ports() if p.causality == "parameter"}
+    for k, v in params.items():
+        if k not in full:
+            raise MdofError(f"{core.MODEL}: unknown parameter {k!r}")
+        full[k] = v
+    try:
+        desc, flat, calc = _describe(core, full, h, start, stop)
+    except NotDescribable as exc:
+        raise MdofError(f"--native: component {core.MODEL}: {exc.element} (the native runtime "
+                        "cannot express it; use the pythonfmu FMU)") from None
+    except (ValueError, KeyError, TypeError) as exc:
+        raise MdofError(f"--native: {core.MODEL}: {exc}") from None
+    ex = Export(core, full, h, start, stop, desc, flat, calc, {}, [], reexport)
+    for p in core.ports():
+        if p.type == "String" and p.causality == "parameter":
+            v = str(full[p.name])
+            if ("/" in v or "\\" in v) and Path(v).is_file():
+                ex.shown[p.name] = Path(v).name
+    return ex
+
+
+def point_key(token: str, core: type[Core], params: dict[str, Any], h: float, start: float,
+              stop: float) -> str:
+    """What a point's description depends on: the FMU it is for (its token covers the core's
+    code, the runtime and the builder), the parameters (a file by its content), the step and
+    the experiment."""
+    d = hashlib.sha256(repr((token, core.MODEL, float(h), float(start), float(stop))).encode())
+    for k in sorted(params):
+        v = params[k]
+        d.update(f"\0{k}={v!r}".encode())
+        if isinstance(v, str) and ("/" in v or "\\" in v) and Path(v).is_file():
+            d.update(hashlib.sha256(Path(v).read_bytes()).digest())
+    return d.hexdigest()[:32]
+
+
+def points_dir() -> Path:
+    """Where the design points' description files go: ``<cache>/native/points``."""
+    return _cache_dir() / "points"
+
+
+def point_file(fmu: Path, core: type[Core], params: dict[str, Any], h: float, start: float,
+               stop: float, reexport: str) -> Path:
+    """The description file of ``core`` at ``params`` (file parameters as absolute paths),
+    step ``h`` and experiment [start, stop] for the native FMU ``fmu``: its
+    ``description_file``. Written once per point (content-addressed); no compile."""
+    from orchestrator.host.archive import md_attribute
+
+    token = md_attribute(fmu, "guid") or md_attribute(fmu, "instantiationToken") or ""
+    path = points_dir() / f"{core.MODEL}-{point_key(token, core, params, h, start, stop)}.txt"
+    if path.is_file():
+        return path
+    text = description_text(point_export(core, params, h, start, stop, reexport), token,
+                            all_fixed=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".txt")
+    with os.fdopen(fd, "wb") as f:
+        f.write(text.encode())
+    os.replace(tmp, path)
+    return path
