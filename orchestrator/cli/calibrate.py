@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from orchestrator.cli.fmus import add_fmus, chosen
 from orchestrator.cli.registry import command
 
 
@@ -26,6 +27,7 @@ def _calibrate(p: argparse.ArgumentParser):
                    help="the optimizer's limit of residual evaluations (default 40)")
     p.add_argument("--out", help="output folder (default: results/calibrate-<scenario>-<time>)")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
+    add_fmus(p)
 
     def run(a):
         from orchestrator.cosim.results import default_out
@@ -37,7 +39,7 @@ def _calibrate(p: argparse.ArgumentParser):
         out = Path(a.out) if a.out else default_out(f"calibrate-{Path(a.scenario).stem}")
         cal = calibrate(a.scenario, targets, a.fits, a.sets, workers=a.workers, out=out,
                         progress=not a.no_progress, max_evaluations=a.max_evaluations,
-                        scheduler=a.scheduler)
+                        scheduler=a.scheduler, fmus=chosen(a))
         print(cal.summary())
         print(f"\ncalibration.json, convergence.png and parameter-set-*.toml in {out}")
         return 0

@@ -8,6 +8,7 @@ import sys
 import warnings
 from pathlib import Path
 
+from orchestrator.cli.fmus import add_fmus, chosen
 from orchestrator.cli.registry import command
 from orchestrator.errors import MdofError
 
@@ -20,9 +21,7 @@ def _run(p: argparse.ArgumentParser):
                         "comp.step_multiple=N, SET.param=V (see docs/scenarios.md)")
     p.add_argument("--out", help="output folder (default: results/<scenario>-<time>)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--native", action="store_true",
-                   help="every component as a native FMU specialized to its parameters and step "
-                        "(docs/native.md)")
+    add_fmus(p, batch=False)
     p.add_argument("--realtime", nargs="?", type=float, const=1.0, default=None,
                    metavar="FACTOR", help="pace the run: FACTOR simulated s per wall s "
                    "(default 1.0); lateness statistics in summary.json (docs/master.md)")
@@ -38,7 +37,7 @@ def _run(p: argparse.ArgumentParser):
         from orchestrator.errors import DIVERGED, Interrupted
 
         s = load(a.scenario, a.sets)
-        if a.native:
+        if chosen(a, batch=False) == "native":
             from orchestrator.cosim.resolve import as_native
 
             s = as_native(s)
@@ -106,7 +105,7 @@ def _report(a) -> int:
     out = Path(a.out) if a.out else Path("results")
     if a.sets:
         raise MdofError("--set needs a scenario: mdof run SCENARIO --set KEY=VALUE")
-    build_report(out, progress=not a.no_progress, native=a.native)
+    build_report(out, progress=not a.no_progress, fmus=chosen(a))
     print(f"report: {out / 'report.md'} (also report.html, report.json)")
     return 0
 

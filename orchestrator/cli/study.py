@@ -8,6 +8,7 @@ import shutil
 from collections.abc import Callable
 from pathlib import Path
 
+from orchestrator.cli.fmus import add_fmus, chosen
 from orchestrator.cli.registry import command
 from orchestrator.cosim.results import default_out
 from orchestrator.errors import MdofError
@@ -55,9 +56,10 @@ def _ioc(a: argparse.Namespace) -> int:
                        _floats(a.beta) if a.beta else FIG_BETA, algs, sets)
     jobs = a.jobs or min(2, os.cpu_count() or 1)
     shutil.rmtree(out / "sweep", ignore_errors=True)  # the sweep's files of an earlier study
-    df = run_study(pts, jobs, sets, scheduler=a.scheduler, out=out / "sweep")
+    df = run_study(pts, jobs, sets, scheduler=a.scheduler, out=out / "sweep", fmus=chosen(a))
     df.to_csv(out / "fig5_11.csv", index=False)
     plot_study(df, out / "fig5_11.png")
+    print(f"{len(df)} points on the {df['fmus'].iloc[0]} FMUs")
     cols = ["panel", "algorithm", "Q_over_R_report", "beta", "status", "efficiency_pct",
             "force_pct"]
     print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
@@ -87,6 +89,7 @@ def _study(p: argparse.ArgumentParser):
                    help="instead: the Table 5-III comparison of the three ioc-*-35ms scenarios")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="override applied to every run (docs/scenarios.md)")
+    add_fmus(p)
 
     def run(a):
         return STUDIES[a.study](a)

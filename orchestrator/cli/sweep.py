@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from orchestrator.cli.fmus import add_fmus, chosen
 from orchestrator.cli.registry import command
 
 
@@ -25,6 +26,7 @@ def _sweep(p: argparse.ArgumentParser):
     p.add_argument("--max-points", type=int, default=None, metavar="N",
                    help="refuse sweeps of more points than this (default 100000)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_fmus(p)
 
     def run(a):
         from orchestrator.sweep import engine as sw
@@ -40,10 +42,12 @@ def _sweep(p: argparse.ArgumentParser):
             raise MdofError(f"--workers {a.workers}: expected 0 or more")
         s = sw.load(a.sweep, a.sets, **({"max_points": a.max_points} if a.max_points else {}))
         res = sw.run(s, out=a.out, workers=a.workers, scheduler=a.scheduler, resume=a.resume,
-                     outputs=a.outputs, progress=False if a.no_progress else None)
+                     outputs=a.outputs, progress=False if a.no_progress else None,
+                     fmus=chosen(a))
         counts = ", ".join(f"{n} {k}" for k, n in sorted(res.counts.items()))
         print(f"{s.name}: {len(s.points)} points ({counts}); {res.ran} runs in "
-              f"{res.wall_time_s:.1f} s; table in {res.out / 'results.csv'} and .parquet")
+              f"{res.wall_time_s:.1f} s on the {res.table['fmus'].iloc[0]} FMUs; table in "
+              f"{res.out / 'results.csv'} and .parquet")
         failed = res.table[res.table["status"] != "ok"]
         for _, row in failed.head(10).iterrows():
             print(f"  point {row['point']} {row['status']}: {row['error']}")

@@ -26,6 +26,8 @@ from orchestrator.host.archive import md_attribute
 FMI3_PREFIX = "fmi3:"
 NATIVE_PREFIX = "native:"
 NATIVE3_PREFIX = "native3:"
+FILE_PARAMETER = "description_file"  # a native FMU's description (export.native)
+BUILDS = ("pythonfmu", "native")
 _FRESH: set[tuple[str, str]] = set()  # (standard, model) checked against the source already
 
 
@@ -185,7 +187,7 @@ def as_native(s: Scenario, fmi3_build: bool = False) -> Scenario:
 
     out = copy.deepcopy(s)
     cores = {c.MODEL: c for c in all_cores()}
-    for name, comp in out.components.items():
+    for comp in out.components.values():
         model = model_of(comp.fmu)
         if model is None:
             continue
@@ -196,6 +198,27 @@ def as_native(s: Scenario, fmi3_build: bool = False) -> Scenario:
         f2, f3 = native.step_fmus(core, h, reexport, params)
         fmu = f3 if fmi3_build else f2
         comp.fmu = str(fmu)
-        comp.parameters[native.FILE_PARAMETER] = str(
+        comp.parameters[FILE_PARAMETER] = str(
             native.point_file(fmu, core, params, h, s.start, s.stop, reexport))
     return out
+
+
+def choose_build(requested: str | None) -> tuple[str, str | None]:
+    """The FMU build a batch job runs (``--fmus``): ``requested``, else native when a C
+    compiler is present, else pythonfmu. Returns (build, a line to print or None).
+
+    Raises MdofError for native without a compiler, or an unknown build.
+    """
+    from orchestrator import ccompile
+
+    if requested is not None and requested not in BUILDS:
+        raise MdofError(f"--fmus {requested}: pythonfmu or native")
+    cc = ccompile.c_compiler()
+    if requested == "native" and cc is None:
+        raise MdofError("--fmus native needs a C compiler (gcc, cc or $CC on PATH)")
+    if requested:
+        return requested, None
+    if cc is None:
+        return "pythonfmu", ("no C compiler (gcc, cc or $CC) found: running the pythonfmu FMUs "
+                             "(install gcc for the native fast path)")
+    return "native", None

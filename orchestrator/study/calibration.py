@@ -471,7 +471,7 @@ def _nan_none(a: np.ndarray) -> list:
 def calibrate(scenario: str | dict[str, Any], targets: Sequence[Target] | str | Path,
               fits: Sequence[FitParam | str], sets: Sequence[str] = (), workers: int = 1,
               out: str | Path | None = None, progress: bool = True, max_evaluations: int = 40,
-              scheduler: str | None = None) -> Calibration:
+              scheduler: str | None = None, fmus: str = "pythonfmu") -> Calibration:
     """Fit ``fits`` to ``targets`` by bounded least squares over the scenario's runs.
 
     Parameters
@@ -494,6 +494,8 @@ def calibrate(scenario: str | dict[str, Any], targets: Sequence[Target] | str | 
         The optimizer's limit of residual evaluations (each Jacobian adds one run a parameter).
     scheduler : str or None
         An existing Dask scheduler for the runs.
+    fmus : str
+        The FMU build the runs use (``pythonfmu`` or ``native``); calibration.json names it.
 
     Returns
     -------
@@ -516,7 +518,7 @@ def calibrate(scenario: str | dict[str, Any], targets: Sequence[Target] | str | 
     z0 = np.array([f.to_z(starts[f.key]) for f in fits])
     zlo = np.array([f.to_z(f.lo) for f in fits])
     zhi = np.array([f.to_z(f.hi) for f in fits])
-    with Batch(workers, scheduler) as batch:
+    with Batch(workers, scheduler, fmus) as batch:
         prob = _Problem(batch, scenario, sets, fits, targets, progress)
         jac_cache: dict[bytes, np.ndarray] = {}
 
@@ -542,7 +544,7 @@ def calibrate(scenario: str | dict[str, Any], targets: Sequence[Target] | str | 
     names = [f.key for f in fits]
     data: dict[str, Any] = {
         "scenario": scenario if isinstance(scenario, str) else str(scenario.get("name", "scenario")),
-        "sets": sets, "targets_file": tfile, "workers": workers,
+        "sets": sets, "targets_file": tfile, "workers": workers, "fmus": fmus,
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "fitted": {k: float(v) for f, v in zip(fits, p, strict=True) for k in f.keys},
         "parameters": st["parameters"],

@@ -146,7 +146,7 @@ def study_points(qr: Sequence[float] = FIG_QR, beta: Sequence[float] = FIG_BETA,
 
 def run_study(points: list[dict[str, Any]], jobs: int = 1, sets: Sequence[str] = (),
               progress: bool | None = None, scheduler: str | None = None,
-              out: str | Path | None = None) -> Any:
+              out: str | Path | None = None, fmus: str = "pythonfmu") -> Any:
     """Run the points (:func:`study_points`) through the sweep engine (:mod:`orchestrator.sweep.engine`).
 
     ``jobs`` worker processes of a Dask LocalCluster (1: in this process), or an existing
@@ -154,7 +154,9 @@ def run_study(points: list[dict[str, Any]], jobs: int = 1, sets: Sequence[str] =
     experiment, ground and frame (the same reference as :func:`efficiency_metrics`). The
     sweep's own files (``results.csv``/``.parquet``, ``points.jsonl``) go to ``out`` (default:
     a temporary folder, removed afterwards). Returns a pandas DataFrame, one row per point;
-    identical (scenario, overrides) are run once.
+    identical (scenario, overrides) are run once. ``fmus``: the FMU build that runs
+    (``pythonfmu`` or ``native``, :func:`orchestrator.sweep.engine.run`); the ``fmus`` column
+    names it.
     """
     import tempfile
 
@@ -167,11 +169,12 @@ def run_study(points: list[dict[str, Any]], jobs: int = 1, sets: Sequence[str] =
         for i, p in enumerate(points)], [], sw.Reference("uncontrolled", ("ground", "frame")))
     with tempfile.TemporaryDirectory(prefix="mdof_study_") as tmp:
         res = sw.run(sweep, out=out or tmp, workers=0 if jobs <= 1 and not scheduler else jobs,
-                     scheduler=scheduler, progress=progress)
+                     scheduler=scheduler, progress=progress, fmus=fmus)
     rows = []
     for p, (_, r) in zip(points, res.table.iterrows(), strict=True):
         row = {k: v for k, v in p.items() if k != "overrides"}
         row["Q_over_R_SI"] = q_over_r_si(p["Q_over_R_report"])
+        row["fmus"] = fmus
         row["status"] = r["status"]
         row["message"] = r["error"] if isinstance(r["error"], str) else ""
         for q in RESPONSES:

@@ -92,7 +92,8 @@ class Run:
         return self.data[var]
 
 
-def run_all(jobs: list[tuple[str, tuple[str, ...], str]], workers: int, out: Path) -> list[Run]:
+def run_all(jobs: list[tuple[str, tuple[str, ...], str]], workers: int, out: Path,
+            fmus: str = "pythonfmu") -> list[Run]:
     """Run the jobs as one sweep (:mod:`orchestrator.sweep.engine`: ``workers`` Dask worker
     processes, or this process for 1); their files, time series included, go to ``out``."""
     points = []
@@ -103,7 +104,7 @@ def run_all(jobs: list[tuple[str, tuple[str, ...], str]], workers: int, out: Pat
                                (*overrides, f"record.variables={json.dumps(record)}")))
     shutil.rmtree(out, ignore_errors=True)  # the runs of an earlier report
     res = sw.run(sw.Sweep("report", "the report's experiment set", points, [], None), out=out,
-                 workers=workers if workers > 1 else 0, outputs=True, progress=False)
+                 workers=workers if workers > 1 else 0, outputs=True, progress=False, fmus=fmus)
     runs = []
     for (name, _, label), p, (_, row) in zip(jobs, points, res.table.iterrows(), strict=True):
         if row["status"] == "failed":
@@ -401,20 +402,39 @@ def run_json(r: Run) -> dict[str, Any]:
             "peak_force_n": 0.0 if math.isnan(f) else f, "diverged": r.diverged}
 
 
-def native_overrides(name: str, overrides: tuple[str, ...]) -> tuple[str, ...]:
-    """``comp.fmu=...`` overrides that swap every component of a scenario for its native FMU
-    specialized to the scenario (:func:`orchestrator.cosim.resolve.as_native`)."""
+#: the report's self-check: one controlled scenario, 5 s of the record, on both builds
+CHECK_SCENARIO, CHECK_STOP, CHECK_TOL = "ioc-closed-35ms", 5.0, 1e-12
+
+
+def builds_agree(scenario: str = CHECK_SCENARIO, stop: float = CHECK_STOP) -> float:
+    """The largest difference between the pythonfmu and the native run of ``scenario`` (for
+    ``stop`` s), relative to each recorded signal's peak."""
+    from orchestrator.cosim.master import run as run_scenario
     from orchestrator.cosim.resolve import as_native
 
-    s = sc.load(name, list(overrides))
-    ns = as_native(s)
-    return tuple(f"{c}.fmu={ns.components[c].fmu}" for c in s.components
-                 if ns.components[c].fmu != s.components[c].fmu)
+    s = sc.load(scenario, [f"experiment.stop={stop!r}"])
+    a, b = run_scenario(s, progress=False).frame(), run_scenario(as_native(s),
+                                                                 progress=False).frame()
+    if list(a.columns) != list(b.columns) or len(a) != len(b):
+        return math.inf
+    worst = 0.0
+    for c in a.columns:
+        x, y = a[c].to_numpy(float), b[c].to_numpy(float)
+        peak = float(np.abs(x).max()) if len(x) else 0.0
+        d = float(np.abs(x - y).max()) if len(x) else 0.0
+        worst = max(worst, d / peak if peak > 0 else (0.0 if d == 0 else math.inf))
+    return worst
 
 
 def build_report(out: Path, workers: int = 2, progress: bool = True,
-                 stop: float | None = None, native: bool = False) -> dict[str, Any]:
+                 stop: float | None = None, fmus: str = "pythonfmu") -> dict[str, Any]:
     """Run the experiment set and write report.md, report.html, report.json and PNGs.
+
+    ``fmus``: the FMU build every run and the study use (``pythonfmu`` or ``native``: each
+    run a description file on the native FMUs, docs/native.md). With native FMUs the report
+    checks itself: :func:`builds_agree` on one controlled scenario must stay within
+    ``CHECK_TOL`` of each peak (report.json ``pythonfmu_native_max_rel_diff``), else
+    MdofError.
 
     ``stop`` shortens every run (and the study) to that many seconds: a quick check of the
     machinery, not the report's numbers.
@@ -432,13 +452,31 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
             + measurement.jobs())  # the shipped calibrated frame, not re-calibrated here
     short = () if stop is None else (f"experiment.stop={stop!r}",)
     jobs = [(n, (*o, *short), lbl) for n, o, lbl in jobs]
-    if native:  # the 14 runs on native FMUs; the Fig. 5-11 study stays on the pythonfmu FMUs
-        say("exporting the native FMUs of every run")
-        jobs = [(n, (*o, *native_overrides(n, o)), lbl) for n, o, lbl in jobs]
-    say(f"running {len(jobs)} scenarios on {workers} processes")
+    phases: dict[str, float] = {}
+    mark = [time.perf_counter()]
+
+    def phase(name: str) -> None:
+        now = time.perf_counter()
+        phases[name] = round(now - mark[0], 3)
+        mark[0] = now
+        say(f"{name}: {phases[name]:.1f} s")
+
+    agree = None
+    if fmus == "native":
+        say(f"self-check: {CHECK_SCENARIO} for {CHECK_STOP:g} s on the pythonfmu and the native "
+            "FMUs")
+        agree = builds_agree()
+        say(f"pythonfmu vs native: largest difference {agree:.2e} of each peak "
+            f"(limit {CHECK_TOL:g})")
+        if not agree <= CHECK_TOL:
+            raise MdofError(f"the native FMUs differ from the pythonfmu FMUs by {agree:.3g} of a "
+                            f"peak in {CHECK_SCENARIO} (limit {CHECK_TOL:g}): report not written")
+        phase("self-check")
+    say(f"running {len(jobs)} scenarios on {workers} processes ({fmus} FMUs)")
     with ThreadPoolExecutor(1) as pool:  # the analysis needs no run: beside the runs
         stability = pool.submit(stability_section, out)
-        runs = run_all(jobs, workers, out / "runs")
+        runs = run_all(jobs, workers, out / "runs", fmus)
+        phase(f"{len(jobs)} runs")
         stability_md = stability.result()
     ec = runs[:len(EL_CENTRO)]
     demos = runs[len(EL_CENTRO):len(EL_CENTRO) + len(DEMOS)]
@@ -447,7 +485,8 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
     say("Fig. 5-11 parameter study")
     points = (study_points(qr=FIG_QR[:5], beta=[0.0, 0.5, 1.0]) if stop is None
               else study_points(qr=[5e4], beta=[0.5], sets=short))
-    study = run_study(points, jobs=workers, progress=False)
+    study = run_study(points, jobs=workers, progress=False, fmus=fmus)
+    phase(f"Fig. 5-11 study ({len(points)} points)")
     study.to_csv(out / "fig5_11.csv", index=False)
     plot_study(study, out / "fig5_11.png")
     say("tables and figures")
@@ -529,12 +568,16 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
         *[f"![{DEMOS[k][2]}]({figs[f'demo_{k + 1}']})" for k in range(len(DEMOS))],
         "",
         f"Wall time {time.perf_counter() - t0:.0f} s for {len(jobs)} runs and "
-        f"{len(points)} study points.",
+        f"{len(points)} study points on the {fmus} FMUs"
+        + ("." if agree is None else f"; the native FMUs agree with the pythonfmu FMUs within "
+           f"{agree:.1e} of each peak ({CHECK_SCENARIO}, {CHECK_STOP:g} s)."),
     ]
     text = "\n".join(md) + "\n"
     (out / "report.md").write_text(text)
     (out / "report.html").write_text(_html(text, out))
-    data = {"modal": modal, "lqr": lqr, "model_against_measurement": against,
+    phase("tables and figures")
+    data = {"fmus": fmus, "pythonfmu_native_max_rel_diff": agree, "phases_s": phases,
+            "modal": modal, "lqr": lqr, "model_against_measurement": against,
             "runs": {r.name: run_json(r) for r in ec + [d for d in demos
                                                          if d.name not in by]}}
     (out / "report.json").write_text(json.dumps(data, indent=2))

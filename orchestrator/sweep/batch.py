@@ -33,13 +33,18 @@ class Batch:
         process, one run after the other (no Dask; FMU instances are reused between runs).
     scheduler : str or None
         ``tcp://host:port`` of an existing Dask scheduler instead (``workers`` is then ignored).
+    fmus : str
+        The FMU build the runs use: ``pythonfmu`` or ``native`` (a run as a description file,
+        :func:`orchestrator.sweep.engine.prepare`).
 
     Use as a context manager; the cluster starts on entry and stops on exit.
     """
 
-    def __init__(self, workers: int = 1, scheduler: str | None = None) -> None:
+    def __init__(self, workers: int = 1, scheduler: str | None = None,
+                 fmus: str = "pythonfmu") -> None:
         self.workers = workers
         self.scheduler = scheduler
+        self.fmus = fmus
         self.runs = 0  # runs executed so far
         self.client: Any = None
         self._stack = ExitStack()
@@ -63,7 +68,7 @@ class Batch:
 
     def prepare(self, runs: Sequence[Run]) -> list[Task]:
         """Resolve every run on the client (raises MdofError for one that cannot start)."""
-        return [prepare(scn, list(ov), "point", f"run-{self.runs + i}")[0]
+        return [prepare(scn, list(ov), "point", f"run-{self.runs + i}", self.fmus)[0]
                 for i, (scn, ov) in enumerate(runs)]
 
     def run(self, runs: Sequence[Run]) -> list[dict[str, Any]]:

@@ -26,7 +26,7 @@ from typing import Any
 
 from orchestrator.cosim import interrupt
 from orchestrator.cosim import scenario as sc
-from orchestrator.cosim.resolve import resolve_fmu
+from orchestrator.cosim.resolve import FILE_PARAMETER, as_native, resolve_fmu
 from orchestrator.cosim.results import default_out, package_versions
 from orchestrator.errors import MdofError
 from orchestrator.host.archive import read_file, release_snapshots, scrub_sys_path
@@ -71,14 +71,28 @@ class Task:
 
 
 def prepare(scenario: str | dict[str, Any], overrides: tuple[str, ...] | list[str] = (),
-            kind: str = "point", id_: str | None = None) -> tuple[Task, sc.Scenario]:
+            kind: str = "point", id_: str | None = None,
+            fmus: str = "pythonfmu") -> tuple[Task, sc.Scenario]:
     """Resolve one run on the client: its scenario data and every FMU and record it reads.
+
+    ``fmus = "native"``: the components built from this source tree run on native FMUs, the
+    point as a description file (:func:`orchestrator.cosim.resolve.as_native`); the FMU and
+    the description file travel to the workers as any other file.
 
     Raises MdofError for a run that cannot start (bad key, missing FMU or file).
     """
     s = sc.load(scenario, list(overrides))
     data = copy.deepcopy(s.source)
     data["name"] = s.name
+    if fmus == "native":
+        s = as_native(s)
+        for name, comp in s.components.items():
+            if FILE_PARAMETER in comp.parameters:
+                d = data["components"][name]
+                d["fmu"] = comp.fmu
+                d.setdefault("parameters", {})[FILE_PARAMETER] = comp.parameters[FILE_PARAMETER]
+    elif fmus != "pythonfmu":
+        raise MdofError(f"unknown FMU build {fmus!r}: pythonfmu or native")
     files, blobs = [], {}
     for name, comp in s.components.items():
         path = resolve_fmu(comp.fmu, s.base_dir).resolve()
@@ -127,9 +141,9 @@ def reference_data(ref: Reference, s: sc.Scenario) -> dict[str, Any]:
     return data
 
 
-def plan_tasks(sweep: Sweep, outputs: bool = False
+def plan_tasks(sweep: Sweep, outputs: bool = False, fmus: str = "pythonfmu"
                ) -> tuple[dict[str, Task], dict[str, str], dict[int, str]]:
-    """Resolve every point and reference run.
+    """Resolve every point and reference run (on the ``fmus`` build, see :func:`prepare`).
 
     Returns
     -------
@@ -151,7 +165,7 @@ def plan_tasks(sweep: Sweep, outputs: bool = False
                 refs[p.index] = points[p.id].ref
             continue
         try:
-            task, s = prepare(p.scenario, p.overrides)
+            task, s = prepare(p.scenario, p.overrides, fmus=fmus)
         except MdofError as exc:
             failed[p.id] = str(exc)
             continue
@@ -163,7 +177,7 @@ def plan_tasks(sweep: Sweep, outputs: bool = False
                 rid = run_id(sweep.reference.scenario,
                              [json.dumps(rdata, sort_keys=True, default=str)])
                 if rid not in tasks and rid not in failed:
-                    tasks[rid] = prepare(rdata, (), "reference", rid)[0]
+                    tasks[rid] = prepare(rdata, (), "reference", rid, fmus)[0]
             except MdofError as exc:
                 rid = run_id(sweep.reference.scenario, [p.id])
                 failed[rid] = f"reference run: {exc}"
@@ -289,7 +303,8 @@ def _read_rows(path: Path) -> dict[str, dict[str, Any]]:
 
 def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int | None = None,
         scheduler: str | None = None, resume: bool = False, outputs: bool = False,
-        progress: bool | None = None, overrides: list[str] | None = None) -> SweepRun:
+        progress: bool | None = None, overrides: list[str] | None = None,
+        fmus: str = "pythonfmu") -> SweepRun:
     """Run a sweep on Dask distributed and write its results table.
 
     Parameters
@@ -312,6 +327,10 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
         A progress bar on stderr (None: on a terminal).
     overrides : list of str
         ``KEY=VALUE`` applied to every point (when ``sweep`` is a name or path).
+    fmus : str
+        The FMU build that runs: ``pythonfmu`` (the design card's FMUs) or ``native`` (native
+        FMUs, each point a description file: docs/native.md). The table's ``fmus`` column and
+        ``sweep.json`` name it.
 
     Returns
     -------
@@ -329,7 +348,7 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
     log_path = out / "points.jsonl"
     if log_path.is_file() and not resume:
         raise MdofError(f"{out} already holds a sweep: use --resume or another --out")
-    tasks, unresolved, refs = plan_tasks(sweep, outputs)
+    tasks, unresolved, refs = plan_tasks(sweep, outputs, fmus)
     rows = _read_rows(log_path) if resume else {}
     todo = [t for t in tasks.values() if t.id not in rows
             or rows[t.id].get("status") in ("failed", "interrupted")
@@ -339,7 +358,8 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
     if log_path.is_file() and not log_path.read_bytes().endswith(b"\n"):
         with open(log_path, "a") as log:  # a line cut by an interruption stays a line of its own
             log.write("\n")
-    (out / "sweep.json").write_text(json.dumps(_provenance(sweep, refs), indent=2, default=str))
+    (out / "sweep.json").write_text(json.dumps({**_provenance(sweep, refs), "fmus": fmus},
+                                               indent=2, default=str))
     with open(log_path, "a") as log, tqdm(total=len(todo), desc=sweep.name, unit="run",
                                           disable=None if progress is None else not progress,
                                           file=sys.stderr) as bar:
@@ -366,6 +386,7 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
             with _dask_log(out / "dask.log"), _client(workers, scheduler) as client:
                 _submit_all(client, todo, record, bar)
     table = results_table(sweep, rows, refs)
+    table.insert(table.columns.get_loc("status"), "fmus", fmus)
     _write_tables(out, table, rows, refs)
     counts = {k: int(v) for k, v in table["status"].value_counts().items()}
     if interrupt.requested():
