@@ -50,6 +50,21 @@ static void log3cb(fmi3InstanceEnvironment e, fmi3Status s, fmi3String c, fmi3St
 
 #define NEED(x) do { if (!(x)) { fprintf(stderr, "failed: %s (%s)\n", #x, bin); return 2; } } while (0)
 
+/* the unzipped FMU's resources folder, from its binary's path (<fmu>/binaries/<platform>/
+ * <id>.so): as an FMI 2 file URI (uri != 0) or an FMI 3 path with a trailing separator */
+static char resources[4096];
+static const char *resources_of(const char *bin, int uri) {
+    size_t n = strlen(bin);
+    int cut = 0;
+    while (n > 0 && cut < 3) {
+        n--;
+        if (bin[n] == '/' || bin[n] == '\\') cut++;
+    }
+    snprintf(resources, sizeof resources, "%s%s%.*s%cresources%c", uri ? "file://" : "",
+             uri && bin[0] != '/' ? "/" : "", (int)n, bin, bin[n], bin[n]);
+    return resources;
+}
+
 static double input_value(double scale, int k, int i) {
     return scale * 1e-3 * sin(0.05 * (double)(k + 1) * (double)(i + 1));
 }
@@ -84,7 +99,7 @@ static int run2(const char *bin, const char *token, vlist *in, vlist *out, long 
     NEED(term = (fmi2TerminateTYPE *)SYM(lib, "fmi2Terminate"));
     NEED(freei = (fmi2FreeInstanceTYPE *)SYM(lib, "fmi2FreeInstance"));
     for (j = 0; j < 2; j++) {
-        NEED(c[j] = inst(j ? "b" : "a", fmi2CoSimulation, token, "file:///nowhere", &cb,
+        NEED(c[j] = inst(j ? "b" : "a", fmi2CoSimulation, token, resources_of(bin, 1), &cb,
                          fmi2False, fmi2False));
         NEED(setup(c[j], fmi2False, 0, 0.0, fmi2False, 0) == fmi2OK);
         NEED(enter(c[j]) == fmi2OK);
@@ -159,7 +174,7 @@ static int run3(const char *bin, const char *token, vlist *in, vlist *out, long 
     NEED(term = (fmi3TerminateTYPE *)SYM(lib, "fmi3Terminate"));
     NEED(freei = (fmi3FreeInstanceTYPE *)SYM(lib, "fmi3FreeInstance"));
     for (j = 0; j < 2; j++) {
-        NEED(c[j] = inst(j ? "b" : "a", token, NULL, fmi3False, fmi3False, fmi3False, fmi3False,
+        NEED(c[j] = inst(j ? "b" : "a", token, resources_of(bin, 0), fmi3False, fmi3False, fmi3False, fmi3False,
                          NULL, 0, NULL, log3cb, NULL));
         NEED(enter(c[j], fmi3False, 0, 0.0, fmi3False, 0) == fmi3OK);
         NEED(exit_(c[j]) == fmi3OK);
