@@ -15,14 +15,11 @@ from __future__ import annotations
 
 import math
 import zlib
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from fmu_kit.fmi3_vars import fmi3_variables
-
-if TYPE_CHECKING:
-    from orchestrator.export.native import Export
 
 FORMAT = 1
 DEFAULT_FILE = "description.txt"
@@ -51,12 +48,12 @@ def _rows(items: list[str], per_line: int) -> str:
     return "".join(" ".join(items[i:i + per_line]) + "\n" for i in range(0, len(items), per_line))
 
 
-def description_text(ex: Export, token: str, all_fixed: bool = False) -> str:
+def description_text(ex: Any, token: str, all_fixed: bool = False) -> str:
     """The description file of ``ex`` for the FMU of GUID / instantiation token ``token``.
 
     Parameters
     ----------
-    ex : Export
+    ex : orchestrator.export.native.Export
         The core described at its parameters, with the flags and rules found by probing.
     token : str
         The FMU's GUID (FMI 2) or instantiation token (FMI 3): the runtime refuses a file made
@@ -94,7 +91,7 @@ def description_text(ex: Export, token: str, all_fixed: bool = False) -> str:
     return body + f"end {zlib.crc32(body.encode()) & 0xFFFFFFFF:08x}\n"
 
 
-def _port(ex: Export, p: Any, all_fixed: bool) -> str:
+def _port(ex: Any, p: Any, all_fixed: bool) -> str:
     if p.causality == "parameter":
         value = ex.value(p.name)
         flags = FIXED if all_fixed else ex.flags.get(p.name, 0)
