@@ -818,14 +818,26 @@ def points_dir() -> Path:
     return _cache_dir() / "points"
 
 
+_TOKENS: dict[tuple[str, int, int], str] = {}
+
+
+def _token(fmu: Path) -> str:
+    """The GUID / instantiation token of a native FMU (read once per version of the file)."""
+    from orchestrator.host.archive import md_attribute
+
+    st = fmu.stat()
+    key = (str(fmu), st.st_mtime_ns, st.st_size)
+    if key not in _TOKENS:
+        _TOKENS[key] = md_attribute(fmu, "guid") or md_attribute(fmu, "instantiationToken") or ""
+    return _TOKENS[key]
+
+
 def point_file(fmu: Path, core: type[Core], params: dict[str, Any], h: float, start: float,
                stop: float, reexport: str) -> Path:
     """The description file of ``core`` at ``params`` (file parameters as absolute paths),
     step ``h`` and experiment [start, stop] for the native FMU ``fmu``: its
     ``description_file``. Written once per point (content-addressed); no compile."""
-    from orchestrator.host.archive import md_attribute
-
-    token = md_attribute(fmu, "guid") or md_attribute(fmu, "instantiationToken") or ""
+    token = _token(fmu)
     path = points_dir() / f"{core.MODEL}-{point_key(token, core, params, h, start, stop)}.txt"
     if path.is_file():
         return path

@@ -428,6 +428,14 @@ def builds_agree(scenario: str = CHECK_SCENARIO, stop: float = CHECK_STOP) -> fl
 
 def build_report(out: Path, workers: int = 2, progress: bool = True,
                  stop: float | None = None, fmus: str = "pythonfmu") -> dict[str, Any]:
+    """Run the experiment set and write report.md, report.html, report.json and PNGs
+    (:func:`_build_report`); the runs and the study share one pool of ``workers``."""
+    with sw.shared_pool(workers):
+        return _build_report(out, workers, progress, stop, fmus)
+
+
+def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
+                  fmus: str) -> dict[str, Any]:
     """Run the experiment set and write report.md, report.html, report.json and PNGs.
 
     ``fmus``: the FMU build every run and the study use (``pythonfmu`` or ``native``: each

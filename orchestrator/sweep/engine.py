@@ -214,11 +214,33 @@ def check_scheduler(address: str) -> None:
                         "wss://), a port 1-65535")
 
 
+_SHARED: dict[int, Any] = {}  # workers -> the client of a LocalCluster kept by shared_pool
+
+
+@contextmanager
+def shared_pool(workers: int) -> Iterator[None]:
+    """Keep one LocalCluster of ``workers`` processes for every sweep and batch run inside
+    (a report's runs and its study start it once, not once each). 1 or fewer: nothing."""
+    if workers <= 1 or workers in _SHARED:
+        yield
+        return
+    with _client(workers, None) as client:
+        _SHARED[workers] = client
+        try:
+            yield
+        finally:
+            _SHARED.pop(workers, None)
+
+
 @contextmanager
 def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
-    """A Dask client: on ``scheduler``, or on a LocalCluster of ``workers`` processes."""
+    """A Dask client: on ``scheduler``, or on a LocalCluster of ``workers`` processes (the
+    one :func:`shared_pool` keeps, when it keeps one of that size)."""
     from dask.distributed import Client, LocalCluster
 
+    if not scheduler and (workers or os.cpu_count() or 1) in _SHARED:
+        yield _SHARED[workers or os.cpu_count() or 1]
+        return
 
     scrub_sys_path()  # worker processes inherit sys.path
 
