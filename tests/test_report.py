@@ -22,7 +22,9 @@ def test_report_json_has_exactly_the_documented_shape(report):
     out, data = report
     j = json.loads((out / "report.json").read_text())
     assert j == json.loads(json.dumps(data))
-    assert set(j) == {"modal", "lqr", "runs", "model_against_measurement"}
+    assert set(j) == {"fmus", "pythonfmu_native_max_rel_diff", "phases_s", "modal", "lqr",
+                      "runs", "model_against_measurement"}
+    assert j["fmus"] == "pythonfmu" and j["pythonfmu_native_max_rel_diff"] is None
     m = j["model_against_measurement"]
     assert set(m) == {"uncontrolled", "reductions", "summary"}
     assert set(m["reductions"]) == {"open", "open-closed", "closed"}
@@ -58,3 +60,42 @@ def test_report_md_and_html_carry_every_figure(report):
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == len(images)
     assert "<table>" in html and "Table 5-III" in html
+
+
+@pytest.fixture(scope="module")
+def native_report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report_native")
+    return out, build_report(out, workers=2, progress=False, stop=3.0, fmus="native")
+
+
+def _numbers(x, path=""):
+    if isinstance(x, dict):
+        for k, v in x.items():
+            yield from _numbers(v, f"{path}.{k}")
+    elif isinstance(x, list):
+        for i, v in enumerate(x):
+            yield from _numbers(v, f"{path}[{i}]")
+    else:
+        yield path, x
+
+
+def test_native_report_equals_the_pythonfmu_report(report, native_report):
+    """Number by number within 1e-12 relative; the native report names its build and its
+    self-check (pythonfmu against native on ioc-closed-35ms, 5 s) is within 1e-12 of a peak."""
+    py = json.loads((report[0] / "report.json").read_text())
+    nat = json.loads((native_report[0] / "report.json").read_text())
+    assert nat["fmus"] == "native"
+    assert 0 <= nat["pythonfmu_native_max_rel_diff"] <= 1e-12
+    assert set(nat["phases_s"]) >= {"self-check", "tables and figures"}
+    skip = {"fmus", "pythonfmu_native_max_rel_diff", "phases_s"}
+    a = dict(_numbers({k: v for k, v in py.items() if k not in skip}))
+    b = dict(_numbers({k: v for k, v in nat.items() if k not in skip}))
+    assert a.keys() == b.keys()
+    for k, x in a.items():
+        y = b[k]
+        if isinstance(x, float) and isinstance(y, float):
+            assert abs(x - y) <= 1e-12 * max(abs(x), abs(y)), (k, x, y)
+        else:
+            assert x == y, k
+    md = (native_report[0] / "report.md").read_text()
+    assert "on the native FMUs" in md

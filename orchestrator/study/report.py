@@ -7,7 +7,9 @@ as PNG files beside them.
 
 report.json (SI units except the gains, which are in the report's units)::
 
-    {"modal": {"frequency_hz": [3], "damping_pct": [3]},
+    {"fmus": "pythonfmu" or "native", "pythonfmu_native_max_rel_diff": x or null,
+     "phases_s": {"<phase>": seconds, ...},
+     "modal": {"frequency_hz": [3], "damping_pct": [3]},
      "lqr": {"3": {"gain": [6], "frequency_hz": [3], "damping_pct": [3]}, "1": {...}},
      "runs": {"<scenario>": {"peak_displacement_m": [3], "peak_drift_m": [3],
               "peak_abs_acceleration_mps2": [3], "peak_force_n": x, "diverged": false}, ...}}
