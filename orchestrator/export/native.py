@@ -680,16 +680,50 @@ def build_native(ex: Export, dest2: Path, dest3: Path) -> tuple[Path, Path]:
     return out2, out3
 
 
-def build_all_native(dest: Path | None = None, only: Iterable[str] | None = None) -> list[Path]:
+REEXPORT = "mdof build --native --scenario SCENARIO (or mdof run --native)"
+
+
+def compile_runtimes(full: bool = True) -> None:
+    """Compile the generic runtime for FMI 2 and 3 on every platform with a compiler (in
+    parallel; cached, so only the first build compiles)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    src = _runtime_sources()
+    jobs = [(v, platform, cc) for v in (2, 3) for platform, cc in compilers().items()
+            if full or platform == "linux64"]
+    with ThreadPoolExecutor(max(1, min(len(jobs), os.cpu_count() or 1))) as pool:
+        list(pool.map(lambda j: compile_sources(
+            {**src, f"fmi{j[0]}.c": (SOURCES / f"fmi{j[0]}.c").read_bytes()},
+            f"fmi{j[0]}.c", j[1], j[2]), jobs))
+
+
+def _build_one(model: str, dest: str) -> list[Path]:
+    core = select_cores([model])[0]
+    d = Path(dest)
+    return list(ensure_native(core, None, None, None, None, d / f"{model}.fmu",
+                              d / "fmi3" / f"{model}.fmu", REEXPORT))
+
+
+def build_all_native(dest: Path | None = None, only: Iterable[str] | None = None,
+                     jobs: int | None = None) -> list[Path]:
     """Every core at its defaults and default step: ``dest``/<Name>.fmu (FMI 2) and
-    ``dest``/fmi3/<Name>.fmu (FMI 3); default ``dest`` fmus/native."""
+    ``dest``/fmi3/<Name>.fmu (FMI 3); default ``dest`` fmus/native.
+
+    The runtime is compiled first (once per FMI version and platform); then the models, each
+    its probing and its twin's reference run, on ``jobs`` processes (default: one per core).
+    """
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
     dest = Path(dest) if dest else native_dir()
-    out: list[Path] = []
-    for core in select_cores(only):
-        out += ensure_native(core, None, None, None, None, dest / f"{core.MODEL}.fmu",
-                             dest / "fmi3" / f"{core.MODEL}.fmu",
-                             "mdof build --native --scenario SCENARIO (or mdof run --native)")
-    return out
+    cores = select_cores(only)
+    compile_runtimes()
+    n = max(1, min(len(cores), jobs or os.cpu_count() or 1))
+    if n == 1 or "fork" not in multiprocessing.get_all_start_methods():
+        return [f for core in cores for f in _build_one(core.MODEL, str(dest))]
+    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("fork")) as pool:
+        done = list(pool.map(_build_one, [c.MODEL for c in cores], [str(dest)] * len(cores)))
+    return [f for pair in done for f in pair]
 
 
 def export_key(core: type[Core], params: dict[str, Any], h: float, start: float,
