@@ -367,7 +367,10 @@ components = ["ground", "frame"]
 [axes]
 "frame.K[1,1]" = [2.7e6, -1e9]
 """)
-    code = main(["sweep", str(f), "--workers", "0", "--out", str(tmp_path / "o"), "--no-progress"])
+    # pythonfmu: the point resolves and its reference run fails when it runs (on the native
+    # FMUs the design step refuses the point itself when it is resolved)
+    code = main(["sweep", str(f), "--workers", "0", "--out", str(tmp_path / "o"), "--no-progress",
+                 "--fmus", "pythonfmu"])
     out = capsys.readouterr().out
     assert code == 1
     assert "reference run" in out and "failed: points 1 have no reductions" in out
