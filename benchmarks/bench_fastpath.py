@@ -40,7 +40,8 @@ def _load() -> str:
 def _points(n: int) -> list[list[str]]:
     qr = np.geomspace(5e3, 5e6, max(2, int(np.sqrt(n))))
     scale = np.linspace(0.1, 0.4, max(2, -(-n // len(qr))))
-    return [[f"controller.Q_over_R={q!r}", f"ground.scale={s!r}"] for q in qr for s in scale][:n]
+    return [[f"controller.Q_over_R={float(q)!r}", f"ground.scale={float(s)!r}"]
+            for q in qr for s in scale][:n]
 
 
 def part_point(n: int) -> None:

@@ -164,8 +164,9 @@ def native_fmu(s: Scenario, name: str, model: str, params: dict, multiple: int =
 def _resolved(s: Scenario, core, params: dict) -> dict:
     """``params`` with every String file parameter as an absolute path."""
     from orchestrator.cosim.scenario import file_parameter
+    from orchestrator.export.description_file import interface
 
-    types = {p.name: p.type for p in core.ports()}
+    types = {p.name: p.type for p in interface(core)[0]}
     full = {}
     for k, v in params.items():
         if types.get(k) == "String":
@@ -185,12 +186,15 @@ def as_native(s: Scenario, fmi3_build: bool = False) -> Scenario:
     """
     from orchestrator.export import native
 
-    out = copy.deepcopy(s)
+    out = copy.copy(s)  # the components that change are copied; the rest is shared
+    out.components = dict(s.components)
     cores = {c.MODEL: c for c in all_cores()}
-    for comp in out.components.values():
+    for cname, comp in s.components.items():
         model = model_of(comp.fmu)
         if model is None:
             continue
+        comp = out.components[cname] = copy.copy(comp)
+        comp.parameters = dict(comp.parameters)
         core = cores[model]
         params = _resolved(s, core, comp.parameters)
         h = s.step * comp.step_multiple

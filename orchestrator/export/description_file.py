@@ -13,6 +13,8 @@ The binary is the same for every model; a design point is a file, not a compile.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import math
 import zlib
 from typing import Any
@@ -48,6 +50,28 @@ def _rows(items: list[str], per_line: int) -> str:
     return "".join(" ".join(items[i:i + per_line]) + "\n" for i in range(0, len(items), per_line))
 
 
+@functools.cache
+def interface(core: type) -> tuple[list, list]:
+    """(ports, FMI 3 variables) of a core class: the same for every description of it."""
+    ports = core.ports()
+    return ports, fmi3_variables(ports)
+
+
+_BIG: dict[bytes, str] = {}  # sha256 of the constant data -> their rows (records, noise)
+
+
+def _big_rows(big: np.ndarray) -> str:
+    """The ``big`` rows; the constant data of most design points are the same (a record at
+    another scale), so their text is made once per content."""
+    key = hashlib.sha256(big.tobytes()).digest()
+    text = _BIG.get(key)
+    if text is None:
+        if len(_BIG) > 64:
+            _BIG.clear()
+        text = _BIG[key] = _rows([hexfloat(v) for v in big.tolist()], 8)
+    return text
+
+
 def description_text(ex: Any, token: str, all_fixed: bool = False) -> str:
     """The description file of ``ex`` for the FMU of GUID / instantiation token ``token``.
 
@@ -63,13 +87,12 @@ def description_text(ex: Any, token: str, all_fixed: bool = False) -> str:
         (no rules; the numbers are the point's own), so a disagreeing parameter is refused.
     """
     f = ex.flat
-    ports = ex.core.ports()
+    ports, vars3 = interface(ex.core)
     out = [f"mdof-description {FORMAT}\n",
            f"model {quoted(ex.model)}\ntoken {quoted(token)}\nreexport {quoted(ex.reexport)}\n",
            f"experiment {hexfloat(ex.h)} {hexfloat(ex.start)} {hexfloat(ex.stop)}\n"]
     big = np.concatenate(f.big) if f.big else np.zeros(0)
     rules = [] if all_fixed else ex.rules
-    vars3 = fmi3_variables(ports)
     counts = (len(f.blocks), f.n_top, len(f.signals), f.n_states, len(f.ints), len(f.pool),
               big.size, len(ports), len(rules), len(vars3))
     out.append("counts " + " ".join(map(str, counts)) + "\n")
@@ -79,7 +102,7 @@ def description_text(ex: Any, token: str, all_fixed: bool = False) -> str:
                    f"{quoted(b['message'])}\n")
     out.append("ints\n" + _rows([str(i) for i in f.ints], 32))
     out.append("pool\n" + _rows([hexfloat(v) for v in f.pool], 8))
-    out.append("big\n" + _rows([hexfloat(v) for v in big.tolist()], 8))
+    out.append("big\n" + _big_rows(big))
     for p in ports:
         out.append(_port(ex, p, all_fixed))
     for r in rules:

@@ -57,7 +57,7 @@ from fmu_kit.ports import Core
 from orchestrator import ccompile, paths
 from orchestrator.errors import MdofError
 from orchestrator.export import fmi2, fmi3
-from orchestrator.export.description_file import DEFAULT_FILE, description_text
+from orchestrator.export.description_file import DEFAULT_FILE, description_text, interface
 from orchestrator.export.model_description import content_guid
 from orchestrator.export.models import select_cores
 from orchestrator.host.archive import write_archive
@@ -812,7 +812,7 @@ def point_export(core: type[Core], params: dict[str, Any], h: float, start: floa
                  stop: float, reexport: str) -> Export:
     """``core`` described at a design point, without probing: in its description file every
     parameter is fixed at the point's value (:func:`description_text` ``all_fixed``)."""
-    full = {p.name: p.start for p in core.ports() if p.causality == "parameter"}
+    full = {p.name: p.start for p in interface(core)[0] if p.causality == "parameter"}
     for k, v in params.items():
         if k not in full:
             raise MdofError(f"{core.MODEL}: unknown parameter {k!r}")
@@ -825,7 +825,7 @@ def point_export(core: type[Core], params: dict[str, Any], h: float, start: floa
     except (ValueError, KeyError, TypeError) as exc:
         raise MdofError(f"--native: {core.MODEL}: {exc}") from None
     ex = Export(core, full, h, start, stop, desc, flat, calc, {}, [], reexport)
-    for p in core.ports():
+    for p in interface(core)[0]:
         if p.type == "String" and p.causality == "parameter":
             v = str(full[p.name])
             if ("/" in v or "\\" in v) and Path(v).is_file():
