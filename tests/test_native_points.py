@@ -205,6 +205,9 @@ def test_no_compiler_falls_back_to_pythonfmu(tmp_path, monkeypatch):
                        capture_output=True, text=True, env=env)
     assert p.returncode == 0, p.stderr[-2000:]
     assert "no C compiler" in p.stderr and "on the pythonfmu FMUs" in p.stdout
+    import pandas as pd
+
+    assert set(pd.read_csv(tmp_path / "out" / "results.csv")["fmus"]) == {"pythonfmu"}
     q = subprocess.run([sys.executable, "-m", "orchestrator", "sweep", str(toml), "--fmus",
                         "native", "--out", str(tmp_path / "out2")],
                        capture_output=True, text=True, env=env)
