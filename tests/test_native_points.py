@@ -24,6 +24,7 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
 
 import orchestrator
+from orchestrator.cosim import resolve
 from orchestrator.cosim.resolve import as_native, choose_build
 from orchestrator.cosim.scenario import load
 from orchestrator.export import native
@@ -129,6 +130,7 @@ def test_design_points_equal_the_twin_and_compile_nothing(tmp_path, monkeypatch)
     monkeypatch.setenv("MDOF_FMU_DIR", str(tmp_path / "fmus"))
     monkeypatch.setenv("MDOF_COMPILE_LOG", str(log))
     monkeypatch.setattr(native, "_STEP_FMUS", {})
+    monkeypatch.setattr(resolve, "_FRESH", set())  # the pythonfmu FMUs: built in this folder
 
     def calls() -> int:  # the native runtime's compiles (the pythonfmu runs compile a shim)
         return len(_native_calls(log))
@@ -166,6 +168,7 @@ def test_sweep_compiles_as_much_as_a_short_one(tmp_path, monkeypatch):
     monkeypatch.setenv("MDOF_FMU_DIR", str(tmp_path / "fmus"))
     monkeypatch.setenv("MDOF_COMPILE_LOG", str(log))
     monkeypatch.setattr(native, "_STEP_FMUS", {})
+    monkeypatch.setattr(resolve, "_FRESH", set())  # the pythonfmu FMUs: built in this folder
 
     def sweep(n: int) -> sw.Sweep:
         pts = [sw.Point(i, "g", "uncontrolled", {}, ("experiment.stop=0.3",
