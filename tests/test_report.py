@@ -80,7 +80,8 @@ def _numbers(x, path=""):
 
 
 def test_native_report_equals_the_pythonfmu_report(report, native_report):
-    """Number by number within 1e-12 relative; the native report names its build and its
+    """Number by number within 1e-12 relative (a difference of percentages: of 100 points);
+    the native report names its build and its
     self-check (pythonfmu against native on ioc-closed-35ms, 5 s) is within 1e-12 of a peak."""
     py = json.loads((report[0] / "report.json").read_text())
     nat = json.loads((native_report[0] / "report.json").read_text())
@@ -94,7 +95,10 @@ def test_native_report_equals_the_pythonfmu_report(report, native_report):
     for k, x in a.items():
         y = b[k]
         if isinstance(x, float) and isinstance(y, float):
-            assert abs(x - y) <= 1e-12 * max(abs(x), abs(y)), (k, x, y)
+            # a "_diff" is a difference of two percentages (model - report, in points or %):
+            # it cancels digits, so it is held to 1e-12 of the 100-point scale, not of itself
+            scale = max(abs(x), abs(y), 100.0 if "_diff" in k else 0.0)
+            assert abs(x - y) <= 1e-12 * scale, (k, x, y)
         else:
             assert x == y, k
     md = (native_report[0] / "report.md").read_text()
