@@ -11,7 +11,8 @@ from orchestrator.errors import MdofError
 def add_fmus(p: argparse.ArgumentParser, batch: bool = True, native: bool = True) -> None:
     """The FMU build switch; ``batch``: the default is native when a C compiler is present."""
     default = ("default: native when a C compiler is present, else pythonfmu" if batch
-               else "default: pythonfmu, the design card's build")
+               else "default: pythonfmu, the design card's build, for a scenario; native when "
+                    "a C compiler is present for the report (no scenario)")
     p.add_argument("--fmus", choices=("pythonfmu", "native"), default=None,
                    help=f"the FMUs that run ({default}; native: docs/native.md)")
     if native:

@@ -1,24 +1,28 @@
 """``mdof build --native``: FMI 2.0 and FMI 3.0 co-simulation FMUs that need only libc and libm.
 
 Every core's :meth:`~fmu_kit.ports.Core.describe` (its equations at the exported parameters and
-step as a block graph, :mod:`fmu_kit.description`) is serialized into a generated C file
-``model_data.c``: block records, signal indices, a parameter pool (matrices, clamp bounds,
-scales, sample periods) and the constant data (record tables, pre-drawn noise), every double
-as a C99 hexadecimal literal (exact). One generic runtime (``native/mdof_runtime.c``, plain
-C99) executes it with one FMI 2 (``native/fmi2.c``) and one FMI 3 (``native/fmi3.c``)
-plumbing; each of those is the one translation unit of its FMU (it includes the runtime and
-the data), so only the FMI functions are exported and ``FMI2_FUNCTION_PREFIX`` /
-``FMI3_FUNCTION_PREFIX`` let several FMUs link into one program.
+step as a block graph, :mod:`fmu_kit.description`) is flattened (:func:`flatten`: block records,
+signal indices, a parameter pool of matrices, clamp bounds, scales and sample periods, and the
+constant data of records and pre-drawn noise) and written as a **description file**
+(:mod:`orchestrator.export.description_file`, every double exact). One generic runtime
+(``native/mdof_runtime.c`` and the file reader ``native/mdof_data.c``, plain C99) executes it
+with one FMI 2 (``native/fmi2.c``) and one FMI 3 (``native/fmi3.c``) plumbing: the binary is the
+same for every model (compiled once per FMI version and platform, cached) and the model is
+``resources/description.txt``; the String parameter ``description_file`` names another one.
+So a design point is data: :func:`step_fmus` gives the one FMU of a model at a step and
+:func:`point_file` a point's description file, in milliseconds and without a compile.
 
 What a parameter may change in the runtime is found by probing the core: it is described again
 at other values of that parameter; when the block structure and the constant data stay the
 same and every changed pool entry (and calculated parameter) is the parameter itself, its
 negative or proportional to it, those are its rules (``docs/native.md``, "What is tunable").
-Anything else needs the Python design step and is fixed at export.
+Anything else needs the Python design step: a new description.
 
 The interface (names, causality, units, descriptions, value references, FMI 3 arrays) is the
-pythonfmu twin's modelDescription with the exported parameter values as start values. Each FMU
-carries its sources and a reference result of its default experiment computed by the twin.
+pythonfmu twin's modelDescription with the exported parameter values as start values, plus
+``description_file``. A full build (``mdof build --native``) carries the sources, the win64
+binary where mingw is installed and a reference result of its default experiment computed by
+the twin.
 """
 
 from __future__ import annotations
