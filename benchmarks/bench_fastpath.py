@@ -50,22 +50,26 @@ def part_point(n: int) -> None:
     pts = _points(n)
     sw.prepare("ioc-closed-35ms", ["experiment.stop=5.0"], fmus="native")  # step FMUs built
     for fmus in ("native", "pythonfmu"):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for p in pts:
             sw.prepare("ioc-closed-35ms", ["experiment.stop=5.0", *p], fmus=fmus)
         dt = (time.perf_counter() - t0) / len(pts)
-        print(f"prepare one point ({fmus}): {1e3 * dt:.1f} ms (mean of {len(pts)})")
+        dc = (time.process_time() - c0) / len(pts)
+        print(f"prepare one point ({fmus}): {1e3 * dt:.1f} ms wall, {1e3 * dc:.1f} ms CPU (mean "
+              f"of {len(pts)})")
     sweep = sw.Sweep("bench-points", "", [sw.Point(i, "g", "ioc-closed-35ms", {},
                                                    ("experiment.stop=0.01", *p))
                                           for i, p in enumerate(_points(n + 7)[7:])], [], None)
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = sw.run(sweep, out=Path(tmp) / "s", workers=0, progress=False, fmus="native")
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     run = float(res.table["run_time_s"].sum())
-    print(f"sweep of {len(sweep.points)} new points of 10 steps in this process: {wall:.2f} s, "
-          f"stepping {run:.2f} s: {1e3 * (wall - run) / len(sweep.points):.1f} ms a point beyond "
-          f"its stepping (target 20 ms); {_load()}")
+    n = len(sweep.points)
+    print(f"sweep of {n} new points of 10 steps in this process: {wall:.2f} s wall, {cpu:.2f} s "
+          f"CPU, stepping {run:.2f} s: {1e3 * (wall - run) / n:.1f} ms wall, "
+          f"{1e3 * (cpu - run) / n:.1f} ms CPU a point beyond its stepping (target 20 ms); "
+          f"{_load()}")
 
 
 def part_build() -> None:
