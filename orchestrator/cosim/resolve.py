@@ -26,6 +26,8 @@ from orchestrator.host.archive import md_attribute
 FMI3_PREFIX = "fmi3:"
 NATIVE_PREFIX = "native:"
 NATIVE3_PREFIX = "native3:"
+FILE_PARAMETER = "description_file"  # a native FMU's description (export.native)
+BUILDS = ("pythonfmu", "native")
 _FRESH: set[tuple[str, str]] = set()  # (standard, model) checked against the source already
 
 
@@ -143,17 +145,10 @@ def native_fmu(s: Scenario, name: str, model: str, params: dict, multiple: int =
     """The native FMU of ``model`` specialized to ``params`` (file parameters resolved against
     the scenario's folder) at the step ``multiple`` x h of scenario ``s``; built into
     ``dest`` (default: a folder per export key under fmus/native/specialized) unless there."""
-    from orchestrator.cosim.scenario import file_parameter
     from orchestrator.export import native
 
     core = {c.MODEL: c for c in all_cores()}[model]
-    types = {p.name: p.type for p in core.ports()}
-    full = {}
-    for k, v in params.items():
-        if types.get(k) == "String":
-            f = file_parameter(v, s.base_dir)
-            v = str(f) if f is not None else v
-        full[k] = v
+    full = _resolved(s, core, params)
     h = s.step * multiple
     reexport = f"mdof build --native --scenario {s.name} (with your --set overrides)"
     if dest is None:
@@ -166,15 +161,68 @@ def native_fmu(s: Scenario, name: str, model: str, params: dict, multiple: int =
     return out3 if fmi3_build else out2
 
 
-def as_native(s: Scenario, fmi3_build: bool = False, dest: Path | None = None) -> Scenario:
-    """A copy of scenario ``s`` whose components built from this source tree are native FMUs
-    specialized to their resolved parameters and communication step (``mdof run --native``).
-    FMUs given by path are kept."""
-    out = copy.deepcopy(s)
-    for name, comp in out.components.items():
+def _resolved(s: Scenario, core, params: dict) -> dict:
+    """``params`` with every String file parameter as an absolute path."""
+    from orchestrator.cosim.scenario import file_parameter
+    from orchestrator.export.description_file import interface
+
+    types = {p.name: p.type for p in interface(core)[0]}
+    full = {}
+    for k, v in params.items():
+        if types.get(k) == "String":
+            f = file_parameter(v, s.base_dir)
+            v = str(f) if f is not None else v
+        full[k] = v
+    return full
+
+
+def as_native(s: Scenario, fmi3_build: bool = False) -> Scenario:
+    """A copy of scenario ``s`` whose components built from this source tree run on native
+    FMUs, a design point as data (docs/native.md): each component's FMU is the one native FMU
+    of its model at its communication step (:func:`orchestrator.export.native.step_fmus`,
+    compiled never more than once per FMI version and platform), and its parameter
+    ``description_file`` names the description file of its resolved parameters (written by
+    :func:`orchestrator.export.native.point_file`, milliseconds). FMUs given by path are kept.
+    """
+    from orchestrator.export import native
+
+    out = copy.copy(s)  # the components that change are copied; the rest is shared
+    out.components = dict(s.components)
+    cores = {c.MODEL: c for c in all_cores()}
+    for cname, comp in s.components.items():
         model = model_of(comp.fmu)
         if model is None:
             continue
-        comp.fmu = str(native_fmu(s, name, model, comp.parameters, comp.step_multiple,
-                                  fmi3_build, dest))
+        comp = out.components[cname] = copy.copy(comp)
+        comp.parameters = dict(comp.parameters)
+        core = cores[model]
+        params = _resolved(s, core, comp.parameters)
+        h = s.step * comp.step_multiple
+        reexport = f"mdof build --native --scenario {s.name} (with your --set overrides)"
+        f2, f3 = native.step_fmus(core, h, reexport, params)
+        fmu = f3 if fmi3_build else f2
+        comp.fmu = str(fmu)
+        comp.parameters[FILE_PARAMETER] = str(
+            native.point_file(fmu, core, params, h, s.start, s.stop, reexport))
     return out
+
+
+def choose_build(requested: str | None) -> tuple[str, str | None]:
+    """The FMU build a batch job runs (``--fmus``): ``requested``, else native when a C
+    compiler is present, else pythonfmu. Returns (build, a line to print or None).
+
+    Raises MdofError for native without a compiler, or an unknown build.
+    """
+    from orchestrator import ccompile
+
+    if requested is not None and requested not in BUILDS:
+        raise MdofError(f"--fmus {requested}: pythonfmu or native")
+    cc = ccompile.c_compiler()
+    if requested == "native" and cc is None:
+        raise MdofError("--fmus native needs a C compiler (gcc, cc or $CC on PATH)")
+    if requested:
+        return requested, None
+    if cc is None:
+        return "pythonfmu", ("no C compiler (gcc, cc or $CC) found: running the pythonfmu FMUs "
+                             "(install gcc for the native fast path)")
+    return "native", None

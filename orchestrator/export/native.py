@@ -1,24 +1,28 @@
 """``mdof build --native``: FMI 2.0 and FMI 3.0 co-simulation FMUs that need only libc and libm.
 
 Every core's :meth:`~fmu_kit.ports.Core.describe` (its equations at the exported parameters and
-step as a block graph, :mod:`fmu_kit.description`) is serialized into a generated C file
-``model_data.c``: block records, signal indices, a parameter pool (matrices, clamp bounds,
-scales, sample periods) and the constant data (record tables, pre-drawn noise), every double
-as a C99 hexadecimal literal (exact). One generic runtime (``native/mdof_runtime.c``, plain
-C99) executes it with one FMI 2 (``native/fmi2.c``) and one FMI 3 (``native/fmi3.c``)
-plumbing; each of those is the one translation unit of its FMU (it includes the runtime and
-the data), so only the FMI functions are exported and ``FMI2_FUNCTION_PREFIX`` /
-``FMI3_FUNCTION_PREFIX`` let several FMUs link into one program.
+step as a block graph, :mod:`fmu_kit.description`) is flattened (:func:`flatten`: block records,
+signal indices, a parameter pool of matrices, clamp bounds, scales and sample periods, and the
+constant data of records and pre-drawn noise) and written as a **description file**
+(:mod:`orchestrator.export.description_file`, every double exact). One generic runtime
+(``native/mdof_runtime.c`` and the file reader ``native/mdof_data.c``, plain C99) executes it
+with one FMI 2 (``native/fmi2.c``) and one FMI 3 (``native/fmi3.c``) plumbing: the binary is the
+same for every model (compiled once per FMI version and platform, cached) and the model is
+``resources/description.txt``; the String parameter ``description_file`` names another one.
+So a design point is data: :func:`step_fmus` gives the one FMU of a model at a step and
+:func:`point_file` a point's description file, in milliseconds and without a compile.
 
 What a parameter may change in the runtime is found by probing the core: it is described again
 at other values of that parameter; when the block structure and the constant data stay the
 same and every changed pool entry (and calculated parameter) is the parameter itself, its
 negative or proportional to it, those are its rules (``docs/native.md``, "What is tunable").
-Anything else needs the Python design step and is fixed at export.
+Anything else needs the Python design step: a new description.
 
 The interface (names, causality, units, descriptions, value references, FMI 3 arrays) is the
-pythonfmu twin's modelDescription with the exported parameter values as start values. Each FMU
-carries its sources and a reference result of its default experiment computed by the twin.
+pythonfmu twin's modelDescription with the exported parameter values as start values, plus
+``description_file``. A full build (``mdof build --native``) carries the sources, the win64
+binary where mingw is installed and a reference result of its default experiment computed by
+the twin.
 """
 
 from __future__ import annotations
@@ -57,19 +61,20 @@ from fmu_kit.ports import Core
 from orchestrator import ccompile, paths
 from orchestrator.errors import MdofError
 from orchestrator.export import fmi2, fmi3
+from orchestrator.export.description_file import DEFAULT_FILE, description_text, interface
 from orchestrator.export.model_description import content_guid
 from orchestrator.export.models import select_cores
 from orchestrator.host.archive import write_archive
 from orchestrator.version import __version__
 
 SOURCES = Path(__file__).resolve().parent / "native"
-RUNTIME = ("mdof_runtime.h", "mdof_runtime.c")
+RUNTIME = ("mdof_runtime.h", "mdof_runtime.c", "mdof_data.c")
+FILE_PARAMETER = "description_file"
+DESCRIPTION = f"resources/{DEFAULT_FILE}"
 FLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2", "-fPIC", "-shared",
          "-fvisibility=default")
 MINGW = "x86_64-w64-mingw32-gcc"
 CODES = {Lti: 1, Clamp: 2, Table: 3, Sequence: 4, DelayLine: 5, Trip: 6, Sampled: 7}
-CAUSALITY = {"parameter": 1, "calculatedParameter": 2, "input": 3, "output": 4}
-TYPES = {"Real": 1, "Integer": 2, "Boolean": 3, "String": 4}
 SET, NEG, RATIO = 1, 2, 3
 FIXED, NO_ZERO, NO_NEGATIVE = 1, 2, 4
 REFERENCE = "documentation/reference.csv"
@@ -442,76 +447,7 @@ def make_export(core: type[Core], params: dict[str, Any] | None = None, h: float
     return ex
 
 
-# -- generated C ------------------------------------------------------------------------------
-def _c_double(v: float) -> str:
-    if math.isnan(v):
-        return "NAN"
-    if math.isinf(v):
-        return "INFINITY" if v > 0 else "-INFINITY"
-    return float(v).hex()
-
-
-def _c_string(s: str) -> str:
-    out = s.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n")
-    return f'"{out}"'
-
-
-def _array(ctype: str, name: str, items: list[str], per_line: int = 4) -> str:
-    if not items:
-        items = ["0"] if ctype in ("double", "int") else ["{0}"]
-    lines = [", ".join(items[i:i + per_line]) for i in range(0, len(items), per_line)]
-    return f"static const {ctype} {name}[{len(items)}] = {{\n    " + ",\n    ".join(lines) + \
-        "\n};\n"
-
-
-def model_data(ex: Export, token: str) -> str:
-    """The generated ``model_data.c`` of ``ex``."""
-    f = ex.flat
-    ports = ex.core.ports()
-    blocks = []
-    for b in f.blocks:
-        blocks.append("{" + ", ".join(str(b[k]) for k in ("type", "n_in", "in", "n_out", "out", "n",
-                                                          "first", "in2", "out2", "s"))
-                      + ", {" + ", ".join(map(str, b["p"])) + "}, {"
-                      + ", ".join(map(str, b["big"])) + "}, "
-                      + _c_string(b["name"]) + ", " + _c_string(b["message"]) + "}")
-    port_items = []
-    for p in ports:
-        if p.causality == "parameter":
-            value = ex.value(p.name)
-        elif p.causality == "calculatedParameter":
-            value = ex.calc[p.name]
-        else:
-            value = p.start
-        sig = f.signals.get(p.name, -1) if p.causality in ("input", "output") else -1
-        num = 0.0 if p.type == "String" else float(value)
-        s = str(value) if p.type == "String" else ""
-        port_items.append(f"{{{_c_string(p.name)}, {CAUSALITY[p.causality]}, {TYPES[p.type]}, "
-                          f"{sig}, {_c_double(num)}, {_c_string(s)}, "
-                          f"{ex.flags.get(p.name, 0)}}}")
-    rules = [f"{{{r.port}, {r.kind}, {r.target}, {int(r.zero_inf)}, {_c_double(r.v0)}, "
-             f"{_c_double(r.p0)}}}" for r in ex.rules]
-    vars3 = [f"{{{_c_string(v.name)}, {v.index[0]}, {v.size}}}" for v in fmi3_variables(ports)]
-    big = np.concatenate(f.big) if f.big else np.zeros(0)
-    head = (f"/* {ex.model}: the description of {ex.core.__module__}.{ex.core.__name__} at the "
-            f"exported parameters, step h = {ex.h!r} s (generated by mdof build --native; the "
-            "format: docs/native.md). */\n\n")
-    model = (f"static const mdof_model MDOF_MODEL = {{\n    {_c_string(ex.model)}, {_c_string(token)}, "
-             f"{_c_string(ex.reexport)},\n    {_c_double(ex.h)}, {_c_double(ex.start)}, "
-             f"{_c_double(ex.stop)},\n    {len(f.blocks)}, {f.n_top}, {len(f.signals)}, "
-             f"{f.n_states}, {f.scratch},\n    blocks_, ints_, {len(f.pool)}, pool_, big_,\n    "
-             f"{len(ports)}, ports_, {len(ex.rules)}, rules_, {len(vars3)}, vars3_}};\n")
-    return (head
-            + _array("mdof_block", "blocks_", blocks, 1)
-            + _array("int", "ints_", [str(i) for i in f.ints], 16)
-            + _array("double", "pool_", [_c_double(v) for v in f.pool])
-            + _array("double", "big_", [_c_double(v) for v in big.tolist()])
-            + _array("mdof_port", "ports_", port_items, 1)
-            + _array("mdof_rule", "rules_", rules, 1)
-            + _array("mdof_var3", "vars3_", vars3, 1)
-            + "\n" + model)
-
-
+# -- FMI 3 build description ---------------------------------------------------------------
 def build_description3(model: str) -> str:
     return ('<?xml version="1.0" encoding="UTF-8"?>\n'
             '<fmiBuildDescription fmiVersion="3.0">\n'
@@ -552,10 +488,21 @@ def md2(ex: Export, guid: str) -> bytes:
     SubElement(sf, "File", {"name": "fmi2.c"})
     _experiment(root, ex)
     ports = {p.name: p for p in ex.core.ports()}
-    for sv in root.find("ModelVariables"):
+    mv = root.find("ModelVariables")
+    for sv in mv:
         p = ports[sv.get("name")]
         if p.causality == "parameter":
             sv[0].set("start", _fmt(ex.value(p.name), p.type))
+    # the description's file: value reference = number of ports (the runtime's FILE_VR)
+    sv = SubElement(mv, "ScalarVariable", {
+        "name": FILE_PARAMETER, "valueReference": str(len(ports)),
+        "description": FILE_NOTE, "causality": "parameter", "variability": "fixed",
+        "initial": "exact"})
+    SubElement(sv, "String", {"start": DEFAULT_FILE})
+    index = str(len(ports) + 1)
+    iu = root.find("ModelStructure/InitialUnknowns")
+    for u in iu if iu is not None else []:
+        u.set("dependencies", (u.get("dependencies", "") + " " + index).strip())
     indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8") + b"\n"
 
@@ -579,8 +526,21 @@ def md3(ex: Export, token: str) -> bytes:
             el.find("Start").set("value", str(vals[0]))
         else:
             el.set("start", " ".join(_fmt(x, p.type) for x in vals))
+    vr = str(len(fmi3_variables(ports)) + 1)  # the runtime's FILE_VR
+    el = SubElement(root.find("ModelVariables"), "String", {
+        "name": FILE_PARAMETER, "valueReference": vr, "description": FILE_NOTE,
+        "causality": "parameter", "variability": "fixed", "initial": "exact"})
+    SubElement(el, "Start", {"value": DEFAULT_FILE})
+    for u in root.find("ModelStructure"):
+        if u.tag == "InitialUnknown":
+            u.set("dependencies", (u.get("dependencies", "") + " " + vr).strip())
     indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8") + b"\n"
+
+
+FILE_NOTE = ("the description this FMU runs: a file of its resources folder (default: its own, "
+             "description.txt) or an absolute path; it names the parameter values it was made "
+             "for, and a fixed parameter set to another value is refused")
 
 
 def _fmt(v: Any, typ: str) -> str:
@@ -683,29 +643,35 @@ def _runtime_sources() -> dict[str, bytes]:
     return {name: (SOURCES / name).read_bytes() for name in RUNTIME}
 
 
-def native_contents(ex: Export, version: int) -> tuple[str, dict[str, bytes]]:
-    """(GUID / instantiation token, archive members) of the FMI ``version`` native FMU."""
+def native_contents(ex: Export, version: int, full: bool = True) -> tuple[str, dict[str, bytes]]:
+    """(GUID / instantiation token, archive members) of the FMI ``version`` native FMU.
+
+    The binary is the generic runtime (the same for every model, compiled once per FMI version
+    and platform, cached); the model is ``resources/description.txt``. ``full``: also the
+    pythonfmu twin's reference result and the win64 binary (``mdof build --native``); without
+    it (an FMU made for a scenario's step) only this machine's binary.
+    """
     main = f"fmi{version}.c"
     src = {**_runtime_sources(), main: (SOURCES / main).read_bytes()}
-    ref = twin_reference(ex)
     md = md2 if version == 2 else md3
-    placeholder = {**{f"sources/{k}": v for k, v in src.items()},
-                   "sources/model_data.c": model_data(ex, "{token}").encode(), REFERENCE: ref}
-    token = content_guid(md(ex, "{token}"), placeholder)
-    src["model_data.c"] = model_data(ex, token).encode()
     files: dict[str, bytes] = {f"sources/{k}": v for k, v in src.items()}
     if version == 3:
         files["sources/buildDescription.xml"] = build_description3(ex.model).encode()
-    files[REFERENCE] = ref
-    files[KEY_MEMBER] = (f"export key {export_key(ex.core, ex.params, ex.h, ex.start, ex.stop)}\n"
-                         f"re-export: {ex.reexport}\n").encode()
+    if full:
+        files[REFERENCE] = twin_reference(ex)
+    files[KEY_MEMBER] = (f"export key {export_key(ex.core, ex.params, ex.h, ex.start, ex.stop, full)}"
+                         f"\nre-export: {ex.reexport}\n").encode()
+    placeholder = {**files, DESCRIPTION: description_text(ex, "{token}").encode()}
+    token = content_guid(md(ex, "{token}"), placeholder)
+    files[DESCRIPTION] = description_text(ex, token).encode()
     plat = {"linux64": "x86_64-linux", "win64": "x86_64-windows"}
     for platform, cc in compilers().items():
+        if platform != "linux64" and not full:
+            continue
         lib = compile_sources(src, main, platform, cc)
         folder = platform if version == 2 else plat[platform]
         files[f"binaries/{folder}/{ex.model}{'.dll' if platform == 'win64' else '.so'}"] = lib
-    if "binaries/linux64/" not in "".join(files) and version == 2 or \
-            version == 3 and "binaries/x86_64-linux/" not in "".join(files):
+    if not any(k.startswith(("binaries/linux64/", "binaries/x86_64-linux/")) for k in files):
         raise MdofError("--native needs a C compiler (gcc or $CC)")
     files["modelDescription.xml"] = md(ex, token)
     return token, files
@@ -718,25 +684,60 @@ def build_native(ex: Export, dest2: Path, dest3: Path) -> tuple[Path, Path]:
     return out2, out3
 
 
-def build_all_native(dest: Path | None = None, only: Iterable[str] | None = None) -> list[Path]:
+REEXPORT = "mdof build --native --scenario SCENARIO (or mdof run --native)"
+
+
+def compile_runtimes(full: bool = True) -> None:
+    """Compile the generic runtime for FMI 2 and 3 on every platform with a compiler (in
+    parallel; cached, so only the first build compiles)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    src = _runtime_sources()
+    jobs = [(v, platform, cc) for v in (2, 3) for platform, cc in compilers().items()
+            if full or platform == "linux64"]
+    with ThreadPoolExecutor(max(1, min(len(jobs), os.cpu_count() or 1))) as pool:
+        list(pool.map(lambda j: compile_sources(
+            {**src, f"fmi{j[0]}.c": (SOURCES / f"fmi{j[0]}.c").read_bytes()},
+            f"fmi{j[0]}.c", j[1], j[2]), jobs))
+
+
+def _build_one(model: str, dest: str) -> list[Path]:
+    core = select_cores([model])[0]
+    d = Path(dest)
+    return list(ensure_native(core, None, None, None, None, d / f"{model}.fmu",
+                              d / "fmi3" / f"{model}.fmu", REEXPORT))
+
+
+def build_all_native(dest: Path | None = None, only: Iterable[str] | None = None,
+                     jobs: int | None = None) -> list[Path]:
     """Every core at its defaults and default step: ``dest``/<Name>.fmu (FMI 2) and
-    ``dest``/fmi3/<Name>.fmu (FMI 3); default ``dest`` fmus/native."""
+    ``dest``/fmi3/<Name>.fmu (FMI 3); default ``dest`` fmus/native.
+
+    The runtime is compiled first (once per FMI version and platform); then the models, each
+    its probing and its twin's reference run, on ``jobs`` processes (default: one per core).
+    """
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
     dest = Path(dest) if dest else native_dir()
-    out: list[Path] = []
-    for core in select_cores(only):
-        out += ensure_native(core, None, None, None, None, dest / f"{core.MODEL}.fmu",
-                             dest / "fmi3" / f"{core.MODEL}.fmu",
-                             "mdof build --native --scenario SCENARIO (or mdof run --native)")
-    return out
+    cores = select_cores(only)
+    compile_runtimes()
+    n = max(1, min(len(cores), jobs or os.cpu_count() or 1))
+    if n == 1 or "fork" not in multiprocessing.get_all_start_methods():
+        return [f for core in cores for f in _build_one(core.MODEL, str(dest))]
+    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("fork")) as pool:
+        done = list(pool.map(_build_one, [c.MODEL for c in cores], [str(dest)] * len(cores)))
+    return [f for pair in done for f in pair]
 
 
 def export_key(core: type[Core], params: dict[str, Any], h: float, start: float,
-               stop: float) -> str:
-    """What an export depends on: the core's carried sources, the runtime and this builder,
-    the parameters (a file parameter by its content), the step and the experiment."""
+               stop: float, full: bool = True) -> str:
+    """What an FMU archive depends on: the core's carried sources, the runtime and this
+    builder, the parameters of its own description (a file parameter by its content), the step
+    and the experiment, and whether it is a full build."""
     from orchestrator.export.closure import carried_files
 
-    d = hashlib.sha256(repr((core.MODEL, h, start, stop)).encode())
+    d = hashlib.sha256(repr((core.MODEL, h, start, stop, full)).encode())
     for rel, f in carried_files([core.__module__]):
         d.update(rel.encode() + b"\0" + f.read_bytes())
     for f in sorted(SOURCES.iterdir()):
@@ -762,17 +763,127 @@ def _key_of(fmu: Path) -> str | None:
 
 def ensure_native(core: type[Core], params: dict[str, Any] | None, h: float | None,
                   start: float | None, stop: float | None, out2: Path, out3: Path,
-                  reexport: str | None = None) -> tuple[Path, Path]:
+                  reexport: str | None = None, full: bool = True) -> tuple[Path, Path]:
     """The FMI 2 and FMI 3 native FMUs ``out2`` / ``out3`` of ``core`` at these parameters,
     built unless they exist with the same export key."""
     t0, t1, h0 = core.DEFAULT_EXPERIMENT
     h, start, stop = (float(h0 if h is None else h), float(t0 if start is None else start),
                       float(t1 if stop is None else stop))
-    full = {p.name: p.start for p in core.ports() if p.causality == "parameter"}
-    full.update(params or {})
-    key = export_key(core, full, h, start, stop)
+    values = {p.name: p.start for p in core.ports() if p.causality == "parameter"}
+    values.update(params or {})
+    key = export_key(core, values, h, start, stop, full)
     if _key_of(out2) == key and _key_of(out3) == key:
         return out2, out3
     ex = make_export(core, params, h, start, stop, reexport)
-    return (write_archive(native_contents(ex, 2)[1], out2),
-            write_archive(native_contents(ex, 3)[1], out3))
+    return (write_archive(native_contents(ex, 2, full)[1], out2),
+            write_archive(native_contents(ex, 3, full)[1], out3))
+
+
+# -- design points: one FMU per model and step, a description file per point ------------------
+_STEP_FMUS: dict[tuple, tuple[Path, Path]] = {}
+
+
+def step_fmus(core: type[Core], h: float, reexport: str,
+              params: dict[str, Any] | None = None) -> tuple[Path, Path]:
+    """The FMI 2 and FMI 3 native FMUs of ``core`` for the step ``h``, in
+    fmus/native/step/<export key>/: its own description at the defaults (at ``params`` when
+    the defaults cannot be described at ``h``), this machine's binary, no twin reference run.
+    Every design point of the model at this step runs on them with its own description file
+    (:func:`point_file`); built once (the binary comes from the compile cache)."""
+    memo = (core.MODEL, float(h), reexport)
+    got = _STEP_FMUS.get(memo)
+    if got is not None and got[0].is_file() and got[1].is_file():
+        return got
+    t0, t1, _ = core.DEFAULT_EXPERIMENT
+    defaults = {p.name: p.start for p in core.ports() if p.causality == "parameter"}
+    for own in (None, params):
+        values = {**defaults, **(own or {})}
+        dest = native_dir() / "step" / export_key(core, values, h, t0, t1, False)
+        try:
+            got = ensure_native(core, own, h, t0, t1, dest / f"{core.MODEL}.fmu",
+                                dest / "fmi3" / f"{core.MODEL}.fmu", reexport, full=False)
+        except MdofError:
+            if own is not None or params is None:
+                raise
+            continue
+        if own is None:
+            _STEP_FMUS[memo] = got
+        return got
+    raise AssertionError("unreachable")
+
+
+def point_export(core: type[Core], params: dict[str, Any], h: float, start: float,
+                 stop: float, reexport: str) -> Export:
+    """``core`` described at a design point, without probing: in its description file every
+    parameter is fixed at the point's value (:func:`description_text` ``all_fixed``)."""
+    full = {p.name: p.start for p in interface(core)[0] if p.causality == "parameter"}
+    for k, v in params.items():
+        if k not in full:
+            raise MdofError(f"{core.MODEL}: unknown parameter {k!r}")
+        full[k] = v
+    try:
+        desc, flat, calc = _describe(core, full, h, start, stop)
+    except NotDescribable as exc:
+        raise MdofError(f"--native: component {core.MODEL}: {exc.element} (the native runtime "
+                        "cannot express it; use the pythonfmu FMU)") from None
+    except (ValueError, KeyError, TypeError) as exc:
+        raise MdofError(f"--native: {core.MODEL}: {exc}") from None
+    ex = Export(core, full, h, start, stop, desc, flat, calc, {}, [], reexport)
+    for p in interface(core)[0]:
+        if p.type == "String" and p.causality == "parameter":
+            v = str(full[p.name])
+            if ("/" in v or "\\" in v) and Path(v).is_file():
+                ex.shown[p.name] = Path(v).name
+    return ex
+
+
+def point_key(token: str, core: type[Core], params: dict[str, Any], h: float, start: float,
+              stop: float) -> str:
+    """What a point's description depends on: the FMU it is for (its token covers the core's
+    code, the runtime and the builder), the parameters (a file by its content), the step and
+    the experiment."""
+    d = hashlib.sha256(repr((token, core.MODEL, float(h), float(start), float(stop))).encode())
+    for k in sorted(params):
+        v = params[k]
+        d.update(f"\0{k}={v!r}".encode())
+        if isinstance(v, str) and ("/" in v or "\\" in v) and Path(v).is_file():
+            d.update(hashlib.sha256(Path(v).read_bytes()).digest())
+    return d.hexdigest()[:32]
+
+
+def points_dir() -> Path:
+    """Where the design points' description files go: ``<cache>/native/points``."""
+    return _cache_dir() / "points"
+
+
+_TOKENS: dict[tuple[str, int, int], str] = {}
+
+
+def _token(fmu: Path) -> str:
+    """The GUID / instantiation token of a native FMU (read once per version of the file)."""
+    from orchestrator.host.archive import md_attribute
+
+    st = fmu.stat()
+    key = (str(fmu), st.st_mtime_ns, st.st_size)
+    if key not in _TOKENS:
+        _TOKENS[key] = md_attribute(fmu, "guid") or md_attribute(fmu, "instantiationToken") or ""
+    return _TOKENS[key]
+
+
+def point_file(fmu: Path, core: type[Core], params: dict[str, Any], h: float, start: float,
+               stop: float, reexport: str) -> Path:
+    """The description file of ``core`` at ``params`` (file parameters as absolute paths),
+    step ``h`` and experiment [start, stop] for the native FMU ``fmu``: its
+    ``description_file``. Written once per point (content-addressed); no compile."""
+    token = _token(fmu)
+    path = points_dir() / f"{core.MODEL}-{point_key(token, core, params, h, start, stop)}.txt"
+    if path.is_file():
+        return path
+    text = description_text(point_export(core, params, h, start, stop, reexport), token,
+                            all_fixed=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".txt")
+    with os.fdopen(fd, "wb") as f:
+        f.write(text.encode())
+    os.replace(tmp, path)
+    return path
