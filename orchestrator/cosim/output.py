@@ -1,18 +1,17 @@
 """A run's output folder: checked before the run, held by one writer, written atomically.
 
-* :func:`claim` checks the destination (not a file, not under a file, writable, a name the
-  file system takes) and takes ``.mdof.lock`` (the pid of the holder; a lock whose process is
-  gone is stale and taken over). A second writer on a folder a live run holds is refused.
+* :func:`claim` checks the destination (:func:`make_folder`: not a file, not under a file,
+  writable, a name the file system takes) and takes ``.mdof.lock`` (the pid of the holder; a
+  lock whose process is gone is stale and taken over). A second writer on a folder a live
+  run holds is refused.
 * :class:`CsvSink` streams ``results.csv`` while the run goes (a temporary name, renamed when
   complete), so memory stays bounded whatever the length of the run; it keeps the rows in
   memory for the Python API while they fit in :data:`KEEP_VALUES` values, else an evenly
   strided subset (for the plot).
-* :func:`write_text` writes a file under a temporary name and renames it.
 """
 
 from __future__ import annotations
 
-import errno
 import os
 from pathlib import Path
 
@@ -21,6 +20,7 @@ import numpy as np
 from orchestrator.cosim import interrupt
 from orchestrator.cosim.recorder import Columns, typed_empty
 from orchestrator.errors import MdofError
+from orchestrator.files import why as _why
 
 LOCK = ".mdof.lock"
 KEEP_VALUES = 5_000_000  # values kept in memory beside the streamed file (40 MB)
@@ -36,27 +36,23 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def _why(exc: OSError) -> str:
-    if exc.errno == errno.ENAMETOOLONG:
-        return "a name is too long for the file system"
-    return exc.strerror or str(exc)
-
-
 class Claim:
     """A held output folder; :meth:`release` removes the lock."""
 
-    def __init__(self, out: Path, created: bool) -> None:
+    def __init__(self, out: Path, created: list[Path]) -> None:
         self.out = out
         self.lock = out / LOCK
         self.created = created
 
     def release(self) -> None:
-        """Remove the lock, and the folder if this claim created it and nothing was written."""
+        """Remove the lock, and the folders this claim created if nothing was written there."""
         try:
             if self.lock.read_text().strip() == str(os.getpid()):
                 self.lock.unlink()
-            if self.created and not any(self.out.iterdir()):
-                self.out.rmdir()
+            for d in self.created:  # deepest first
+                if any(d.iterdir()):
+                    break
+                d.rmdir()
         except OSError:
             pass
 
@@ -67,28 +63,46 @@ class Claim:
         self.release()
 
 
-def claim(out: str | Path) -> Claim:
-    """Check ``out`` and take its lock (see the module docstring); MdofError if refused."""
+def make_folder(out: str | Path, option: str = "--out") -> list[Path]:
+    """Check the destination ``out`` (not a file, not under a file, writable, a name the file
+    system takes) and create it; returns the folders created, deepest first. ``option`` names
+    it in the MdofError of a refusal."""
     out = Path(out)
     try:
-        return _claim(out)
+        return _make_folder(out, option)
     except OSError as exc:  # e.g. a name too long even to look up
-        raise MdofError(f"--out {out}: cannot write there: {_why(exc)}") from None
+        raise MdofError(f"{option} {out}: cannot write there: {_why(exc)}") from None
 
 
-def _claim(out: Path) -> Claim:
+def _make_folder(out: Path, option: str) -> list[Path]:
     if out.exists() and not out.is_dir():
-        raise MdofError(f"--out {out}: is a file, not a folder")
+        raise MdofError(f"{option} {out}: is a file, not a folder")
     existing = next((p for p in out.parents if p.exists()), None)
     if existing is not None and not existing.is_dir():
-        raise MdofError(f"--out {out}: {existing} is a file, not a folder")
-    created = not out.exists()
+        raise MdofError(f"{option} {out}: {existing} is a file, not a folder")
+    created = [p for p in (out, *out.parents) if not p.exists()]
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise MdofError(f"--out {out}: cannot create the folder: {_why(exc)}") from None
+        raise MdofError(f"{option} {out}: cannot create the folder: {_why(exc)}") from None
     if not os.access(out, os.W_OK | os.X_OK):
-        raise MdofError(f"--out {out}: the folder is not writable")
+        raise MdofError(f"{option} {out}: the folder is not writable")
+    return created
+
+
+def claim(out: str | Path) -> Claim:
+    """Check ``out`` (:func:`make_folder`) and take its lock (see the module docstring);
+    MdofError if refused."""
+    out = Path(out)
+    created = make_folder(out)
+    try:
+        return _lock(out, created)
+    except MdofError:
+        Claim(out, created).release()
+        raise
+
+
+def _lock(out: Path, created: list[Path]) -> Claim:
     lock = out / LOCK
     for _ in range(2):
         try:
@@ -109,17 +123,6 @@ def _claim(out: Path) -> Claim:
             f.write(f"{os.getpid()}\n")
         return Claim(out, created)
     raise MdofError(f"--out {out}: cannot take the lock {lock}")
-
-
-def write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (a temporary name, then rename)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise MdofError(f"cannot write {path}: {_why(exc)}") from None
 
 
 def _quote(text: str) -> str:

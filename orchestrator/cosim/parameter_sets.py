@@ -9,12 +9,12 @@ and its default ``apply_to``; the scenario's own ``apply_to`` replaces the defau
 
 from __future__ import annotations
 
-import tomllib
 from pathlib import Path
 from typing import Any
 
 from orchestrator import paths
 from orchestrator.errors import MdofError
+from orchestrator.files import read_toml
 
 #: the shipped parameter sets
 PARAMETER_SETS = paths.PACKAGE / "parameter_sets"
@@ -44,10 +44,7 @@ def set_path(ref: str, base: Path | None = None) -> Path:
 def read_set(ref: str, base: Path | None = None) -> dict[str, Any]:
     """A parameter-set file as data: ``description``, ``apply_to`` (list), ``values`` (dict)."""
     p = set_path(ref, base)
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise MdofError(f"{p}: TOML syntax error: {exc}") from None
+    data = read_toml(p)
     values = data.get("values", {})
     apply_to = data.get("apply_to", [])
     if not isinstance(values, dict) or not isinstance(apply_to, list):

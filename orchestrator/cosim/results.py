@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import platform
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
@@ -170,10 +169,10 @@ class Result:
 
     def write_meta(self, out: Path) -> None:
         """summary.json, run.json (each atomically) and displacements.png into ``out``."""
-        from orchestrator.cosim.output import write_text
+        from orchestrator.files import write_json
 
-        write_text(out / "summary.json", json.dumps(self.summary(), indent=2))
-        write_text(out / "run.json", json.dumps(self.run_info(), indent=2, default=str))
+        write_json(out / "summary.json", self.summary())
+        write_json(out / "run.json", self.run_info())
         self.plot_displacements(out / "displacements.png")
 
     def plot_displacements(self, path: Path) -> None:

@@ -18,6 +18,7 @@ from typing import Any
 from orchestrator import paths
 from orchestrator.cosim import parameter_sets, schema
 from orchestrator.errors import MdofError
+from orchestrator.files import read_toml
 from structure_fmu.structure import damping_conflict
 
 RESERVED = {"experiment", "delay", "guard", "record", "step_multiple"}
@@ -113,20 +114,6 @@ def _read(ref: str | Path, seen: tuple[Path, ...] = ()) -> tuple[dict[str, Any],
         base.pop("name", None)  # a child without a name is named after its own file
         data = merge(base, data)
     return data, p.parent, p.stem
-
-
-def read_toml(p: Path) -> dict[str, Any]:
-    """A TOML file's data; MdofError for a file that cannot be read, is not UTF-8 or not TOML."""
-    try:
-        text = p.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise MdofError(f"{p}: not UTF-8 text (byte {exc.start}); save the file as UTF-8") from None
-    except OSError as exc:
-        raise MdofError(f"{p}: cannot read: {exc.strerror}") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise MdofError(f"{p}: TOML syntax error: {exc}") from None
 
 
 def merge(base: dict[str, Any], child: dict[str, Any]) -> dict[str, Any]:
@@ -268,6 +255,10 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
             raise MdofError(f"{where}: parameter set {sname!r} has the name of a component or "
                             "a reserved word: --set would be ambiguous; rename the set")
         targets = s.get("apply_to", [])
+        if not targets:
+            raise MdofError(f"{where}: parameter set {sname!r} reaches no component: give "
+                            "apply_to = [\"COMPONENT\", ...] (in the scenario or in the set's "
+                            "file)")
         for t in targets:
             if t not in comps:
                 raise MdofError(f"{where}: parameter_sets.{sname}.apply_to: unknown component "

@@ -35,6 +35,7 @@ from orchestrator.analysis.design import design_report
 from orchestrator.analysis.frf import acceleration_frfs, find_peaks_in_bands
 from orchestrator.cosim import scenario as sc
 from orchestrator.errors import MdofError
+from orchestrator.files import write_json
 from orchestrator.study import measurement
 from orchestrator.study.ioc_study import FIG_QR, plot_study, run_study, study_points
 from orchestrator.study.stability_section import stability_section
@@ -420,8 +421,15 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
     machinery, not the report's numbers.
     """
 
+    from orchestrator.cosim.output import claim
+
+    with claim(out):  # checked before the first run, held until the report is written
+        return _build_report(Path(out), workers, progress, stop, native)
+
+
+def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
+                  native: bool) -> dict[str, Any]:
     t0 = time.perf_counter()
-    out.mkdir(parents=True, exist_ok=True)
 
     def say(msg: str) -> None:
         if progress:
@@ -537,6 +545,6 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
     data = {"modal": modal, "lqr": lqr, "model_against_measurement": against,
             "runs": {r.name: run_json(r) for r in ec + [d for d in demos
                                                          if d.name not in by]}}
-    (out / "report.json").write_text(json.dumps(data, indent=2))
+    write_json(out / "report.json", data)
     say(f"wrote {out / 'report.md'}, report.html, report.json")
     return data

@@ -26,9 +26,11 @@ from typing import Any
 
 from orchestrator.cosim import interrupt
 from orchestrator.cosim import scenario as sc
+from orchestrator.cosim.output import claim
 from orchestrator.cosim.resolve import resolve_fmu
 from orchestrator.cosim.results import default_out, package_versions
 from orchestrator.errors import MdofError
+from orchestrator.files import json_text, write_json
 from orchestrator.host.archive import read_file, release_snapshots, scrub_sys_path
 from orchestrator.sweep import worker as sweep_worker
 from orchestrator.sweep.file import (  # noqa: F401  (the public names of a sweep, re-exported)
@@ -116,8 +118,7 @@ def reference_data(ref: Reference, s: sc.Scenario) -> dict[str, Any]:
                           "output_interval": s.output_interval or s.step}
     for cname, comp in r.components.items():
         data["components"][cname] = _absolute(comp, r.base_dir)
-    for sdata in data.get("parameter_sets", {}).values():  # already applied above
-        sdata["apply_to"] = []
+    data.pop("parameter_sets", None)  # already applied: the components above are resolved
     for cname in ref.components:
         if cname not in s.components:
             raise MdofError(f"reference.components: the point has no component {cname!r}")
@@ -326,56 +327,56 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
     if not isinstance(sweep, Sweep):
         sweep = load(sweep, overrides)
     out = Path(out) if out is not None else _default_out(sweep.name, resume)
-    log_path = out / "points.jsonl"
-    if log_path.is_file() and not resume:
-        raise MdofError(f"{out} already holds a sweep: use --resume or another --out")
-    tasks, unresolved, refs = plan_tasks(sweep, outputs)
-    rows = _read_rows(log_path) if resume else {}
-    todo = [t for t in tasks.values() if t.id not in rows
-            or rows[t.id].get("status") in ("failed", "interrupted")
-            or rows[t.id].get("files") != t.file_key
-            or (outputs and t.kind == "point" and not (out / "points" / f"{t.id}.parquet").is_file())]
-    out.mkdir(parents=True, exist_ok=True)
-    if log_path.is_file() and not log_path.read_bytes().endswith(b"\n"):
-        with open(log_path, "a") as log:  # a line cut by an interruption stays a line of its own
-            log.write("\n")
-    (out / "sweep.json").write_text(json.dumps(_provenance(sweep, refs), indent=2, default=str))
-    with open(log_path, "a") as log, tqdm(total=len(todo), desc=sweep.name, unit="run",
-                                          disable=None if progress is None else not progress,
-                                          file=sys.stderr) as bar:
-        def record(row: dict[str, Any]) -> None:
-            series = row.pop("_outputs", None)
-            if series is not None:
-                _write_series(out / "points" / f"{row['id']}.parquet", series)
-            rows[row["id"]] = row
-            log.write(json.dumps(row, default=str) + "\n")
-            log.flush()
+    with claim(out):  # checked before any point is resolved, held until the tables
+        log_path = out / "points.jsonl"
+        if log_path.is_file() and not resume:
+            raise MdofError(f"{out} already holds a sweep: use --resume or another --out")
+        tasks, unresolved, refs = plan_tasks(sweep, outputs)
+        rows = _read_rows(log_path) if resume else {}
+        todo = [t for t in tasks.values() if t.id not in rows
+                or rows[t.id].get("status") in ("failed", "interrupted")
+                or rows[t.id].get("files") != t.file_key
+                or (outputs and t.kind == "point" and not (out / "points" / f"{t.id}.parquet").is_file())]
+        if log_path.is_file() and not log_path.read_bytes().endswith(b"\n"):
+            with open(log_path, "a") as log:  # a line cut by an interruption stays a line of its own
+                log.write("\n")
+        write_json(out / "sweep.json", _provenance(sweep, refs))
+        with open(log_path, "a") as log, tqdm(total=len(todo), desc=sweep.name, unit="run",
+                                              disable=None if progress is None else not progress,
+                                              file=sys.stderr) as bar:
+            def record(row: dict[str, Any]) -> None:
+                series = row.pop("_outputs", None)
+                if series is not None:
+                    _write_series(out / "points" / f"{row['id']}.parquet", series)
+                rows[row["id"]] = row
+                log.write(json_text(row) + "\n")
+                log.flush()
 
-        ref_ids = set(refs.values())
-        for rid, err in unresolved.items():
-            record({"id": rid, "kind": "reference" if rid in ref_ids else "point",
-                    "status": "failed", "diverged": False, "error": err})
-        if todo and workers == 0 and not scheduler:
-            for t in todo:
-                row = sweep_worker.run_task(_payload(t), t.blobs)
-                if row["status"] == "interrupted" or interrupt.requested():
-                    break  # not recorded: --resume runs it again
-                record({**row, "files": t.file_key})
-                bar.update()
-        elif todo:
-            with _dask_log(out / "dask.log"), _client(workers, scheduler) as client:
-                _submit_all(client, todo, record, bar)
-    table = results_table(sweep, rows, refs)
-    _write_tables(out, table, rows, refs)
-    counts = {k: int(v) for k, v in table["status"].value_counts().items()}
-    if interrupt.requested():
-        from orchestrator.errors import Interrupted
+            ref_ids = set(refs.values())
+            for rid, err in unresolved.items():
+                record({"id": rid, "kind": "reference" if rid in ref_ids else "point",
+                        "status": "failed", "diverged": False, "error": err})
+            if todo and workers == 0 and not scheduler:
+                for t in todo:
+                    row = sweep_worker.run_task(_payload(t), t.blobs)
+                    if row["status"] == "interrupted" or interrupt.requested():
+                        break  # not recorded: --resume runs it again
+                    record({**row, "files": t.file_key})
+                    bar.update()
+            elif todo:
+                with _dask_log(out / "dask.log"), _client(workers, scheduler) as client:
+                    _submit_all(client, todo, record, bar)
+        table = results_table(sweep, rows, refs)
+        _write_tables(out, table, rows, refs)
+        counts = {k: int(v) for k, v in table["status"].value_counts().items()}
+        if interrupt.requested():
+            from orchestrator.errors import Interrupted
 
-        raise Interrupted(interrupt.requested(),
-                          f"interrupted by {interrupt.signal_name(interrupt.requested())}: "
-                          f"{counts.get('ok', 0)} of {len(sweep.points)} points done, table in "
-                          f"{out / 'results.csv'} (--resume runs the rest)")
-    return SweepRun(table, out, len(todo), counts, time.perf_counter() - t0)
+            raise Interrupted(interrupt.requested(),
+                              f"interrupted by {interrupt.signal_name(interrupt.requested())}: "
+                              f"{counts.get('ok', 0)} of {len(sweep.points)} points done, table in "
+                              f"{out / 'results.csv'} (--resume runs the rest)")
+        return SweepRun(table, out, len(todo), counts, time.perf_counter() - t0)
 
 
 def _submit_all(client: Any, todo: list[Task], record: Callable[[dict], None], bar: Any) -> None:
@@ -450,7 +451,7 @@ def results_table(sweep: Sweep, rows: dict[str, dict[str, Any]], refs: dict[int,
             for k, v in peaks.items():
                 n = k[len("peak:"):]
                 base = ref.get(k)
-                if base and any(matches(n, pat) for pat in sweep.reductions):
+                if base and v is not None and any(matches(n, pat) for pat in sweep.reductions):
                     reds[n] = 100.0 * (1.0 - v / base)
         groups: dict[str, list[float]] = {}
         for n, v in reds.items():

@@ -22,6 +22,7 @@ from orchestrator import paths
 from orchestrator.cosim import scenario as sc
 from orchestrator.cosim import schema
 from orchestrator.errors import MdofError
+from orchestrator.files import read_toml
 
 SWEEPS = paths.PACKAGE / "sweeps"
 SCENARIO_AXIS = "scenario"  # the one axis that is not a --set key: it varies the base scenario
@@ -109,7 +110,7 @@ def _read(ref: str | Path) -> tuple[dict[str, Any], Path, str]:
             raise MdofError(f"unknown sweep {str(ref)!r}; shipped: {', '.join(list_sweeps())}")
     if not p.is_file():
         raise MdofError(f"sweep file not found: {ref}")
-    return sc.read_toml(p), p.resolve().parent, p.stem
+    return read_toml(p), p.resolve().parent, p.stem
 
 
 def _scenario_ref(ref: Any, base: Path, where: str) -> str:

@@ -1,0 +1,118 @@
+"""Files the tool reads and writes, each rule written once.
+
+* :func:`read_text`: a file the user gives (scenario, sweep, parameter set, targets) as UTF-8
+  text, a byte-order mark skipped (spreadsheets and editors write one); a file that is missing,
+  a folder, unreadable or not UTF-8 is a one-line :class:`~orchestrator.errors.MdofError`.
+* :func:`read_toml`: the same, parsed as TOML.
+* :func:`write_text`: written under a temporary name, then renamed.
+* :func:`json_text` / :func:`write_json`: strict JSON, what every JSON file and ``--json``
+  output of the tool goes through. JSON has no NaN and no Infinity: a non-finite number is
+  written as null and listed, by its JSON Pointer, under the top-level key :data:`NON_FINITE`
+  with a note saying why (``docs/master.md``, "Files").
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import math
+import os
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from orchestrator.errors import MdofError
+
+BOM = "\ufeff"
+#: the key that lists the values written as null because they were not finite numbers
+NON_FINITE = "non_finite"
+NON_FINITE_NOTE = ("JSON has no NaN or Infinity: these values are not finite numbers and are "
+                   "written as null")
+
+
+def why(exc: OSError) -> str:
+    """An OSError in a few words (the file system's reason)."""
+    if exc.errno == errno.ENAMETOOLONG:
+        return "a name is too long for the file system"
+    return exc.strerror or str(exc)
+
+
+def read_text(path: str | Path, what: str = "") -> str:
+    """The UTF-8 text of ``path`` (a leading byte-order mark dropped); ``what`` prefixes the
+    message (``--targets``) of the MdofError for a file that cannot be read."""
+    p = Path(path)
+    where = f"{what} {p}" if what else str(p)
+    try:
+        data = p.read_bytes()
+    except IsADirectoryError:
+        raise MdofError(f"{where}: is a folder, not a file") from None
+    except FileNotFoundError:
+        raise MdofError(f"{where}: file not found") from None
+    except OSError as exc:
+        raise MdofError(f"{where}: cannot read: {why(exc)}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise MdofError(f"{where}: not UTF-8 text (byte {exc.start}); save the file as "
+                        "UTF-8") from None
+    return text[1:] if text.startswith(BOM) else text
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """A TOML file's data; MdofError for a file that cannot be read, is not UTF-8 or not TOML."""
+    text = read_text(path)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise MdofError(f"{path}: TOML syntax error: {exc}") from None
+
+
+def write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (a temporary name, then rename)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise MdofError(f"cannot write {path}: {why(exc)}") from None
+
+
+def _pointer(parts: tuple[str, ...]) -> str:
+    """A JSON Pointer (RFC 6901): ``/variables/frame.x[1]/peak``."""
+    return "".join("/" + p.replace("~", "~0").replace("/", "~1") for p in parts)
+
+
+def _finite(v: Any, at: tuple[str, ...], bad: dict[str, str]) -> Any:
+    """``v`` as plain JSON data: numpy values as Python ones, a non-finite float as None
+    (recorded in ``bad`` by its pointer)."""
+    if hasattr(v, "tolist") and not isinstance(v, str | bytes):  # numpy scalars and arrays
+        v = v.tolist()
+    if isinstance(v, float):
+        if math.isfinite(v):
+            return v
+        bad[_pointer(at)] = "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+        return None
+    if isinstance(v, dict):
+        return {str(k): _finite(x, (*at, str(k)), bad) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_finite(x, (*at, str(i)), bad) for i, x in enumerate(v)]
+    if v is None or isinstance(v, str | int | bool):
+        return v
+    return str(v)  # paths, dates, anything else: its text
+
+
+def json_text(data: Any, indent: int | None = None, **kw: Any) -> str:
+    """``data`` as strict JSON (see the module docstring); ``kw`` goes to :func:`json.dumps`."""
+    bad: dict[str, str] = {}
+    clean = _finite(data, (), bad)
+    if bad and isinstance(clean, dict):
+        earlier = clean.get(NON_FINITE)  # data read back from a file this wrote
+        known = earlier.get("values", {}) if isinstance(earlier, dict) else {}
+        clean[NON_FINITE] = {"note": NON_FINITE_NOTE, "values": {**known, **bad}}
+    return json.dumps(clean, indent=indent, allow_nan=False, **kw)
+
+
+def write_json(path: Path, data: Any, indent: int | None = 2) -> None:
+    """``data`` as strict JSON into ``path``, atomically."""
+    write_text(path, json_text(data, indent) + "\n")
