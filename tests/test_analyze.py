@@ -297,7 +297,7 @@ def test_cli_json_shape_and_exit_codes(capsys, tmp_path):
                       atol=1e-12)
     assert main(["analyze", "lqr-3modes-35ms-uncompensated", "--json", "--no-margins"]) == 1
     r = json.loads(capsys.readouterr().out)
-    assert r["stable"] is False and r["fastest"]["origin"] == "mode 3"
+    assert r["stable"] is False and r["least_decaying"]["origin"] == "mode 3"
     assert main(["analyze", "lqr-3modes-35ms", "--set", "controller.nope=1"]) == 2
 
 

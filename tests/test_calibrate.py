@@ -222,7 +222,7 @@ def test_bad_parameters_are_refused(capsys, good_targets, fit, sets, match, fmu_
     ("variable,metric,value,weight\n", "no targets"),
     ("variable,metric,value,weight\nframe.a[1],max,1.5,1\n", "metric 'max'"),
     ("variable,metric,value,weight\nframe.q[1],peak,1.5,1\n", "unknown variable 'frame.q[1]'"),
-    ("variable,metric,value,weight\nframe.a[1],peak,0,1\n", "must be non-zero"),
+    ("variable,metric,value,weight\nframe.a[1],peak,0,1\n", "a target must be > 0"),
     ("variable,metric,value,weight\nframe.a[1],peak,1.5,-1\n", "must be >= 0"),
     ("variable,metric,value,weight\nframe.a[1],peak,1.5,0\n", "every weight is 0"),
     ("variable,value\nframe.a[1],1.5\n", "lacks metric"),

@@ -14,7 +14,6 @@ from its composed closed loop (:mod:`orchestrator.analysis.closed_loop`; ``docs/
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +35,7 @@ from orchestrator.analysis.closed_loop import (
 )
 from orchestrator.cosim import scenario as sc
 from orchestrator.errors import MdofError
+from orchestrator.files import write_json
 
 
 # -- poles and modes ----------------------------------------------------------------------
@@ -45,12 +45,17 @@ def _s_of(mu: np.ndarray, dt: float) -> np.ndarray:
 
 
 def frame_poles(parts: dict[str, Part]) -> np.ndarray:
-    """The Frame's open-loop poles (Im > 0), by increasing magnitude: the structure's modes."""
+    """The Frame's open-loop poles, one per mode (mode i: undamped shape i, the frame core's
+    :class:`~structure_fmu.structure.Modal`): the pole with Im > 0 of an oscillating mode; for
+    an overdamped mode (two real poles) the real -omega_i, which no oscillatory closed-loop
+    pole is near, so that the mode is reported as having none."""
+    from structure_fmu.frame import FrameCore
+
     for p in parts.values():
         if p.model == "Frame":
-            s = p.open_loop_poles()
-            s = s[s.imag > 0]
-            return s[np.argsort(np.abs(s))]
+            m = FrameCore(p.params).structure.modal
+            return np.array([pr[0] if pr[0].imag > 0 else complex(-2 * np.pi * f)
+                             for pr, f in zip(m.poles, m.frequency_hz, strict=True)])
     return np.zeros(0, dtype=complex)
 
 
@@ -81,8 +86,8 @@ class LoopModes:
     def stable(self) -> bool:
         return self.spectral_radius < STABLE_RHO
 
-    def fastest(self) -> tuple[str, float]:
-        """(origin, rate 1/s) of the fastest-growing (least decaying) pole."""
+    def least_decaying(self) -> tuple[str, float]:
+        """(origin, rate 1/s) of the least decaying (or fastest-growing) pole: the largest |mu|."""
         i = int(np.argmax(np.abs(self.mu)))
         return self.origin[i], float(self.s[i].real) if np.isfinite(self.s[i]) else -np.inf
 
@@ -152,6 +157,9 @@ def loop_modes(cl: Composed, parts: dict[str, Part]) -> LoopModes:
 def modes_data(lm: LoopModes) -> tuple[list[dict], list[dict]]:
     """(structural modes, other poles) as plain data; the other poles' conjugates omitted."""
     modes = [_pole(sv, i + 1) for i, sv in enumerate(lm.mode_s)]
+    for m in modes:
+        if m["frequency_hz"] is None:
+            m["note"] = "no oscillatory pole: the mode is overdamped (two real poles)"
     taken = {j for j in lm.mode_index if j is not None}
     other = []
     for k, (m, sv) in enumerate(zip(lm.mu, lm.s, strict=True)):
@@ -503,21 +511,21 @@ def analyze(s: sc.Scenario, parts: dict[str, Part] | None = None, margins: bool 
 
     Keys: ``stable``, ``spectral_radius``, ``period_steps``, ``period_s``, ``small_signal``
     (components whose limits were taken as inactive), ``modes`` (the structure's modes 1-3),
-    ``other_poles``, ``fastest`` (the least-decaying pole), ``delay_margins`` (per delayed
+    ``other_poles``, ``least_decaying`` (the least-decaying pole), ``delay_margins`` (per delayed
     connection), ``classical_margins`` (per controller output), ``rms`` (white-noise runs).
     """
     parts = make_parts(s) if parts is None else parts
     cl = compose(s, parts)
     lm = loop_modes(cl, parts)
     modes, other = modes_data(lm)
-    origin, rate = lm.fastest()
+    origin, rate = lm.least_decaying()
     out: dict[str, Any] = {
         "scenario": s.name, "stable": lm.stable, "spectral_radius": lm.spectral_radius,
         "step_s": s.step, "period_steps": cl.period, "period_s": cl.dt,
         "states": len(cl.states), "small_signal": cl.small_signal,
         "exact": not cl.small_signal,
         "modes": modes, "other_poles": other,
-        "fastest": {"origin": origin, "rate_per_s": rate},
+        "least_decaying": {"origin": origin, "rate_per_s": rate},
     }
     if margins:
         out["delay_margins"] = {k: v.margin() for k, v in delay_margins(s, parts).items()}
@@ -565,8 +573,7 @@ def write_state_space(ss: dict[str, Any], out: Path) -> tuple[Path, Path]:
     out.mkdir(parents=True, exist_ok=True)
     npz, js = out / "closed_loop.npz", out / "closed_loop.json"
     np.savez(npz, A=ss["A"], B=ss["B"], C=ss["C"], D=ss["D"], dt=ss["dt"])
-    js.write_text(json.dumps({k: ss[k] for k in ("dt", "states", "inputs", "outputs",
-                                                  "small_signal")}, indent=1))
+    write_json(js, {k: ss[k] for k in ("dt", "states", "inputs", "outputs", "small_signal")}, 1)
     return npz, js
 
 
@@ -611,7 +618,7 @@ def preflight(s: sc.Scenario) -> dict[str, Any]:
     -------
     dict
         ``stable`` (None when the loop cannot be composed, ``reason`` then says why),
-        ``spectral_radius``, ``fastest`` ({origin, rate_per_s}), ``small_signal``, and
+        ``spectral_radius``, ``least_decaying`` ({origin, rate_per_s}), ``small_signal``, and
         ``warning``: one line when the loop is known to be unstable, else None.
     """
     try:
@@ -620,9 +627,9 @@ def preflight(s: sc.Scenario) -> dict[str, Any]:
         lm = loop_modes(cl, parts)
     except MdofError as exc:
         return {"stable": None, "reason": str(exc), "warning": None}
-    origin, rate = lm.fastest()
+    origin, rate = lm.least_decaying()
     out = {"stable": lm.stable, "spectral_radius": lm.spectral_radius,
-           "fastest": {"origin": origin, "rate_per_s": rate}, "small_signal": cl.small_signal,
+           "least_decaying": {"origin": origin, "rate_per_s": rate}, "small_signal": cl.small_signal,
            "warning": None}
     if not lm.stable:
         kind = " (small-signal)" if cl.small_signal else ""

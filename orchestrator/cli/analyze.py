@@ -7,9 +7,10 @@ expresses, a scenario error). Semantics: ``docs/analysis.md``.
 from __future__ import annotations
 
 import argparse
-import json
+from contextlib import nullcontext
 from pathlib import Path
 
+from orchestrator.cli.arguments import Assignment, Folder, Scenario
 from orchestrator.cli.registry import command
 
 
@@ -26,7 +27,8 @@ def _print(r: dict) -> None:
     print(f"\n{'mode':<5} {'f (Hz)':>8} {'zeta (%)':>9} {'rate (1/s)':>11}")
     for m in r["modes"]:
         print(f"{m['mode']:<5} {_fmt(m['frequency_hz'], '8.3f'):>8} "
-              f"{_fmt(m['damping_pct'], '9.3f'):>9} {_fmt(m['rate_per_s'], '11.4f'):>11}")
+              f"{_fmt(m['damping_pct'], '9.3f'):>9} {_fmt(m['rate_per_s'], '11.4f'):>11}"
+              + (f"  ({m['note']})" if m.get("note") else ""))
     osc = [p for p in r["other_poles"] if p["rate_per_s"] is not None][:8]
     if osc:
         print("\nother poles (slowest first):")
@@ -36,7 +38,7 @@ def _print(r: dict) -> None:
     zeros = sum(1 for p in r["other_poles"] if p["rate_per_s"] is None)
     if zeros:
         print(f"  ({zeros} poles at z = 0: delay cells and holds)")
-    origin, rate = r["fastest"]["origin"], r["fastest"]["rate_per_s"]
+    origin, rate = r["least_decaying"]["origin"], r["least_decaying"]["rate_per_s"]
     print(f"\nleast decaying: {origin}, rate {rate:+.4f} 1/s")
     for label, m in r.get("delay_margins", {}).items():
         iv = ", ".join(f"[{1e3 * a:.0f}, {1e3 * b:.0f}]" for a, b in m["stable_intervals_s"]) \
@@ -73,34 +75,36 @@ def _print(r: dict) -> None:
 @command("analyze", "stability, closed-loop modes, delay margins and rms of a scenario, "
                     "before it runs")
 def _analyze(p: argparse.ArgumentParser):
-    p.add_argument("scenario", help="shipped scenario name or TOML path")
+    p.add_argument("scenario", type=Scenario(), help="shipped scenario name or TOML path")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="override, as for mdof run")
+                   type=Assignment(), help="override, as for mdof run")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
-    p.add_argument("--out", help="folder for analysis.json, closed_loop.npz/.json, "
-                   "stability_map.png")
+    p.add_argument("--out", type=Folder(), help="folder for analysis.json, "
+                   "closed_loop.npz/.json, stability_map.png")
     p.add_argument("--no-margins", action="store_true", help="skip the delay and classical "
                    "margins (faster)")
 
     def run(a):
         from orchestrator.analysis import stability as st
         from orchestrator.analysis.closed_loop import make_parts
+        from orchestrator.cosim.output import claim
         from orchestrator.cosim.scenario import load
+        from orchestrator.files import json_text, write_json
 
         s = load(a.scenario, a.sets)
-        parts = make_parts(s)
-        r = st.analyze(s, parts, margins=not a.no_margins, classical=not a.no_margins)
-        if a.out:
-            out = Path(a.out)
-            out.mkdir(parents=True, exist_ok=True)
-            (out / "analysis.json").write_text(json.dumps(r, indent=2))
-            st.write_state_space(st.state_space(s, parts), out)
-            label = st.controlled_connection(s, parts)
-            if label is not None:
-                st.plot_stability_map({s.name: st.delay_scan(s, parts, label)},
-                                      out / "stability_map.png")
+        with claim(a.out) if a.out else nullcontext():
+            parts = make_parts(s)
+            r = st.analyze(s, parts, margins=not a.no_margins, classical=not a.no_margins)
+            if a.out:
+                out = Path(a.out)
+                write_json(out / "analysis.json", r)
+                st.write_state_space(st.state_space(s, parts), out)
+                label = st.controlled_connection(s, parts)
+                if label is not None:
+                    st.plot_stability_map({s.name: st.delay_scan(s, parts, label)},
+                                          out / "stability_map.png")
         if a.json:
-            print(json.dumps(r))
+            print(json_text(r))
         else:
             _print(r)
             if a.out:

@@ -8,17 +8,28 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from orchestrator.cli.arguments import Assignment, Fmu, Folder, Model, Scenario
 from orchestrator.cli.registry import command
 from orchestrator.errors import MdofError
 
 
+def _check_dest(dest: str | None) -> None:
+    """``--dest`` checked (and made) before anything is built: not a file, not under one,
+    writable (:func:`orchestrator.cosim.output.make_folder`)."""
+    if dest:
+        from orchestrator.cosim.output import make_folder
+
+        make_folder(dest, "--dest")
+
+
 def _builder(p: argparse.ArgumentParser, dest: str, build: Callable, what: str,
              where: Callable[[], str]) -> Callable:
-    p.add_argument("models", nargs="*", help="only these models (default: all)")
-    p.add_argument("--dest", help=f"output folder (default: {dest})")
+    p.add_argument("models", nargs="*", type=Model(), help="only these models (default: all)")
+    p.add_argument("--dest", type=Folder(), help=f"output folder (default: {dest})")
 
     def run(a):
         t0 = time.perf_counter()
+        _check_dest(a.dest)
         try:
             out: list[Path] = build(a.dest, a.models or None)
         except KeyError as exc:
@@ -54,10 +65,11 @@ def _build(p: argparse.ArgumentParser):
     p.add_argument("--native", action="store_true",
                    help="native FMI 2.0 and 3.0 FMUs (libc and libm only, docs/native.md) into "
                         "fmus/native/ and fmus/native/fmi3/")
-    p.add_argument("--scenario", help="with --native: every component of this scenario at its "
-                                      "resolved parameters and step, into fmus/native/<name>/")
+    p.add_argument("--scenario", type=Scenario(), help="with --native: every component of this "
+                   "scenario at its resolved parameters and step, into fmus/native/<name>/")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="with --scenario: overrides, as for mdof run")
+                   type=Assignment(), help="with --scenario: overrides, as for mdof run (the "
+                   "models' own FMUs are built at their defaults: --set needs --scenario)")
     plain = _builder(p, "fmus/", _build_fmi2, "FMUs", _shim)
 
     def run(a):
@@ -65,6 +77,14 @@ def _build(p: argparse.ArgumentParser):
             if a.scenario or a.sets:
                 raise MdofError("--scenario and --set need --native")
             return plain(a)
+        if a.sets and not a.scenario:
+            raise MdofError(f"--set {a.sets[0]}: needs --scenario: mdof build --native builds "
+                            "each model at its default parameters; --scenario SCENARIO --set "
+                            "KEY=VALUE builds a scenario's components at its values")
+        if a.scenario and a.models:
+            raise MdofError(f"--scenario {a.scenario} builds every component of the scenario: "
+                            f"give it or models ({' '.join(a.models)}), not both")
+        _check_dest(a.dest)
         t0 = time.perf_counter()
         if a.scenario:
             out = _build_native_scenario(a.scenario, a.sets, a.dest)
@@ -114,7 +134,7 @@ def _build3(p: argparse.ArgumentParser):
 
 @command("info", "list an FMU's variables (like fmpy info)")
 def _info(p: argparse.ArgumentParser):
-    p.add_argument("fmu", help="built FMU name (e.g. Frame) or path")
+    p.add_argument("fmu", type=Fmu(), help="built FMU name (e.g. Frame) or path")
 
     def run(a):
         from orchestrator.cosim.resolve import resolve_fmu

@@ -5,26 +5,39 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from orchestrator.cli.arguments import (
+    MAX_WORKERS,
+    Address,
+    Assignment,
+    Fit,
+    Folder,
+    Number,
+    Scenario,
+    Targets,
+)
 from orchestrator.cli.registry import command
 
 
 @command("calibrate", "model updating: fit parameters to measured peaks/rms (docs/calibration.md)")
 def _calibrate(p: argparse.ArgumentParser):
-    p.add_argument("scenario", help="shipped scenario name or TOML path")
-    p.add_argument("--targets", required=True, metavar="FILE",
+    p.add_argument("scenario", type=Scenario(), help="shipped scenario name or TOML path")
+    p.add_argument("--targets", required=True, metavar="FILE", type=Targets(),
                    help="CSV variable,metric,value,weight (metric peak or rms, SI); a shipped "
                         "name such as table-5-iii-uncontrolled also works")
     p.add_argument("--fit", dest="fits", action="append", default=[], metavar="PARAM=LO:HI",
-                   help="a fitted parameter by its --set name and bounds (optionally :START); "
-                        "repeat for several")
+                   type=Fit(), help="a fitted parameter by its --set name and bounds "
+                   "(optionally :START), e.g. frame.K[1,1]=1e6:1e7; keys joined by commas share "
+                   "one value; repeat for several (docs/calibration.md)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="override applied to every run (docs/scenarios.md)")
-    p.add_argument("--workers", type=int, default=1,
+                   type=Assignment(), help="override applied to every run (docs/scenarios.md)")
+    p.add_argument("--workers", type=Number(1, MAX_WORKERS, integer=True), default=1,
                    help="Dask worker processes for the runs (default 1: in this process)")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="an existing Dask cluster")
-    p.add_argument("--max-evaluations", type=int, default=40,
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", type=Address(),
+                   help="an existing Dask cluster")
+    p.add_argument("--max-evaluations", type=Number(1, 100_000, integer=True), default=40,
                    help="the optimizer's limit of residual evaluations (default 40)")
-    p.add_argument("--out", help="output folder (default: results/calibrate-<scenario>-<time>)")
+    p.add_argument("--out", type=Folder(), help="output folder (default: "
+                   "results/calibrate-<scenario>-<time>)")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
 
     def run(a):

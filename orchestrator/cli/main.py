@@ -10,6 +10,7 @@ import argparse
 import sys
 import tempfile
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 
 from orchestrator import errors
@@ -41,16 +42,38 @@ def _traceback_file(out: str | None) -> Path:
     return Path(name)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``mdof``; returns the exit code (:mod:`orchestrator.errors`)."""
-    parser = argparse.ArgumentParser(prog="mdof", description=DESCRIPTION)
-    sub = parser.add_subparsers(dest="cmd", metavar="COMMAND")
+class UsageError(Exception):
+    """A command line argparse refuses: the one line to print."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, its refusals one line (``mdof run: error: ...``) and exit code 2 from
+    :func:`main`, not a usage block and SystemExit."""
+
+    def error(self, message: str):  # type: ignore[override]
+        raise UsageError(f"{self.prog}: error: {message} (see {self.prog} --help)")
+
+
+def parser() -> tuple[argparse.ArgumentParser, dict[str, Callable]]:
+    """The ``mdof`` parser, from the registry, and each command's runner by name."""
+    p = Parser(prog="mdof", description=DESCRIPTION)
+    sub = p.add_subparsers(dest="cmd", metavar="COMMAND")
     runners = {}
     for name, (help_, fn) in COMMANDS.items():
         runners[name] = fn(sub.add_parser(name, help=help_, description=help_))
-    a = parser.parse_args(argv)
-    if a.cmd is None:
-        a = parser.parse_args(["run", *(argv or [])])
+    return p, runners
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``mdof``; returns the exit code (:mod:`orchestrator.errors`)."""
+    p, runners = parser()
+    try:
+        a = p.parse_args(argv)
+        if a.cmd is None:
+            a = p.parse_args(["run", *(argv or [])])
+    except UsageError as exc:
+        print(exc, file=sys.stderr)
+        return errors.BAD_INPUT
     try:
         with interrupt.handled():
             code = int(runners[a.cmd](a) or 0)

@@ -28,9 +28,12 @@ import numpy as np
 from orchestrator.cosim import interrupt
 from orchestrator.cosim import scenario as sc
 from orchestrator.errors import MdofError
+from orchestrator.files import json_text, read_text, write_text
 
 #: the metrics a target can name
 METRICS = ("peak", "rms")
+#: the columns of a targets file (weight optional)
+COLUMNS = ("variable", "metric", "value", "weight")
 #: the shipped target files
 TARGETS = Path(__file__).resolve().parent / "targets"
 #: a parameter is poorly identified when no target's elasticity reaches this (|d ln y / d ln p|)
@@ -78,8 +81,8 @@ class Target:
 class FitParam:
     """A fitted parameter: its ``--set`` name, bounds and start (None: the scenario's value).
 
-    ``key`` may name several ``--set`` keys separated by commas (``frame.modal_damping[2],
-    frame.modal_damping[3]``): one fitted value given to all of them.
+    ``key`` may name several ``--set`` keys separated by commas outside brackets
+    (``frame.K[1,2],frame.K[2,1]``): one fitted value given to all of them.
     """
 
     key: str
@@ -90,7 +93,7 @@ class FitParam:
     @property
     def keys(self) -> list[str]:
         """The ``--set`` keys the value goes to."""
-        return [k.strip() for k in self.key.split(",")]
+        return split_keys(self.key)
 
     @property
     def log(self) -> bool:
@@ -125,13 +128,42 @@ def _float(text: str, what: str) -> float:
     return v
 
 
+def split_keys(text: str) -> list[str]:
+    """The ``--set`` keys of a ``--fit``: split at the commas outside brackets, so that
+    ``frame.K[1,1]`` is one key and ``frame.K[1,2],frame.K[2,1]`` two. ValueError for an empty
+    key or unbalanced brackets."""
+    keys, depth, cur = [], 0, ""
+    for ch in text:
+        depth += (ch == "[") - (ch == "]")
+        if depth < 0:
+            raise ValueError("a ']' without its '['")
+        if ch == "," and depth == 0:
+            keys.append(cur.strip())
+            cur = ""
+        else:
+            cur += ch
+    keys.append(cur.strip())
+    if depth:
+        raise ValueError("a '[' without its ']'")
+    if not all(keys):
+        raise ValueError("an empty key (two commas, or one at an end)")
+    return keys
+
+
 def parse_fit(text: str) -> FitParam:
-    """``KEY=LO:HI`` or ``KEY=LO:HI:START`` (a ``--fit`` argument)."""
+    """``KEYS=LO:HI`` or ``KEYS=LO:HI:START`` (a ``--fit`` argument; grammar in
+    docs/calibration.md)."""
+    if not isinstance(text, str):
+        raise MdofError(f"--fit {text!r}: expected a PARAM=LO:HI string")
     key, eq, rng = text.partition("=")
     key = key.strip()
     parts = rng.split(":")
     if not eq or not key or len(parts) not in (2, 3):
         raise MdofError(f"--fit {text!r}: expected PARAM=LO:HI or PARAM=LO:HI:START")
+    try:
+        split_keys(key)
+    except ValueError as exc:
+        raise MdofError(f"--fit {text!r}: {exc} in {key!r}") from None
     lo = _float(parts[0], f"--fit {key}: LO")
     hi = _float(parts[1], f"--fit {key}: HI")
     if lo >= hi:
@@ -145,32 +177,40 @@ def parse_fit(text: str) -> FitParam:
 def read_targets(path: str | Path) -> list[Target]:
     """A targets CSV: header ``variable,metric,value,weight``, one measured quantity a row.
 
-    Lines starting with ``#`` are comments; ``weight`` is optional (default 1, >= 0). Values are
-    SI and must be non-zero (the errors are relative).
+    UTF-8 (a byte-order mark, as spreadsheets write it, is skipped); lines starting with ``#``
+    are comments; ``weight`` is optional (default 1, >= 0); every row has the header's number
+    of fields. Values are SI and > 0: a peak (max |y|) and an rms are magnitudes, and the
+    errors are relative.
     """
-    p = Path(path)
-    if not p.is_file():
-        raise MdofError(f"--targets {path}: file not found")
-    lines = [ln for ln in p.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    text = read_text(path, "--targets")
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise MdofError(f"--targets {path}: empty (no header, no targets)")
-    reader = csv.DictReader(lines)
-    cols = [c.strip() for c in reader.fieldnames or []]
+    header, *rows = list(csv.reader(lines))
+    cols = [c.strip() for c in header]
     missing = [c for c in ("variable", "metric", "value") if c not in cols]
     if missing:
         raise MdofError(f"--targets {path}: header {','.join(cols)!r} lacks {', '.join(missing)}; "
                         "expected variable,metric,value,weight")
+    extra = [c for c in cols if c not in COLUMNS] + [c for c in COLUMNS if cols.count(c) > 1]
+    if extra:
+        raise MdofError(f"--targets {path}: header column {extra[0]!r} is unknown or given twice; "
+                        f"expected {','.join(COLUMNS)}")
     out: list[Target] = []
     seen: set[str] = set()
-    for n, row in enumerate(reader, start=2):
-        row = {(k or "").strip(): (v or "").strip() for k, v in row.items()}
-        where = f"--targets {path}: row {n - 1}"
+    for n, fields in enumerate(rows, start=1):
+        where = f"--targets {path}: row {n}"
+        if len(fields) != len(cols):
+            raise MdofError(f"{where}: {len(fields)} fields, the header has {len(cols)} "
+                            f"({','.join(cols)})")
+        row = dict(zip(cols, (f.strip() for f in fields), strict=True))
         metric = row["metric"]
         if metric not in METRICS:
             raise MdofError(f"{where}: metric {metric!r}: expected one of {', '.join(METRICS)}")
         value = _float(row["value"], f"{where}: value")
-        if value == 0:
-            raise MdofError(f"{where}: value 0: the errors are relative, a target must be non-zero")
+        if value <= 0:
+            raise MdofError(f"{where}: value {value:g}: a {metric} is a magnitude and the errors "
+                            "are relative, so a target must be > 0")
         weight = _float(row.get("weight") or "1", f"{where}: weight")
         if weight < 0:
             raise MdofError(f"{where}: weight {weight:g} must be >= 0")
@@ -199,12 +239,19 @@ def _probe_sets(s: sc.Scenario) -> list[str]:
 
 
 def check_inputs(scenario: str | dict[str, Any], sets: Sequence[str], fits: Sequence[FitParam],
-                 targets: Sequence[Target]) -> dict[str, float]:
-    """Refuse what cannot be fitted, before any long run; returns the start of every parameter.
+                 targets: Sequence[Target]) -> tuple[dict[str, float], dict[str, list[str]]]:
+    """Refuse what cannot be fitted, before any long run.
 
     Each fitted key must be a real-valued parameter of a component (``COMP.PARAM``) or a
     parameter set (``SET.PARAM``); the scenario must run for a few steps at each parameter's LO
     and at its HI (the models' own range checks); every target must name a recorded variable.
+
+    Returns
+    -------
+    starts : dict
+        The start of every parameter, by its ``--fit`` key.
+    reach : dict
+        The components each fitted key's head (``COMP`` or ``SET``) reaches.
     """
     from orchestrator.cosim.master import run
     from orchestrator.cosim.resolve import resolve_fmu
@@ -218,6 +265,7 @@ def check_inputs(scenario: str | dict[str, Any], sets: Sequence[str], fits: Sequ
         raise MdofError(f"--fit {dup[0]}: given twice")
     s = sc.load(scenario, list(sets))
     starts: dict[str, float] = {}
+    reach: dict[str, list[str]] = {}
     for f, key in [(g, k) for g in fits for k in g.keys]:
         head, _, param = key.partition(".")
         if not param or head in _NOT_FITTABLE or param in ("fmu", "step_multiple"):
@@ -226,12 +274,11 @@ def check_inputs(scenario: str | dict[str, Any], sets: Sequence[str], fits: Sequ
         if head in s.components:
             comps = [head]
         elif head in s.source.get("parameter_sets", {}):
-            comps = list(s.source["parameter_sets"][head].get("apply_to", []))
-            if not comps:
-                raise MdofError(f"--fit {key}: parameter set {head!r} applies to no component")
+            comps = list(s.source["parameter_sets"][head]["apply_to"])  # never empty (load)
         else:
             raise MdofError(f"--fit {key}: unknown component or parameter set {head!r}; "
                             f"components: {', '.join(s.components)}")
+        reach[head] = comps
         start = starts.get(f.key, f.start)
         for cname in comps:
             md = load_archive(resolve_fmu(s.components[cname].fmu, s.base_dir)).md
@@ -266,7 +313,7 @@ def check_inputs(scenario: str | dict[str, Any], sets: Sequence[str], fits: Sequ
         if t.variable not in names:
             shown = ", ".join(names[:12]) + (", ..." if len(names) > 12 else "")
             raise MdofError(f"--targets: unknown variable {t.variable!r} (recorded: {shown})")
-    return starts
+    return starts, reach
 
 
 # -- the fit ----------------------------------------------------------------------------------
@@ -362,7 +409,8 @@ class Calibration:
         return {k: v["identified"] for k, v in self.data["parameters"].items()}
 
     def to_json(self) -> str:
-        return json.dumps(self.data, indent=2, default=float)
+        """calibration.json's text (strict JSON: a non-finite value is null, with a note)."""
+        return json_text(self.data, indent=2)
 
     def summary(self) -> str:
         """The printed summary: parameters with intervals or their poor-identification reasons,
@@ -500,6 +548,28 @@ def calibrate(scenario: str | dict[str, Any], targets: Sequence[Target] | str | 
     Calibration
         ``data`` is what calibration.json holds.
     """
+    from orchestrator.cosim.output import claim
+
+    for name, v in (("workers", workers), ("max_evaluations", max_evaluations)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise MdofError(f"calibrate: {name} = {v!r}: expected an integer >= 1")
+    if isinstance(sets, str) or not all(isinstance(o, str) for o in sets):
+        raise MdofError(f"calibrate: sets = {sets!r:.60}: expected a list of 'KEY=VALUE' strings")
+    if isinstance(fits, str):
+        fits = [fits]
+    if out is None:
+        return _calibrate(scenario, targets, fits, sets, workers, progress, max_evaluations,
+                          scheduler)
+    with claim(out):  # checked before the first run, held until the files are written
+        cal = _calibrate(scenario, targets, fits, sets, workers, progress, max_evaluations,
+                         scheduler)
+        write(cal, out)
+    return cal
+
+
+def _calibrate(scenario: str | dict[str, Any], targets: Sequence[Target] | str | Path,
+               fits: Sequence[FitParam | str], sets: Sequence[str], workers: int,
+               progress: bool, max_evaluations: int, scheduler: str | None) -> Calibration:
     from scipy.optimize import least_squares
 
     from orchestrator.sweep.batch import Batch
@@ -512,7 +582,7 @@ def calibrate(scenario: str | dict[str, Any], targets: Sequence[Target] | str | 
     targets = list(targets)
     fits = [parse_fit(f) if isinstance(f, str) else f for f in fits]
     sets = list(sets)
-    starts = check_inputs(scenario, sets, fits, targets)
+    starts, reach = check_inputs(scenario, sets, fits, targets)
     z0 = np.array([f.to_z(starts[f.key]) for f in fits])
     zlo = np.array([f.to_z(f.lo) for f in fits])
     zhi = np.array([f.to_z(f.hi) for f in fits])
@@ -545,6 +615,7 @@ def calibrate(scenario: str | dict[str, Any], targets: Sequence[Target] | str | 
         "sets": sets, "targets_file": tfile, "workers": workers,
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "fitted": {k: float(v) for f, v in zip(fits, p, strict=True) for k in f.keys},
+        "apply_to": reach,
         "parameters": st["parameters"],
         "targets": [{"target": t.key, "variable": t.variable, "metric": t.metric,
                      "value": t.value, "weight": t.weight, "model_before": float(a),
@@ -571,10 +642,7 @@ def calibrate(scenario: str | dict[str, Any], targets: Sequence[Target] | str | 
         "runs": runs, "wall_time_s": time.perf_counter() - t0,
         "history": prob.history,
     }
-    cal = Calibration(data)
-    if out is not None:
-        write(cal, out)
-    return cal
+    return Calibration(data)
 
 
 # -- outputs ----------------------------------------------------------------------------------
@@ -598,24 +666,31 @@ def parameter_set_files(cal: Calibration) -> dict[str, str]:
     """The fitted values as parameter-set files (docs/scenarios.md), one per component or set
     the fitted keys name: file name -> TOML text.
 
-    A component's file also carries the calibration's ``--set`` values of that component (e.g.
-    ``damping = "modal"``), so that applying it reproduces the calibrated model; its
-    ``[source]`` table records the fit (values, intervals, verdicts).
+    A file applies to what its head reached in the calibrated scenario (a component, or the
+    components of a parameter set: ``structure`` -> frame and controller), so a scenario uses
+    it as it is. It also carries the calibration's ``--set`` values that reached all of those
+    components (``frame.damping=modal``, or ``structure.damping=modal`` for the frame), so that
+    applying it reproduces the calibrated model; its ``[source]`` table records the fit
+    (values, intervals, verdicts).
     """
     d = cal.data
+    reach = d.get("apply_to", {})
     heads: dict[str, dict[str, Any]] = {}
     for key in d["fitted"]:
         heads.setdefault(key.partition(".")[0], {})
-    for o in d["sets"]:
-        k, _, v = o.partition("=")
-        head, _, param = k.strip().partition(".")
-        if head in heads and param:
-            heads[head][param] = sc.parse_value(v.strip())
+    for own in (False, True):  # a set's values first, the head's own (which win) after
+        for o in d["sets"]:
+            k, _, v = o.partition("=")
+            head, _, param = k.strip().partition(".")
+            for h, values in heads.items():
+                covers = set(reach.get(head, [head])) >= set(reach.get(h, [h]))
+                if param and (head == h if own else head != h and covers):
+                    values[param] = sc.parse_value(v.strip())
     files = {}
     for head, values in heads.items():
         params = {}
         for group, info in d["parameters"].items():
-            for key in group.split(","):
+            for key in split_keys(group):
                 h, _, param = key.strip().partition(".")
                 if h != head:
                     continue
@@ -625,7 +700,7 @@ def parameter_set_files(cal: Calibration) -> dict[str, str]:
         lines = [f"# fitted by mdof calibrate {d['scenario']} on {d['created']}",
                  "description = " + json.dumps(f"{head} parameters fitted to the targets of "
                                                f"{d['scenario']}"),
-                 f"apply_to = [{json.dumps(head)}]", "", "[values]"]
+                 f"apply_to = {_toml_value(reach.get(head, [head]))}", "", "[values]"]
         lines += [f"{json.dumps(k)} = {_toml_value(v)}" for k, v in values.items()]
         lines += ["", "[source]", f"scenario = {json.dumps(d['scenario'])}",
                   f"targets = {json.dumps(Path(d['targets_file']).name if d['targets_file'] else '')}",
@@ -667,8 +742,8 @@ def write(cal: Calibration, out: str | Path) -> Path:
     """calibration.json, convergence.png and parameter-set-*.toml into ``out``."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "calibration.json").write_text(cal.to_json())
+    write_text(out / "calibration.json", cal.to_json() + "\n")
     plot_convergence(cal, out / "convergence.png")
     for name, text in parameter_set_files(cal).items():
-        (out / name).write_text(text)
+        write_text(out / name, text)
     return out

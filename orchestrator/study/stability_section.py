@@ -42,7 +42,7 @@ def stability_section(out: Path) -> str:
             every = ", ".join(f"{1e3 * a:.0f} - {1e3 * b:.0f}" for a, b in
                               m["stable_intervals_s"]) or "none"
             rows.append(f"| `{name}` | {'stable' if r['stable'] else 'UNSTABLE'} | "
-                        f"{r['fastest']['origin']}: {r['fastest']['rate_per_s']:+.3f} | "
+                        f"{r['least_decaying']['origin']}: {r['least_decaying']['rate_per_s']:+.3f} | "
                         f"`{label}` | {1e3 * m['delay_s']:.0f} | {here} | {every} |")
     return "\n".join([
         "## Closed-loop analysis (`mdof analyze`, before the runs)",
