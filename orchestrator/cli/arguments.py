@@ -22,6 +22,8 @@ class Kind:
 
     #: what the value is, in the help's terms
     label = "value"
+    #: a valid value (``tests/test_hostile.py`` builds each command's valid line from them)
+    example = "x"
 
     def __call__(self, text: str) -> object:
         return text
@@ -41,6 +43,8 @@ class Number(Kind):
                  unit: str = "") -> None:
         self.lo, self.hi, self.integer, self.above, self.unit = lo, hi, integer, above, unit
         self.label = "integer" if integer else "number"
+        ex = min(max(lo, 1), hi) if integer or lo <= 0 else lo
+        self.example = f"{ex:g}" if not (above and ex == lo) else f"{(lo + hi) / 2:g}"
 
     def range_text(self) -> str:
         u = f" {self.unit}" if self.unit else ""
@@ -73,6 +77,7 @@ class Items(Kind):
     def __init__(self, choices: list[str]) -> None:
         self.choices = list(choices)
         self.label = "list"
+        self.example = self.choices[0]
 
     def __call__(self, text: str) -> list[str]:
         items = [t.strip() for t in text.split(",") if t.strip()]
@@ -88,60 +93,70 @@ class Folder(Kind):
     ``claim`` before the command works."""
 
     label = "folder"
+    example = "{tmp}/out"
 
 
 class OutputFile(Kind):
     """A file to write (``export-ssp -o``): its folder is checked before it is written."""
 
     label = "file"
+    example = "{tmp}/out.ssp"
 
 
 class Scenario(Kind):
     """A shipped scenario name or a ``.toml`` path."""
 
     label = "scenario"
+    example = "uncontrolled"
 
 
 class SweepFile(Kind):
     """A shipped sweep name or a ``.toml`` path."""
 
     label = "sweep"
+    example = "smoke"
 
 
 class Targets(Kind):
     """A targets CSV or the name of a shipped one."""
 
     label = "targets"
+    example = "table-5-iii-uncontrolled"
 
 
 class Fmu(Kind):
     """A built FMU's name or an ``.fmu`` path."""
 
     label = "fmu"
+    example = "Frame"
 
 
 class Model(Kind):
     """A model name of this source tree (``mdof build Frame``)."""
 
     label = "model"
+    example = "Frame"
 
 
 class Assignment(Kind):
     """``KEY=VALUE`` (``--set``), checked by ``cosim.scenario.apply_override``."""
 
     label = "assignment"
+    example = "experiment.stop=0.01"
 
 
 class Fit(Kind):
     """``PARAM=LO:HI[:START]`` (``--fit``), checked by ``study.calibration.parse_fit``."""
 
     label = "fit"
+    example = "frame.modal_damping[1]=0.002:0.2"
 
 
 class Address(Kind):
     """A Dask scheduler's ``tcp://HOST:PORT``."""
 
     label = "address"
+    example = "tcp://127.0.0.1:8786"
 
     def __call__(self, text: str) -> str:
         from orchestrator.errors import MdofError

@@ -10,24 +10,19 @@ achieved side by side, and uncompensated.
 from __future__ import annotations
 
 import argparse
-import json
 
 from fmu_kit.units import INCH, LBF
 from orchestrator.analysis.design import design_report
+from orchestrator.cli.arguments import Items, Number
 from orchestrator.cli.registry import command
 from orchestrator.errors import MdofError
 
 
-def _parse_floors(text: str | None) -> list[bool]:
-    if text is None:
+def _parse_floors(stories: list[str] | None) -> list[bool]:
+    """``--measured`` (a subset of the stories 1, 2, 3) as a mask; None: all three."""
+    if stories is None:
         return [True, True, True]
-    try:
-        idx = {int(t) for t in text.split(",") if t.strip()}
-    except ValueError:
-        raise MdofError(f"--measured {text!r}: expected story numbers like 1 or 1,2") from None
-    if not idx or not idx <= {1, 2, 3}:
-        raise MdofError(f"--measured {text!r}: stories are 1, 2, 3")
-    return [i in idx for i in (1, 2, 3)]
+    return [str(i) in stories for i in (1, 2, 3)]
 
 
 def _print(modes: int, r: dict, filter_: bool) -> None:
@@ -77,23 +72,25 @@ def _print(modes: int, r: dict, filter_: bool) -> None:
 def _design(p: argparse.ArgumentParser):
     p.add_argument("algorithm", choices=["lqr"], help="the control algorithm")
     p.add_argument("--modes", type=int, choices=[1, 3], default=3, help="controlled modes")
-    p.add_argument("--delay", type=float, help="loop delay (s): compensate it and evaluate the "
-                   "delayed loop")
+    p.add_argument("--delay", type=Number(0.0, 1.0, unit="s"), help="loop delay (s): compensate "
+                   "it and evaluate the delayed loop")
     p.add_argument("--filter", action="store_true", help="with --delay: the 5 Hz 3rd-order "
                    "Butterworth is in the loop too, compensated per mode (delay + its phase delay)")
-    p.add_argument("--measured", help="stories used to reconstruct the modes, e.g. 1 "
+    p.add_argument("--measured", type=Items(["1", "2", "3"]),
+                   help="stories used to reconstruct the modes, e.g. 1 "
                    "(default: 1,2,3)")
-    p.add_argument("--step", type=float, default=0.001, help="sample step of the evaluation (s)")
+    p.add_argument("--step", type=Number(1e-5, 0.1, above=True, unit="s"), default=0.001,
+                   help="sample step of the evaluation (s)")
     p.add_argument("--json", action="store_true", help="one JSON object")
 
     def run(a):
         if a.filter and a.delay is None:
             raise MdofError("--filter needs --delay (the transport delay before the filter)")
-        if a.step <= 0:
-            raise MdofError(f"--step must be > 0, got {a.step}")
         r = design_report(a.modes, a.delay, _parse_floors(a.measured), a.step, a.filter)
         if a.json:
-            print(json.dumps(r))
+            from orchestrator.files import json_text
+
+            print(json_text(r))
         else:
             _print(a.modes, r, a.filter)
         return 0

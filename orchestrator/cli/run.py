@@ -8,29 +8,35 @@ import sys
 import warnings
 from pathlib import Path
 
+from orchestrator.cli.arguments import Assignment, Folder, Number, Scenario
 from orchestrator.cli.registry import command
+from orchestrator.cosim.realtime import FACTOR_MAX, FACTOR_MIN
 from orchestrator.errors import MdofError
 
 
 @command("run", "run a scenario (no scenario: the report's experiment set)")
 def _run(p: argparse.ArgumentParser):
-    p.add_argument("scenario", nargs="?", help="shipped scenario name or TOML path")
+    p.add_argument("scenario", nargs="?", type=Scenario(),
+                   help="shipped scenario name or TOML path")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="override: comp.param=V, experiment.stop=V, delay.comp.input=V, "
+                   type=Assignment(), help="override: comp.param=V, experiment.stop=V, delay.comp.input=V, "
                         "comp.step_multiple=N, SET.param=V (see docs/scenarios.md)")
-    p.add_argument("--out", help="output folder (default: results/<scenario>-<time>)")
+    p.add_argument("--out", type=Folder(), help="output folder (default: "
+                   "results/<scenario>-<time>)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--native", action="store_true",
                    help="every component as a native FMU specialized to its parameters and step "
                         "(docs/native.md)")
-    p.add_argument("--realtime", nargs="?", type=float, const=1.0, default=None,
-                   metavar="FACTOR", help="pace the run: FACTOR simulated s per wall s "
-                   "(default 1.0); lateness statistics in summary.json (docs/master.md)")
+    p.add_argument("--realtime", nargs="?", type=Number(FACTOR_MIN, FACTOR_MAX), const=1.0,
+                   default=None, metavar="FACTOR", help="pace the run: FACTOR simulated s per "
+                   f"wall s, {FACTOR_MIN:g} to {FACTOR_MAX:g} (default 1.0); lateness statistics "
+                   "in summary.json (docs/master.md)")
 
     def run(a):
         if a.scenario is None:
             return _report(a)
         from orchestrator.analysis.stability import preflight
+        from orchestrator.cosim import interrupt
         from orchestrator.cosim.master import run as run_scenario
         from orchestrator.cosim.output import CsvSink, claim
         from orchestrator.cosim.results import default_out
@@ -38,22 +44,21 @@ def _run(p: argparse.ArgumentParser):
         from orchestrator.errors import DIVERGED, Interrupted
 
         s = load(a.scenario, a.sets)
-        if a.native:
-            from orchestrator.cosim.resolve import as_native
-
-            s = as_native(s)
-        if a.realtime is not None and not a.realtime > 0:
-            raise MdofError(f"--realtime: the factor must be > 0, got {a.realtime}")
-        with warnings.catch_warnings():  # numpy's notices on values the run then refuses
-            warnings.simplefilter("ignore", RuntimeWarning)  # (ground.scale=inf: exit 2)
-            pre = preflight(s)
-        if pre["warning"]:
-            print(pre["warning"], file=sys.stderr, flush=True)
         with claim(Path(a.out) if a.out else default_out(s.name)) as held:
+            if a.native:
+                from orchestrator.cosim.resolve import as_native
+
+                s = as_native(s)
+            with warnings.catch_warnings():  # numpy's notices on values the run then refuses
+                warnings.simplefilter("ignore", RuntimeWarning)  # (ground.scale=inf: exit 2)
+                pre = preflight(s)
+            if pre["warning"]:
+                print(pre["warning"], file=sys.stderr, flush=True)
             res = run_scenario(s, progress=False if a.no_progress else None,
                                sink=CsvSink(held.out), realtime=a.realtime)
-            res.write_meta(held.out)
-            _add_verdicts(held.out / "summary.json", pre, res)
+            with interrupt.shielded():  # a second signal cannot cut summary.json short
+                res.write_meta(held.out)
+                _add_verdicts(held.out / "summary.json", pre, res)
         out = held.out
         summ = res.summary()
         print(f"{s.name}: {res.steps} steps in {res.wall_time_s:.2f} s "
@@ -69,8 +74,6 @@ def _run(p: argparse.ArgumentParser):
                   f"{rt['missed_deadlines']} missed deadlines; achieved factor "
                   f"{rt['achieved_factor'] or 0:.4f}")
         if res.status == "interrupted":
-            from orchestrator.cosim import interrupt
-
             raise Interrupted(interrupt.requested() or 2,
                               f"{res.message}; {summ['rows']} rows written to {out}")
         if res.terminated:
@@ -86,17 +89,17 @@ def _run(p: argparse.ArgumentParser):
 
 def _add_verdicts(path: Path, pre: dict, res) -> None:
     """summary.json's ``stability``: the predicted verdict (mdof analyze) beside the run's."""
-    from orchestrator.cosim.output import write_text
+    from orchestrator.files import write_json
 
     summ = json.loads(path.read_text())
     summ["stability"] = {"predicted": None if pre["stable"] is None else
                          ("stable" if pre["stable"] else "unstable"),
-                         "predicted_fastest": pre.get("fastest"),
+                         "predicted_least_decaying": pre.get("least_decaying"),
                          "predicted_spectral_radius": pre.get("spectral_radius"),
                          "simulated": {"diverged": "diverged", "error": "failed",
                                        "interrupted": "interrupted"}.get(res.status, "finished"),
                          **({"reason": pre["reason"]} if pre.get("reason") else {})}
-    write_text(path, json.dumps(summ, indent=2))
+    write_json(path, summ)
 
 
 def _report(a) -> int:
@@ -125,7 +128,9 @@ def _scenarios(p: argparse.ArgumentParser):
             except MdofError as exc:
                 rows.append((name, f"(invalid: {exc})"))
         if a.json:
-            print(json.dumps(dict(rows), indent=2))
+            from orchestrator.files import json_text
+
+            print(json_text(dict(rows), indent=2))
         else:
             for name, desc in rows:
                 print(f"{name:<34} {desc}")

@@ -5,15 +5,16 @@ from __future__ import annotations
 import argparse
 import sys
 
+from orchestrator.cli.arguments import Assignment, OutputFile, Scenario
 from orchestrator.cli.registry import command
 
 
 @command("export-ssp", "write a scenario as an SSP 1.0 archive (SystemStructure.ssd, FMUs, .ssv)")
 def _export_ssp(p: argparse.ArgumentParser):
-    p.add_argument("scenario", help="shipped scenario name or TOML path")
-    p.add_argument("-o", "--out", required=True, help="the .ssp file to write")
+    p.add_argument("scenario", type=Scenario(), help="shipped scenario name or TOML path")
+    p.add_argument("-o", "--out", required=True, type=OutputFile(), help="the .ssp file to write")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="override, as for mdof run (see docs/scenarios.md)")
+                   type=Assignment(), help="override, as for mdof run (see docs/scenarios.md)")
     p.add_argument("--native", action="store_true",
                    help="native FMUs specialized to the scenario (docs/native.md)")
     p.add_argument("--libcosim", action="store_true",

@@ -4,13 +4,22 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import shutil
 from collections.abc import Callable
 from pathlib import Path
 
+from orchestrator.cli.arguments import (
+    MAX_WORKERS,
+    Address,
+    Assignment,
+    Folder,
+    Items,
+    Number,
+    Numbers,
+)
 from orchestrator.cli.registry import command
 from orchestrator.cosim.results import default_out
-from orchestrator.errors import MdofError
 from orchestrator.study.ioc_study import (
     ALGORITHMS,
     FIG_BETA,
@@ -23,22 +32,21 @@ from orchestrator.study.ioc_study import (
 )
 
 
-def _floats(text: str) -> list[float]:
-    try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise MdofError(f"expected comma-separated numbers, got {text!r}") from None
-
-
 def _ioc(a: argparse.Namespace) -> int:
+
+    from orchestrator.cosim.output import make_folder
+    from orchestrator.cosim.scenario import load
 
     sets = list(a.sets)
     if a.dt is not None:
         sets.append(f"controller.dt={a.dt!r}")
     if a.stop is not None:
         sets.append(f"experiment.stop={a.stop!r}")
+    for scn in dict.fromkeys(ALGORITHMS.values()):  # a bad --set: refused before any run
+        load(scn, sets)
+
     out = Path(a.out) if a.out else default_out("study-ioc")
-    out.mkdir(parents=True, exist_ok=True)
+    make_folder(out)
     if a.table:
         tab = table_5_iii(sets)
         text = table_markdown(tab)
@@ -46,13 +54,7 @@ def _ioc(a: argparse.Namespace) -> int:
         print(text)
         print(f"\nTable 5-III comparison in {out / 'table_5_iii.md'}")
         return 0
-    algs = [s.strip() for s in a.algorithms.split(",") if s.strip()]
-    bad = [s for s in algs if s not in ALGORITHMS]
-    if bad:
-        raise MdofError(f"--algorithms: unknown {', '.join(bad)}; choose from "
-                        f"{', '.join(ALGORITHMS)}")
-    pts = study_points(_floats(a.qr) if a.qr else FIG_QR,
-                       _floats(a.beta) if a.beta else FIG_BETA, algs, sets)
+    pts = study_points(a.qr or FIG_QR, a.beta or FIG_BETA, a.algorithms, sets)
     jobs = a.jobs or min(2, os.cpu_count() or 1)
     shutil.rmtree(out / "sweep", ignore_errors=True)  # the sweep's files of an earlier study
     df = run_study(pts, jobs, sets, scheduler=a.scheduler, out=out / "sweep")
@@ -62,7 +64,11 @@ def _ioc(a: argparse.Namespace) -> int:
             "force_pct"]
     print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     print(f"\nFig. 5-11 in {out / 'fig5_11.png'} and {out / 'fig5_11.csv'}")
-    return 0
+    failed = int((df["status"] != "ok").sum())
+    if failed:
+        print(f"mdof: {failed} of {len(df)} points did not finish (status in fig5_11.csv)",
+              file=sys.stderr)
+    return 1 if failed else 0
 
 
 STUDIES: dict[str, Callable[[argparse.Namespace], int]] = {"ioc": _ioc}
@@ -71,22 +77,26 @@ STUDIES: dict[str, Callable[[argparse.Namespace], int]] = {"ioc": _ioc}
 @command("study", "parameter studies: 'ioc' = Fig. 5-11 (and --table: Table 5-III)")
 def _study(p: argparse.ArgumentParser):
     p.add_argument("study", choices=sorted(STUDIES), help="which study")
-    p.add_argument("--out", help="output folder (default: results/study-ioc-<time>)")
-    p.add_argument("--qr", help="Q/R values of panel (a), lb^2 s^2/in^2, comma-separated "
-                                "(default: 7 from 5e3 to 5e6, log)")
-    p.add_argument("--beta", help="beta values of panel (b), comma-separated "
-                                  "(default: 0,0.25,0.5,0.75,1)")
-    p.add_argument("--algorithms", default=",".join(ALGORITHMS),
+    p.add_argument("--out", type=Folder(), help="output folder (default: results/study-ioc-<time>)")
+    p.add_argument("--qr", type=Numbers(0.0, 1e12, above=True),
+                   help="Q/R values of panel (a), lb^2 s^2/in^2, comma-separated "
+                        "(default: 7 from 5e3 to 5e6, log)")
+    p.add_argument("--beta", type=Numbers(0.0, 1.0),
+                   help="beta values of panel (b), comma-separated (default: 0,0.25,0.5,0.75,1)")
+    p.add_argument("--algorithms", type=Items(list(ALGORITHMS)), default=list(ALGORITHMS),
                    help="comma-separated subset of open, open-closed, closed")
-    p.add_argument("--dt", type=float, help="the Δt in the gain (s; default: the scenarios' 0.02)")
-    p.add_argument("--stop", type=float, help="stop time (s; default: the whole record)")
-    p.add_argument("--jobs", type=int, default=0, help="local worker processes (default: 2)")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+    p.add_argument("--dt", type=Number(1e-4, 10.0, unit="s"),
+                   help="the Δt in the gain (s; default: the scenarios' 0.02)")
+    p.add_argument("--stop", type=Number(0.0, 1e5, above=True, unit="s"),
+                   help="stop time (s; default: the whole record)")
+    p.add_argument("--jobs", type=Number(0, MAX_WORKERS, integer=True), default=0,
+                   help="local worker processes (default: 2)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", type=Address(),
                    help="run the points on an existing Dask cluster (see mdof sweep)")
     p.add_argument("--table", action="store_true",
                    help="instead: the Table 5-III comparison of the three ioc-*-35ms scenarios")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="override applied to every run (docs/scenarios.md)")
+                   type=Assignment(), help="override applied to every run (docs/scenarios.md)")
 
     def run(a):
         return STUDIES[a.study](a)

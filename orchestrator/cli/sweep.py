@@ -4,25 +4,27 @@ from __future__ import annotations
 
 import argparse
 
+from orchestrator.cli.arguments import MAX_WORKERS, Address, Assignment, Folder, Number, SweepFile
 from orchestrator.cli.registry import command
 
 
 @command("sweep", "run a parameter sweep (grid or zip of --set axes) on Dask distributed")
 def _sweep(p: argparse.ArgumentParser):
-    p.add_argument("sweep", nargs="?", help="shipped sweep name or TOML path (none: list them)")
-    p.add_argument("--out", help="results folder (default: results/<sweep>-<time>)")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
+    p.add_argument("sweep", nargs="?", type=SweepFile(),
+                   help="shipped sweep name or TOML path (none: list them)")
+    p.add_argument("--out", type=Folder(), help="results folder (default: results/<sweep>-<time>)")
+    p.add_argument("--workers", type=Number(0, MAX_WORKERS, integer=True), default=None, metavar="N",
                    help="worker processes of the embedded LocalCluster (default: one per core; "
                         "0: run in this process)")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", type=Address(),
                    help="run on an existing Dask cluster instead")
     p.add_argument("--resume", action="store_true",
                    help="skip the points already done in --out (default: the latest run)")
     p.add_argument("--outputs", action="store_true",
                    help="also write each point's time series (points/<id>.parquet)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="override applied to every point (before the axes)")
-    p.add_argument("--max-points", type=int, default=None, metavar="N",
+                   type=Assignment(), help="override applied to every point (before the axes)")
+    p.add_argument("--max-points", type=Number(1, 10_000_000, integer=True), default=None, metavar="N",
                    help="refuse sweeps of more points than this (default 100000)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -30,14 +32,19 @@ def _sweep(p: argparse.ArgumentParser):
         from orchestrator.sweep import engine as sw
 
         if a.sweep is None:
+            given = [o for o, v in (("--out", a.out), ("--workers", a.workers is not None),
+                                    ("--scheduler", a.scheduler), ("--resume", a.resume),
+                                    ("--outputs", a.outputs), ("--set", a.sets),
+                                    ("--max-points", a.max_points)) if v]
+            if given:
+                from orchestrator.errors import MdofError
+
+                raise MdofError(f"{given[0]} needs a sweep: mdof sweep SWEEP {given[0]} ... "
+                                "(mdof sweep alone lists the shipped sweeps)")
             for name in sw.list_sweeps():
                 s = sw.load(name)
                 print(f"{name:<24} {len(s.points):>4} points  {s.description}")
             return 0
-        if a.workers is not None and a.workers < 0:
-            from orchestrator.errors import MdofError
-
-            raise MdofError(f"--workers {a.workers}: expected 0 or more")
         s = sw.load(a.sweep, a.sets, **({"max_points": a.max_points} if a.max_points else {}))
         res = sw.run(s, out=a.out, workers=a.workers, scheduler=a.scheduler, resume=a.resume,
                      outputs=a.outputs, progress=False if a.no_progress else None)

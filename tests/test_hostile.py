@@ -1,0 +1,223 @@
+"""Generated from the command registry (orchestrator.cli.registry.COMMANDS), as
+test_scenario_schema.py is from the scenario schema: every option and positional of every
+``mdof`` command, with every bad value its kind (orchestrator.cli.arguments) admits, is refused
+with exit code 2 and one line starting with ``mdof``, no traceback, and no file left behind
+(no temporary file, no folder made, nothing in the bad destination's folder).
+
+A new command is covered as soon as it registers: its options' kinds say what a bad value is,
+and each kind's ``example`` builds the valid rest of its command line. An option without a kind
+fails ``test_every_option_has_a_kind``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import pytest
+
+from orchestrator.cli import arguments as k
+from orchestrator.cli.main import main, parser
+
+NUMBERS = ["0", "-1", "1e-300", "1e300", "inf", "-inf", "nan", "abc", ""]
+
+#: a command's options that only mean something beside others (applied before the bad one)
+CONTEXT = {("build", "--scenario"): ["--native"],
+           ("build", "--set"): ["--native", "--scenario", "uncontrolled"],
+           ("export-ssp", "--set"): [], }
+#: flags whose kinds are not values
+FLAGS = (argparse._StoreTrueAction, argparse._StoreFalseAction, argparse._HelpAction,
+         argparse._SubParsersAction)
+
+LATIN1 = 'name = "caf\xe9"\n'.encode("latin-1")
+
+
+FILES = {
+    "file.txt": "a file, not a folder",
+    "empty.toml": "",
+    "latin1.toml": LATIN1,
+    "bom-only.toml": "\ufeff",
+    "not-toml.toml": "name = \n[[broken",
+    "nan-stop.toml": 'extends = "uncontrolled"\n[experiment]\nstop = nan\n',
+    "inf-stop.toml": 'extends = "uncontrolled"\n[experiment]\nstop = inf\n',
+    "negative-stop.toml": 'extends = "uncontrolled"\n[experiment]\nstop = -1.0\n',
+    "empty.csv": "",
+    "latin1.csv": "variable,metric,value,weight\nframe.x[1],peak,1.0,1\n# caf\xe9\n"
+                  .encode("latin-1"),
+    "bom-header-only.csv": "\ufeffvariable,metric,value,weight\n",
+    "long-row.csv": "variable,metric,value,weight\nframe.x[1],peak,0.01,1,extra\n",
+    "short-row.csv": "variable,metric,value,weight\nframe.x[1],peak\n",
+    "nan.csv": "variable,metric,value,weight\nframe.x[1],peak,nan,1\n",
+    "inf.csv": "variable,metric,value,weight\nframe.x[1],peak,inf,1\n",
+    "negative.csv": "variable,metric,value,weight\nframe.x[1],peak,-0.01,1\n",
+    "negative-weight.csv": "variable,metric,value,weight\nframe.x[1],peak,0.01,-1\n",
+    "not-zip.fmu": b"PK\x03\x04 not a zip",
+}
+
+
+def _make_files(d: Path) -> None:
+    """The hostile files of :data:`FILES` in ``d``, and the folder ``a-folder.toml``."""
+    for name, data in FILES.items():
+        (d / name).write_bytes(data if isinstance(data, bytes) else data.encode())
+    (d / "a-folder.toml").mkdir()
+
+
+def _f(name: str) -> str:
+    return "{files}/" + name
+
+
+def bad_values(kind: object) -> list[str]:
+    """Every bad value of ``kind`` (an argparse ``type``), as command-line text (``{files}``:
+    the folder of :data:`FILES`)."""
+    file, folder, missing = _f("file.txt"), _f("a-folder.toml"), _f("missing.toml")
+    if isinstance(kind, k.Numbers):
+        return [v for v in NUMBERS + ["1,abc", ",", "1,,inf"] if _refused(kind, v)]
+    if isinstance(kind, k.Number):
+        return [v for v in NUMBERS if _refused(kind, v)]
+    if isinstance(kind, k.Items):
+        return ["bogus", ",", ""]
+    if isinstance(kind, k.Folder):
+        return [file, file + "/sub", "/proc/mdof-hostile/out", "{files}/" + "x" * 300]
+    if isinstance(kind, k.OutputFile):
+        return [file + "/x.ssp", folder, "/proc/mdof-hostile.ssp"]
+    if isinstance(kind, k.Scenario | k.SweepFile):
+        return [_f(n) for n in ("empty.toml", "latin1.toml", "bom-only.toml", "not-toml.toml",
+                                "nan-stop.toml", "inf-stop.toml", "negative-stop.toml",
+                                "a-folder.toml")] + [missing, "no-such-name"]
+    if isinstance(kind, k.Targets):
+        return [_f(n) for n in ("empty.csv", "latin1.csv", "bom-header-only.csv", "long-row.csv",
+                                "short-row.csv", "nan.csv", "inf.csv", "negative.csv",
+                                "negative-weight.csv")] + [folder, missing, "no-such-targets"]
+    if isinstance(kind, k.Fmu):
+        return [_f("not-zip.fmu"), folder, missing, "NoSuchFmu"]
+    if isinstance(kind, k.Model):
+        return ["NoSuchModel"]
+    if isinstance(kind, k.Assignment):
+        return ["novalue", "=1", "nosuch.x=1", "frame.nope=1", "experiment.stop=nan",
+                "experiment.stop=inf", "experiment.stop=-1"]
+    if isinstance(kind, k.Fit):
+        return ["x", "frame.K[1,1]=2e6:1e6", "frame.K[1,1=1:2", "frame.K[1,1]]=1:2",
+                "frame.K[1,1]=nan:1e7", "frame.K[1,1]=1e6:inf", ",=1:2", "frame.K[1,1]=-1:1",
+                "frame.nope=1:2", "experiment.stop=1:2"]
+    if isinstance(kind, k.Address):
+        return ["localhost", "tcp://", "tcp://host:99999", "http://host:8786"]
+    raise AssertionError(f"no bad values for the kind {kind!r}: add them here")
+
+
+def _refused(kind, text: str) -> bool:
+    try:
+        kind(text)
+    except argparse.ArgumentTypeError:
+        return True
+    return False
+
+
+def _commands() -> dict[str, argparse.ArgumentParser]:
+    p, _ = parser()
+    sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(sub.choices)
+
+
+def _options(sp: argparse.ArgumentParser) -> list[argparse.Action]:
+    return [a for a in sp._actions if not isinstance(a, FLAGS)]
+
+
+def _valid_line(name: str, sp: argparse.ArgumentParser, skip: argparse.Action,
+                tmp: Path) -> list[str]:
+    """The command with its required positionals and options at their kinds' examples."""
+    line = [name]
+    for a in sp._actions:
+        if a is skip or isinstance(a, FLAGS):
+            continue
+        if a.option_strings and not a.required:
+            continue
+        if not a.option_strings and a.nargs in ("?", "*"):
+            continue
+        ex = a.choices[0] if a.choices else a.type.example.format(tmp=tmp)
+        line += ([a.option_strings[0]] if a.option_strings else []) + [str(ex)]
+    return line
+
+
+def cases():
+    out = []
+    for name, sp in _commands().items():
+        for a in _options(sp):
+            opt = a.option_strings[0] if a.option_strings else a.dest
+            if a.choices is not None:
+                out.append((name, opt, "bogus"))
+                if isinstance(a.type, type) and a.type is int:
+                    out.append((name, opt, "x"))
+                continue
+            if isinstance(a.type, k.Kind):
+                out += [(name, opt, v) for v in bad_values(a.type)]
+    return out
+
+
+CASES = cases()
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("hostile-files")
+    _make_files(d)
+    return d
+
+
+def test_every_number_option_refuses_what_no_command_can_use():
+    """The general rule of numeric options: inf, nan, huge and text are refused everywhere;
+    0, negative and tiny wherever the range starts above 0."""
+    for name, sp in _commands().items():
+        for a in _options(sp):
+            if not isinstance(a.type, k.Number):
+                continue
+            refused = {v for v in NUMBERS if _refused(a.type, v)}
+            assert {"inf", "-inf", "nan", "1e300", "abc", ""} <= refused, (name, a.dest)
+            if a.type.lo > 0:
+                assert {"0", "-1", "1e-300"} <= refused, (name, a.dest)
+            elif a.type.above:
+                assert {"0", "-1"} <= refused, (name, a.dest)
+            else:
+                assert "-1" in refused or a.type.lo < 0, (name, a.dest)
+
+
+def test_every_option_has_a_kind():
+    """Every value-taking option of every command has a kind (or choices), so a bad value is
+    refused when the line is parsed and the suite below knows what a bad value is."""
+    bare = [(name, a.option_strings or [a.dest]) for name, sp in _commands().items()
+            for a in _options(sp) if a.choices is None and not isinstance(a.type, k.Kind)]
+    assert not bare, f"options without a kind (orchestrator/cli/arguments.py): {bare}"
+
+
+def test_every_command_is_covered():
+    covered = {c[0] for c in CASES}
+    takes_values = {n for n, sp in _commands().items() if _options(sp)}
+    assert takes_values <= covered and len(CASES) > 200
+
+
+@pytest.mark.parametrize("cmd, opt, value", CASES, ids=[f"{c}:{o}={v[-40:]}" for c, o, v in CASES])
+def test_bad_value_is_one_line_exit_2(capsys, tmp_path, monkeypatch, files, fmu_dir, cmd, opt,
+                                     value):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setenv("TMPDIR", str(tmp))
+    monkeypatch.setattr("tempfile.tempdir", str(tmp))
+    value = value.format(files=files)
+    before = sorted(p.name for p in files.iterdir())
+    sp = _commands()[cmd]
+    action = next(a for a in _options(sp) if (a.option_strings or [a.dest])[0] == opt)
+    line = _valid_line(cmd, sp, action, tmp_path)
+    bad = [opt, value] if action.option_strings else [value]
+    if not action.option_strings and action.nargs == "*":
+        bad = [value]
+    line = line[:1] + CONTEXT.get((cmd, opt), []) + bad + line[1:]
+    code = main(line)
+    cap = capsys.readouterr()
+    err = cap.err.strip()
+    assert code == 2, (line, code, cap.out[-500:], err)
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("mdof"), (line, err)
+    assert "Traceback" not in cap.out + cap.err
+    assert "internal error" not in err
+    assert not list(tmp.iterdir()), list(tmp.iterdir())  # no temporary file left
+    assert sorted(p.name for p in files.iterdir()) == before
+    assert not [p for p in tmp_path.iterdir() if p.name != "tmp"]  # no output folder made
