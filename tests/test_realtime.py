@@ -60,4 +60,4 @@ def test_cli_realtime(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "orchestrator", "run", "uncontrolled",
                           "--realtime", "0", "--out", str(tmp_path / "x")],
                          capture_output=True, text=True, timeout=300)
-    assert bad.returncode == 2 and "must be > 0" in bad.stderr
+    assert bad.returncode == 2 and "--realtime: 0: expected a number >= 1e-06" in bad.stderr

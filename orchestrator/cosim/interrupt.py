@@ -2,7 +2,8 @@
 
 The handler only records the signal: a KeyboardInterrupt raised inside a pythonfmu
 ``doStep`` would come back as an FMU error. A second signal while the first is still being
-honoured raises :class:`~orchestrator.errors.Interrupted` at once.
+honoured raises :class:`~orchestrator.errors.Interrupted` at once, except inside
+:func:`shielded` (a command writing what it computed: summary.json, the last rows).
 
 ``MDOF_TEST_HOOK=init|step|write`` (tests only) makes a run pause at that point, announcing
 ``mdof-test-hook: POINT`` on stderr, until a signal arrives (at most 60 s).
@@ -21,12 +22,24 @@ from contextlib import contextmanager
 from orchestrator.errors import Interrupted
 
 _received: list[int] = []
+_shield: list[bool] = []
 
 
 def _handler(signum, _frame) -> None:
-    if _received:
+    if _received and not _shield:
         raise Interrupted(signum)
-    _received.append(signum)
+    if not _received:
+        _received.append(signum)
+
+
+@contextmanager
+def shielded() -> Iterator[None]:
+    """Inside, a second signal is recorded only: what was computed is written in full."""
+    _shield.append(True)
+    try:
+        yield
+    finally:
+        _shield.pop()
 
 
 def requested() -> int | None:

@@ -19,12 +19,12 @@ import numpy as np
 
 from orchestrator.cosim import interrupt
 from orchestrator.cosim import scenario as sc
-from orchestrator.cosim.realtime import Pacer
+from orchestrator.cosim.realtime import Pacer, check_factor
 from orchestrator.cosim.recorder import Columns, MemorySink, Recorder, check_fits
 from orchestrator.cosim.resolve import resolve_fmu
 from orchestrator.cosim.results import Result
 from orchestrator.cosim.schedule import Schedule, Transfer, make_schedule
-from orchestrator.errors import MdofError
+from orchestrator.errors import Interrupted, MdofError
 from orchestrator.host.archive import file_sha256, load
 from orchestrator.host.base import DTYPE, STATUS, Instance
 from orchestrator.host.fmi2 import Instance2
@@ -287,7 +287,7 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
     signalled = interrupt.flag()  # a list, non-empty once SIGINT/SIGTERM asked us to stop
     hook_k = n_steps // 2 if interrupt.hooked("step") else -1
     wall0 = time.perf_counter()
-    pacer = Pacer(h, realtime, n_steps + 1) if realtime is not None else None
+    pacer = Pacer(h, realtime, n_steps + 1, signalled) if realtime is not None else None
     bar = _Progress(n_steps, progress, pacer)
     k = 0
     ci = 0  # rows in the chunk
@@ -353,6 +353,9 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
                 if k >= hook_k >= 0:
                     interrupt.test_hook("step")
                     hook_k = -1
+    except Interrupted as exc:  # a second signal (interrupt.py): stop here, keep what is done
+        status = "interrupted"
+        error = f"interrupted by {interrupt.signal_name(exc.signum)} at t = {t0 + k * h:.6g} s"
     except _StepError as exc:
         reached = exc.terminated_at()
         if reached is None:
@@ -453,6 +456,31 @@ class _Progress:
             sys.stderr.flush()
 
 
+def resolved(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None = None
+             ) -> sc.Scenario:
+    """The Scenario to run: ``scenario`` loaded with ``overrides``; a Scenario as it is.
+
+    MdofError for anything else, for ``overrides`` that are not a list of ``KEY=VALUE``
+    strings, and for overrides given with a resolved Scenario (its source may no longer say
+    what it holds, e.g. after :func:`~orchestrator.cosim.resolve.as_native`): load it with them.
+    """
+    if overrides is not None and (isinstance(overrides, str | bytes)
+                                  or not isinstance(overrides, list | tuple)
+                                  or not all(isinstance(o, str) for o in overrides)):
+        raise MdofError(f"overrides: expected a list of 'KEY=VALUE' strings, got "
+                        f"{type(overrides).__name__} {overrides!r:.60}")
+    if isinstance(scenario, sc.Scenario):
+        if overrides:
+            raise MdofError(f"{scenario.name}: a resolved Scenario takes no overrides: give the "
+                            "scenario's name, path or data with them (orchestrator.cosim."
+                            "scenario.load(ref, overrides))")
+        return scenario
+    if isinstance(scenario, bool) or not isinstance(scenario, str | Path | dict):
+        raise MdofError(f"scenario: expected a name, a .toml path, scenario data (dict) or a "
+                        f"Scenario, got {type(scenario).__name__} {scenario!r:.60}")
+    return sc.load(scenario, list(overrides or []))
+
+
 def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None = None,
         progress: bool | None = False, sink: Any = None,
         realtime: float | None = None) -> Result:
@@ -472,7 +500,9 @@ def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None =
         Where the rows go (default: in memory); ``mdof run`` streams them to results.csv
         (:class:`orchestrator.cosim.output.CsvSink`).
     """
-    s = scenario if isinstance(scenario, sc.Scenario) else sc.load(scenario, overrides)
+    s = resolved(scenario, overrides)
+    if realtime is not None:
+        realtime = check_factor(realtime)
     plan = build_plan(s)
     try:
         return execute(s, plan, progress, sink, realtime)

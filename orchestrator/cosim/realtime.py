@@ -13,13 +13,30 @@ exchange and the steps from t_k) ends after point k + 1 is due. Policy and figur
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 
+from orchestrator.errors import MdofError
+
 #: the last part of a wait that is spun instead of slept (s): sleep wakes up late by up to a
 #: few hundred microseconds on a loaded machine
 SPIN = 0.0005
+#: the longest single sleep of a wait (s): a signal (SIGINT, SIGTERM) is honoured within it
+NAP = 0.02
+#: the factors a run can be paced at: from a millionth of real time (a 10 s run lasts 116
+#: days) to a million times real time (1 ms steps due every nanosecond: unpaced in effect)
+FACTOR_MIN, FACTOR_MAX = 1e-6, 1e6
+
+
+def check_factor(factor: object, what: str = "realtime") -> float:
+    """``factor`` as a float; MdofError unless a number in [FACTOR_MIN, FACTOR_MAX]."""
+    if isinstance(factor, bool) or not isinstance(factor, int | float) \
+            or not math.isfinite(factor) or not FACTOR_MIN <= factor <= FACTOR_MAX:
+        raise MdofError(f"{what} = {factor!r}: the factor (simulated s per wall s) must be a "
+                        f"number from {FACTOR_MIN:g} to {FACTOR_MAX:g}")
+    return float(factor)
 
 
 class Pacer:
@@ -33,9 +50,13 @@ class Pacer:
         Simulated seconds per wall second (> 0; 1.0: real time).
     n_points : int
         Communication points of the run (steps + 1).
+    stop : list, optional
+        A wait returns early once this is non-empty (the interrupt flag,
+        :func:`orchestrator.cosim.interrupt.flag`): it sleeps at most :data:`NAP` at a time.
     """
 
-    def __init__(self, h: float, factor: float, n_points: int) -> None:
+    def __init__(self, h: float, factor: float, n_points: int,
+                 stop: list | None = None) -> None:
         if not factor > 0:
             raise ValueError(f"realtime factor must be > 0, got {factor}")
         self.period = h / factor  # wall seconds per step
@@ -44,21 +65,24 @@ class Pacer:
         self.ends = np.zeros(n_points)
         self.n = 0
         self.w0 = 0.0
+        self.stop = stop if stop is not None else []
 
     def wait(self, k: int) -> None:
-        """Return when point ``k`` is due (at once if it is overdue); record its lateness."""
+        """Return when point ``k`` is due (at once if it is overdue, or once ``stop`` is
+        non-empty); record its lateness (0 when it returned early)."""
         now = time.perf_counter()
         if k == 0:
             self.w0 = now
         else:
             self.ends[k - 1] = now
         due = self.w0 + k * self.period
-        rest = due - now
-        if rest > SPIN:
-            time.sleep(rest - SPIN)
-        while (now := time.perf_counter()) < due:
+        stop = self.stop
+        while (rest := due - now) > SPIN and not stop:
+            time.sleep(min(rest - SPIN, NAP))
+            now = time.perf_counter()
+        while not stop and (now := time.perf_counter()) < due:
             pass
-        self.late[k] = now - due
+        self.late[k] = max(now - due, 0.0)
         self.n = k + 1
 
     def finish(self) -> None:
