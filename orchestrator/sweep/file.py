@@ -235,12 +235,23 @@ def _groups(axes: dict[str, list[Any]], zip_: Any, where: str) -> list[list[str]
     return groups
 
 
-def _set_list(raw: Any, where: str) -> list[str]:
+def _set_list(raw: Any, base: Path, where: str) -> list[str]:
+    """A ``set = ["KEY=VALUE", ...]``; a VALUE naming a file relative to the sweep file is
+    made absolute, as the same value of an axis is (:func:`_value`)."""
     if raw is None:
         return []
     if not isinstance(raw, list) or not all(isinstance(s, str) and "=" in s for s in raw):
         raise MdofError(f"{where}: expected a list of \"KEY=VALUE\" strings")
-    return list(raw)
+    out = []
+    for s in raw:
+        key, _, text = s.partition("=")
+        v = sc.parse_value(text.strip())
+        if isinstance(v, str):
+            resolved = _value(v, base, where)
+            if resolved != v:
+                s = f"{key}={literal(resolved)}"
+        out.append(s)
+    return out
 
 
 def load(ref: str | Path, overrides: list[str] | None = None,
@@ -262,7 +273,7 @@ def load(ref: str | Path, overrides: list[str] | None = None,
     for k in data:
         if k not in _KEYS:
             raise schema.unknown_key(name, k, k, _KEYS)
-    top_set = _set_list(data.get("set"), f"{name}: set")
+    top_set = _set_list(data.get("set"), base, f"{name}: set")
     grids = data.get("grid")
     if grids is None:
         grids = [{k: data[k] for k in ("axes", "zip") if k in data}]
@@ -284,7 +295,7 @@ def load(ref: str | Path, overrides: list[str] | None = None,
         base_ref = (None if SCENARIO_AXIS in axes and "scenario" not in g else
                     _scenario_ref(g.get("scenario", data.get("scenario")), base, f"{where}: scenario"))
         groups = _groups(axes, g.get("zip"), where)
-        fixed = top_set + _set_list(g.get("set"), f"{where}.set") + list(overrides or [])
+        fixed = top_set + _set_list(g.get("set"), base, f"{where}.set") + list(overrides or [])
         for a in axes:
             if a not in axis_names:
                 axis_names.append(a)
