@@ -107,12 +107,54 @@ def drift_matrix(n: int = N_FLOORS) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Modal:
-    """Modal properties of the damped frame."""
+    """Modal properties of the damped frame, mode i by its undamped mode shape i.
 
-    frequency_hz: np.ndarray  # natural frequencies |lambda| / 2 pi of the damped system
-    damping: np.ndarray  # damping ratios -Re(lambda)/|lambda| (fraction, not %)
+    A mode's two poles are a conjugate pair when it oscillates (zeta < 1) and two real poles
+    when it is overdamped (zeta > 1, e.g. a large C[1,1]); either way its natural frequency
+    is sqrt(lambda_a lambda_b) / 2 pi and its damping ratio -(lambda_a + lambda_b) / (2 omega)
+    (for a pair: |lambda| / 2 pi and -Re(lambda) / |lambda|).
+    """
+
+    frequency_hz: np.ndarray  # natural frequencies of the damped modes (see above)
+    damping: np.ndarray  # damping ratios (fraction of critical, not %; > 1: overdamped)
     undamped_hz: np.ndarray  # sqrt of the eigenvalues of (K, M), / 2 pi
     shapes: np.ndarray  # mass-normalized undamped mode shapes, columns (Phi^T M Phi = I)
+    poles: np.ndarray  # (n, 2) each mode's two poles (1/s): a conjugate pair, or two reals
+
+    @property
+    def overdamped(self) -> np.ndarray:
+        """Whether mode i has two real poles (it does not oscillate)."""
+        return self.damping >= 1.0
+
+
+def mode_poles(a: np.ndarray, shapes: np.ndarray) -> np.ndarray:
+    """The 2n poles of the state matrix ``a`` (z = [x, x']) as n pairs, pair i the mode whose
+    displacement is mostly along undamped shape i (columns of ``shapes``).
+
+    Each eigenvector's displacement part is expressed in the undamped modal coordinates
+    (q = shapes^-1 x); the eigenvalues are given two to each mode, one to one, by their share
+    of |q_i| (linear sum assignment), so a conjugate pair stays together and an overdamped
+    mode's two real poles make its pair. Pair i is ordered (Im > 0 first, else the slower
+    real pole first).
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    n = shapes.shape[0]
+    lam, vec = np.linalg.eig(a)
+    q = np.abs(np.linalg.solve(shapes, vec[:n]))
+    share = q / q.sum(axis=0, keepdims=True)
+    rows, cols = linear_sum_assignment(-np.repeat(share, 2, axis=0))  # row 2i, 2i+1: mode i
+    pairs = np.zeros((n, 2), dtype=complex)
+    fill = [0] * n
+    for r, c in zip(rows, cols, strict=True):
+        i = r // 2
+        pairs[i, fill[i]] = lam[c]
+        fill[i] += 1
+    for i in range(n):
+        a0, b0 = pairs[i]
+        if (b0.imag > a0.imag) or (a0.imag == b0.imag == 0 and b0.real > a0.real):
+            pairs[i] = b0, a0
+    return pairs
 
 
 @dataclass(frozen=True, eq=False)
@@ -168,13 +210,12 @@ class Structure:
     def modal(self) -> Modal:
         """Frequencies, damping ratios and mass-normalized mode shapes."""
         a, _, _ = self.state_space
-        lam = np.linalg.eigvals(a)
-        lam = lam[lam.imag > 0]
-        lam = lam[np.argsort(np.abs(lam))]
         w2, phi = sla.eigh(self.K, self.M)
         phi = phi * np.sign(phi[0])  # first-floor component positive
-        return Modal(np.abs(lam) / (2 * np.pi), -lam.real / np.abs(lam),
-                     np.sqrt(w2) / (2 * np.pi), phi)
+        poles = mode_poles(a, phi)
+        omega = np.sqrt(np.abs(poles[:, 0] * poles[:, 1]))
+        zeta = -(poles[:, 0] + poles[:, 1]).real / (2 * omega)
+        return Modal(omega / (2 * np.pi), zeta, np.sqrt(w2) / (2 * np.pi), phi, poles)
 
     def discrete(self, h: float) -> tuple[np.ndarray, np.ndarray]:
         """(Ad, Bd) for inputs [ag, F_1..F_n] held over a step h; cached per h."""
