@@ -221,3 +221,25 @@ def test_bad_value_is_one_line_exit_2(capsys, tmp_path, monkeypatch, files, fmu_
     assert not list(tmp.iterdir()), list(tmp.iterdir())  # no temporary file left
     assert sorted(p.name for p in files.iterdir()) == before
     assert not [p for p in tmp_path.iterdir() if p.name != "tmp"]  # no output folder made
+
+
+def test_every_help_listed_option_is_walked():
+    """What ``mdof COMMAND --help`` lists is what the suite walks: every option shown with a
+    value (``--out OUT``) and every positional has bad-value cases above."""
+    import re
+
+    walked = {(c, o) for c, o, _ in CASES}
+    for name, sp in _commands().items():
+        text = sp.format_help()
+        for a in _options(sp):
+            if a.option_strings:
+                shown = [s for s in a.option_strings if re.search(rf"(?<![\w-]){s} \S", text)]
+                assert shown, (name, a.option_strings, "not in --help with a value")
+                assert (name, a.option_strings[0]) in walked, (name, a.option_strings)
+            else:
+                assert a.dest in text and (name, a.dest) in walked, (name, a.dest)
+        # and nothing in --help takes a value that the registry walk missed
+        for opt in re.findall(r"^\s+(?:-\w \S+, )?(--[\w-]+) \S", text, re.M):
+            assert (name, opt) in walked or any(
+                opt in a.option_strings and (name, a.option_strings[0]) in walked
+                for a in sp._actions), (name, opt)
