@@ -312,3 +312,50 @@ def test_sigterm_during_a_long_paced_wait_is_honoured_and_keeps_the_results(tmp_
     assert summ["status"] == "interrupted" and summ["rows"] >= 1
     rows = (out / "results.csv").read_text().splitlines()
     assert len(rows) == 1 + summ["rows"]
+
+
+def test_record_files_are_read_strictly(capsys, tmp_path, fmu_dir):
+    """A ground-motion record (the other CSV the tool reads): a row with another number of
+    columns is refused (was: the extra column dropped in silence), a BOM before the first
+    sample keeps that sample (was: taken for a header and dropped), not UTF-8 is named."""
+    from structure_fmu.ground import RecordError, read_csv
+
+    (tmp_path / "bom.csv").write_bytes("\ufeff0,0.0\n0.01,0.1\n0.02,0.0\n".encode())
+    r = read_csv(tmp_path / "bom.csv")
+    np.testing.assert_array_equal(r.t, [0.0, 0.01, 0.02])
+    (tmp_path / "l1.csv").write_bytes("t,ag\n0,0\n0.01,caf\xe9\n".encode("latin-1"))
+    with pytest.raises(RecordError, match="not UTF-8 text"):
+        read_csv(tmp_path / "l1.csv")
+    (tmp_path / "cols.csv").write_text("t,ag\n0,0,1\n0.01,1\n0.02,0\n")
+    err = _one_line(capsys, ["run", "uncontrolled", "--set", f"ground.record={tmp_path}/cols.csv",
+                             "--set", "experiment.stop=0.02", "--out", str(tmp_path / "o")])
+    assert "cols.csv:2: 3 columns, expected 2" in err
+
+
+def test_the_public_api_refuses_malformed_arguments_in_one_line(tmp_path, fmu_dir):
+    """Every public entry point: a wrong type or value is an MdofError (exit 2 from the command
+    line), never a TypeError, an AttributeError or a Dask timeout."""
+    from orchestrator.interop.ssp import export_ssp
+    from orchestrator.sweep import engine as sw
+
+    out = tmp_path / "o"
+    fit = ["frame.modal_damping[1]=0.002:0.2"]
+    calls = {
+        "sweep workers -1": lambda: sw.run("smoke", out=out, workers=-1),
+        "sweep workers 'x'": lambda: sw.run("smoke", out=out, workers="x"),
+        "sweep overrides str": lambda: sw.run("smoke", overrides="a=1", out=out),
+        "sweep 3": lambda: sw.run(3),
+        "calibrate workers 0": lambda: cal.calibrate("uncontrolled", "t.csv", fit, workers=0),
+        "calibrate targets 3": lambda: cal.calibrate("uncontrolled", 3, fit),
+        "calibrate fits [3]": lambda: cal.calibrate("uncontrolled", "t.csv", [3]),
+        "calibrate sets str": lambda: cal.calibrate("uncontrolled", "t.csv", fit, "a=1"),
+        "export_ssp 3": lambda: export_ssp(3, tmp_path / "x.ssp"),
+        "export_ssp sets str": lambda: export_ssp("uncontrolled", tmp_path / "x.ssp", "a=1"),
+        "load overrides str": lambda: sc.load("uncontrolled", "ground.scale=1"),
+        "load 3.0": lambda: sc.load(3.0),
+    }
+    for name, call in calls.items():
+        with pytest.raises(MdofError) as e:
+            call()
+        assert "\n" not in str(e.value), name
+    assert not out.exists() and not (tmp_path / "x.ssp").exists()

@@ -464,21 +464,14 @@ def resolved(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | N
     strings, and for overrides given with a resolved Scenario (its source may no longer say
     what it holds, e.g. after :func:`~orchestrator.cosim.resolve.as_native`): load it with them.
     """
-    if overrides is not None and (isinstance(overrides, str | bytes)
-                                  or not isinstance(overrides, list | tuple)
-                                  or not all(isinstance(o, str) for o in overrides)):
-        raise MdofError(f"overrides: expected a list of 'KEY=VALUE' strings, got "
-                        f"{type(overrides).__name__} {overrides!r:.60}")
+    overrides = sc.check_overrides(overrides)
     if isinstance(scenario, sc.Scenario):
         if overrides:
             raise MdofError(f"{scenario.name}: a resolved Scenario takes no overrides: give the "
                             "scenario's name, path or data with them (orchestrator.cosim."
                             "scenario.load(ref, overrides))")
         return scenario
-    if isinstance(scenario, bool) or not isinstance(scenario, str | Path | dict):
-        raise MdofError(f"scenario: expected a name, a .toml path, scenario data (dict) or a "
-                        f"Scenario, got {type(scenario).__name__} {scenario!r:.60}")
-    return sc.load(scenario, list(overrides or []))
+    return sc.load(scenario, overrides)
 
 
 def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None = None,

@@ -197,8 +197,29 @@ def multiple_of(value: float, step: float) -> int | None:
     return n if abs(n * step - value) <= 1e-9 * max(abs(value), step) else None
 
 
+def check_overrides(overrides: Any, what: str = "overrides") -> list[str]:
+    """``overrides`` as a list of strings; MdofError unless None or a list/tuple of str (a bare
+    string would be read character by character)."""
+    if overrides is None:
+        return []
+    if isinstance(overrides, str | bytes) or not isinstance(overrides, list | tuple) \
+            or not all(isinstance(o, str) for o in overrides):
+        raise MdofError(f"{what}: expected a list of 'KEY=VALUE' strings, got "
+                        f"{type(overrides).__name__} {overrides!r:.60}")
+    return list(overrides)
+
+
+def check_ref(ref: Any, what: str = "scenario") -> None:
+    """MdofError unless ``ref`` is a name, a path or scenario data (dict)."""
+    if isinstance(ref, bool) or not isinstance(ref, str | Path | dict):
+        raise MdofError(f"{what}: expected a name, a .toml path or scenario data (dict), got "
+                        f"{type(ref).__name__} {ref!r:.60}")
+
+
 def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -> Scenario:
     """Load and resolve a scenario (name, path or raw dict) with ``--set`` overrides."""
+    check_ref(ref)
+    overrides = check_overrides(overrides)
     if isinstance(ref, dict):
         data, base, name = copy.deepcopy(ref), Path.cwd(), str(ref.get("name", "scenario"))
         schema.check(data, name)

@@ -324,6 +324,9 @@ def export_ssp(scenario: str | Path | sc.Scenario, out: str | Path,
     SspExport
         The components, connections, inserted delay components and warnings.
     """
+    if isinstance(scenario, sc.Scenario) and sc.check_overrides(overrides):
+        raise MdofError(f"{scenario.name}: a resolved Scenario takes no overrides: give the "
+                        "scenario's name, path or data with them")
     s = scenario if isinstance(scenario, sc.Scenario) else sc.load(scenario, overrides)
     comps, conns, delays, feedthrough, warnings = plan_export(s, native)
     if libcosim:

@@ -557,6 +557,13 @@ def calibrate(scenario: str | dict[str, Any], targets: Sequence[Target] | str | 
         raise MdofError(f"calibrate: sets = {sets!r:.60}: expected a list of 'KEY=VALUE' strings")
     if isinstance(fits, str):
         fits = [fits]
+    if not isinstance(fits, list | tuple) or not all(isinstance(f, str | FitParam) for f in fits):
+        raise MdofError(f"calibrate: fits = {fits!r:.60}: expected a list of 'PARAM=LO:HI' "
+                        "strings (or FitParam)")
+    if not isinstance(targets, str | Path) and not (
+            isinstance(targets, list | tuple) and all(isinstance(t, Target) for t in targets)):
+        raise MdofError(f"calibrate: targets = {targets!r:.60}: expected a CSV path or a list "
+                        "of Target")
     if out is None:
         return _calibrate(scenario, targets, fits, sets, workers, progress, max_evaluations,
                           scheduler)

@@ -322,10 +322,22 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
     from tqdm import tqdm
 
     t0 = time.perf_counter()
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or not 0 <= workers <= 256):
+        raise MdofError(f"workers = {workers!r}: expected an integer from 0 to 256 (or None: "
+                        "one per core)")
+    if scheduler is not None and not isinstance(scheduler, str):
+        raise MdofError(f"scheduler = {scheduler!r}: expected 'tcp://HOST:PORT'")
     if scheduler:
         check_scheduler(scheduler)
     if not isinstance(sweep, Sweep):
-        sweep = load(sweep, overrides)
+        if isinstance(sweep, bool) or not isinstance(sweep, str | Path):
+            raise MdofError(f"sweep: expected a Sweep, a shipped sweep name or a .toml path, "
+                            f"got {type(sweep).__name__} {sweep!r:.60}")
+        sweep = load(sweep, sc.check_overrides(overrides))
+    elif sc.check_overrides(overrides):
+        raise MdofError(f"{sweep.name}: a loaded Sweep takes no overrides: give its name or "
+                        "path with them")
     out = Path(out) if out is not None else _default_out(sweep.name, resume)
     with claim(out):  # checked before any point is resolved, held until the tables
         log_path = out / "points.jsonl"

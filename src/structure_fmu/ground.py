@@ -68,6 +68,19 @@ def _number(text: str, where: str) -> float:
     return v
 
 
+def _text(path: Path) -> str:
+    """A record file's UTF-8 text, a byte-order mark dropped; RecordError if it is not UTF-8
+    or cannot be read."""
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise RecordError(f"{path}: not UTF-8 text (byte {exc.start}); save the file as "
+                          "UTF-8") from None
+    except OSError as exc:
+        raise RecordError(f"{path}: cannot read: {exc.strerror}") from None
+    return text.removeprefix("\ufeff")
+
+
 def read_at2(path: str | Path) -> Record:
     """Read a PEER .AT2 file (old ``NPTS= n, DT= dt SEC`` or NGA-West2 ``n dt NPTS, DT``).
 
@@ -77,7 +90,7 @@ def read_at2(path: str | Path) -> Record:
         Missing header, a count that differs from NPTS, a non-numeric or non-finite value.
     """
     path = Path(path)
-    lines = path.read_text(errors="replace").splitlines()  # LF or CRLF
+    lines = _text(path).splitlines()  # LF or CRLF
     for i, line in enumerate(lines[:6]):
         m = _OLD_HDR.search(line) or _NEW_HDR.search(line)
         if m:
@@ -102,14 +115,15 @@ def read_csv(path: str | Path) -> Record:
     path = Path(path)
     t: list[float] = []
     a: list[float] = []
-    for j, line in enumerate(path.read_text(errors="replace").splitlines(), start=1):
+    for j, line in enumerate(_text(path).splitlines(), start=1):
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         cols = [c.strip() for c in line.split(",")]
         if j == 1 and not re.fullmatch(_NUM, cols[0]):
             continue  # header
-        if len(cols) < 2:
-            raise RecordError(f"{path}:{j}: expected 2 columns (time s, acceleration g)")
+        if len(cols) != 2:
+            raise RecordError(f"{path}:{j}: {len(cols)} columns, expected 2 (time s, "
+                              "acceleration g)")
         t.append(_number(cols[0], f"{path}:{j}"))
         a.append(_number(cols[1], f"{path}:{j}"))
         if len(t) > 1 and t[-1] <= t[-2]:
