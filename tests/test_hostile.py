@@ -52,6 +52,13 @@ FILES = {
     "negative.csv": "variable,metric,value,weight\nframe.x[1],peak,-0.01,1\n",
     "negative-weight.csv": "variable,metric,value,weight\nframe.x[1],peak,0.01,-1\n",
     "not-zip.fmu": b"PK\x03\x04 not a zip",
+    "latin1-set.toml": 'description = "caf\xe9"\napply_to = ["frame"]\n'.encode("latin-1"),
+    "uses-latin1-set.toml": 'extends = "uncontrolled"\n[parameter_sets.p]\nfile = "latin1-set.toml"\n',
+    "empty-set.toml": "",
+    "uses-empty-set.toml": 'extends = "uncontrolled"\n[parameter_sets.p]\nfile = "empty-set.toml"\n',
+    "nan-axis.toml": 'scenario = "uncontrolled"\n[axes]\n"ground.scale" = [0.5, nan]\n',
+    "bom-sweep.toml": '\ufeffscenario = "uncontrolled"\n[axes]\n"ground.scale" = ["x"]\n'
+                      '"nosuch" = [1]\n',
 }
 
 
@@ -81,9 +88,11 @@ def bad_values(kind: object) -> list[str]:
     if isinstance(kind, k.OutputFile):
         return [file + "/x.ssp", folder, "/proc/mdof-hostile.ssp"]
     if isinstance(kind, k.Scenario | k.SweepFile):
+        own = (["uses-latin1-set.toml", "uses-empty-set.toml"] if isinstance(kind, k.Scenario)
+               else ["nan-axis.toml", "bom-sweep.toml"])
         return [_f(n) for n in ("empty.toml", "latin1.toml", "bom-only.toml", "not-toml.toml",
                                 "nan-stop.toml", "inf-stop.toml", "negative-stop.toml",
-                                "a-folder.toml")] + [missing, "no-such-name"]
+                                "a-folder.toml", *own)] + [missing, "no-such-name"]
     if isinstance(kind, k.Targets):
         return [_f(n) for n in ("empty.csv", "latin1.csv", "bom-header-only.csv", "long-row.csv",
                                 "short-row.csv", "nan.csv", "inf.csv", "negative.csv",

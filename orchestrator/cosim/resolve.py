@@ -87,6 +87,8 @@ def resolve_fmu(ref: str, base: Path | None = None) -> Path:
                         "known model (run 'mdof build' or give a path to a .fmu)")
     if not p.is_absolute() and base is not None and not p.is_file():
         p = base / p
+    if p.is_dir():
+        raise MdofError(f"FMU {ref}: is a folder, not an .fmu file")
     if not p.is_file():
         raise MdofError(f"FMU file not found: {ref}")
     return p

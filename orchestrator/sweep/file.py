@@ -131,6 +131,8 @@ def _scenario_ref(ref: Any, base: Path, where: str) -> str:
 def _value(v: Any, base: Path, where: str) -> Any:
     if isinstance(v, dict | list):
         raise MdofError(f"{where}: axis values are TOML scalars, got {v!r}")
+    if isinstance(v, float) and math.isnan(v):
+        raise MdofError(f"{where}: nan is not a value a parameter can take")
     if isinstance(v, str) and not Path(v).is_absolute() and (base / v).is_file():
         return str((base / v).resolve())  # a record (or FMU) file relative to the sweep file
     return v
