@@ -359,3 +359,18 @@ def test_the_public_api_refuses_malformed_arguments_in_one_line(tmp_path, fmu_di
             call()
         assert "\n" not in str(e.value), name
     assert not out.exists() and not (tmp_path / "x.ssp").exists()
+
+
+@pytest.mark.parametrize("value", ["frame.C[1,1]=1e300", "frame.K[1,1]=1e300",
+                                   "frame.M[1,1]=1e-300"])
+def test_run_and_analyze_refuse_an_uncomputable_frame_with_the_same_rule(capsys, tmp_path,
+                                                                         fmu_dir, value):
+    """Finite but huge matrices (was: an internal LinAlgError, exit 3, from run's preflight):
+    the frame core refuses them in one line, for the run and the analysis alike."""
+    rule = "beyond 1e+100 the modes and the exact discretization are not computable"
+    run = _one_line(capsys, ["run", "uncontrolled", "--set", value, "--set", "experiment.stop=0.1",
+                             "--out", str(tmp_path / "o"), "--no-progress"])
+    ana = _one_line(capsys, ["analyze", "uncontrolled", "--set", value])
+    assert rule in run and rule in ana
+    with pytest.raises(ValueError, match="beyond 1e"):
+        Structure(C=np.diag([1e300, 1.0, 1.0]))

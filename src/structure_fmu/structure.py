@@ -51,6 +51,9 @@ ALPHA_SI = float(np.radians(ALPHA_DEG))  # rad
 
 
 DAMPING_MODELS = ("matrix", "modal")
+#: the largest entry of the state matrix (M^-1 K, M^-1 C) the frame takes: Table 5-I's is 6e3;
+#: past 1e100 eigenvalues and matrix exponentials overflow or lose every digit
+A_MAX = 1e100
 
 
 def modal_damping_matrix(m: np.ndarray, k: np.ndarray, zeta: np.ndarray) -> np.ndarray:
@@ -186,6 +189,12 @@ class Structure:
                                  f"eigenvalue is {low:.6g} (check the signs of {name}[i,j])")
         if not np.isfinite(self.kc) or self.kc < 0:
             raise ValueError(f"kc (tendon stiffness) must be >= 0, got {self.kc}")
+        with np.errstate(all="ignore"):
+            big = float(np.abs(self.state_space[0]).max())
+        if not big <= A_MAX:
+            raise ValueError(f"M^-1 K and M^-1 C reach {big:.3g} (1/s2, 1/s): beyond {A_MAX:g} "
+                             "the modes and the exact discretization are not computable in "
+                             "double precision; check M[i,j], C[i,j] and K[i,j]")
 
     @property
     def n(self) -> int:
@@ -222,7 +231,14 @@ class Structure:
         cache = self.__dict__.setdefault("_zoh_cache", {})
         if h not in cache:
             a, b, w = self.state_space
-            cache[h] = zoh(a, np.column_stack([w, b]), h)
+            with np.errstate(all="ignore"):
+                ad, bd = zoh(a, np.column_stack([w, b]), h)
+            if not (np.isfinite(ad).all() and np.isfinite(bd).all()):
+                raise ValueError(f"M, C and K give a state matrix of norm {np.abs(a).max():.3g} "
+                                 f"1/s: its exact discretization over h = {h:g} s overflows "
+                                 "(a time constant far below any step); check C[i,j] and "
+                                 "K[i,j] for a value too large")
+            cache[h] = ad, bd
         return cache[h]
 
     @classmethod
