@@ -103,7 +103,9 @@ def bad_values(kind: object) -> list[str]:
         return ["NoSuchModel"]
     if isinstance(kind, k.Assignment):
         return ["novalue", "=1", "nosuch.x=1", "frame.nope=1", "experiment.stop=nan",
-                "experiment.stop=inf", "experiment.stop=-1"]
+                "experiment.stop=inf", "experiment.stop=-1", "experiment.stop=1e300",
+                "experiment.step=1e-300", "experiment.step=0", "frame.K[1,1]=1e300",
+                "ground.scale=nan"]
     if isinstance(kind, k.Fit):
         return ["x", "frame.K[1,1]=2e6:1e6", "frame.K[1,1=1:2", "frame.K[1,1]]=1:2",
                 "frame.K[1,1]=nan:1e7", "frame.K[1,1]=1e6:inf", ",=1:2", "frame.K[1,1]=-1:1",

@@ -374,3 +374,13 @@ def test_run_and_analyze_refuse_an_uncomputable_frame_with_the_same_rule(capsys,
     assert rule in run and rule in ana
     with pytest.raises(ValueError, match="beyond 1e"):
         Structure(C=np.diag([1e300, 1.0, 1.0]))
+
+
+@pytest.mark.parametrize("value, fragment", [
+    ("experiment.stop=1e300", "1e+303 steps of 0.001 s, more than the 1e+12 a run can take"),
+    ("experiment.step=1e-300", "experiment.step 1e-300 s is below 1e-09 s"),
+])
+def test_time_grids_no_run_can_take_are_refused(capsys, value, fragment):
+    """(was: a run of 1e303 steps started; analyze printed a rate of 1e300 1/s)"""
+    for cmd in ("run", "analyze"):
+        assert fragment in _one_line(capsys, [cmd, "uncontrolled", "--set", value])

@@ -22,6 +22,8 @@ from orchestrator.files import read_toml
 from structure_fmu.structure import damping_conflict
 
 RESERVED = {"experiment", "delay", "guard", "record", "step_multiple"}
+#: the shortest step and the most steps of a run
+MIN_STEP, MAX_STEPS = 1e-9, 1e12
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 _RUN_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+\-]*$")
 
@@ -247,6 +249,13 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
         raise MdofError(f"{where}: experiment.step must be > 0, got {step}")
     if stop <= start:
         raise MdofError(f"{where}: experiment.stop ({stop}) must be > start ({start})")
+    if step < MIN_STEP:
+        raise MdofError(f"{where}: experiment.step {step:g} s is below {MIN_STEP:g} s: no model "
+                        "here needs it, and its rates (1/step) overflow the analysis")
+    if (stop - start) / step > MAX_STEPS:
+        raise MdofError(f"{where}: experiment.stop - start = {stop - start:g} s is "
+                        f"{(stop - start) / step:.3g} steps of {step:g} s, more than the "
+                        f"{MAX_STEPS:g} a run can take")
     oi = exp.get("output_interval")
     if oi is not None:
         oi = _number(exp, "output_interval", f"{where}: experiment")
