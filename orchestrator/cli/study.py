@@ -20,7 +20,6 @@ from orchestrator.cli.arguments import (
 )
 from orchestrator.cli.registry import command
 from orchestrator.cosim.results import default_out
-from orchestrator.errors import MdofError
 from orchestrator.study.ioc_study import (
     ALGORITHMS,
     FIG_BETA,
@@ -33,19 +32,6 @@ from orchestrator.study.ioc_study import (
 )
 
 
-def _probe(scenario: str, sets: list[str]) -> None:
-    """Run ``scenario`` with ``sets`` for two output steps: MdofError naming what the models
-    refuse (an unknown parameter, a value out of range), before any of the study's runs."""
-    from orchestrator.cosim.master import run
-    from orchestrator.cosim.scenario import load
-
-    s = load(scenario, sets)
-    h = s.output_interval or s.step
-    res = run(scenario, [*sets, f"experiment.stop={s.start + 2 * h!r}"])
-    if not res.ok:
-        raise MdofError(f"--set {' --set '.join(sets)}: {scenario} does not run: {res.message}")
-
-
 def _ioc(a: argparse.Namespace) -> int:
 
     from orchestrator.cosim.output import make_folder
@@ -55,8 +41,10 @@ def _ioc(a: argparse.Namespace) -> int:
         sets.append(f"controller.dt={a.dt!r}")
     if a.stop is not None:
         sets.append(f"experiment.stop={a.stop!r}")
+    from orchestrator.cosim.probe import probe
+
     for scn in dict.fromkeys(ALGORITHMS.values()):  # a bad --set: refused before the study
-        _probe(scn, sets)
+        probe(scn, sets)
 
     out = Path(a.out) if a.out else default_out("study-ioc")
     make_folder(out)

@@ -46,6 +46,11 @@ def _sweep(p: argparse.ArgumentParser):
                 print(f"{name:<24} {len(s.points):>4} points  {s.description}")
             return 0
         s = sw.load(a.sweep, a.sets, **({"max_points": a.max_points} if a.max_points else {}))
+        if a.sets:  # a --set every point takes: refused before the sweep if the models do
+            from orchestrator.cosim.probe import probe
+
+            for scn in dict.fromkeys(p.scenario for p in s.points if p.scenario):
+                probe(scn, a.sets)
         res = sw.run(s, out=a.out, workers=a.workers, scheduler=a.scheduler, resume=a.resume,
                      outputs=a.outputs, progress=False if a.no_progress else None)
         counts = ", ".join(f"{n} {k}" for k, n in sorted(res.counts.items()))
