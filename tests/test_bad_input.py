@@ -218,7 +218,7 @@ def test_malformed_scheduler(capsys, tmp_path, address):
     p = tmp_path / "sw.toml"
     p.write_text(SWEEP + '[axes]\n"ground.scale" = [1]\n')
     expect_cli(capsys, ["sweep", str(p), "--scheduler", address, "--out", str(tmp_path / "o")],
-               2, f"--scheduler {address!r}: expected tcp://HOST:PORT")
+               2, f"--scheduler: {address!r}: expected tcp://HOST:PORT")
 
 
 def test_scenario_files_that_cannot_be_read(capsys, tmp_path):

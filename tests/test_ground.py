@@ -76,7 +76,7 @@ def test_bad_at2_files_name_file_and_line(tmp_path, text, line, what):
 @pytest.mark.parametrize("text, line, what", [
     ("time,acc\n0,0\n0.01,x\n", 3, "not a number"),
     ("time,acc\n0,0\n0.01,nan\n", 3, "non-finite"),
-    ("0,0\n0.01\n", 2, "2 columns"),
+    ("0,0\n0.01\n", 2, "1 column, expected 2"),
     ("0,0\n0.02,1\n0.01,1\n", 3, "does not increase"),
 ])
 def test_bad_csv_files_name_file_and_line(tmp_path, text, line, what):

@@ -2,8 +2,9 @@
 
 The handler only records the signal: a KeyboardInterrupt raised inside a pythonfmu
 ``doStep`` would come back as an FMU error. A second signal while the first is still being
-honoured raises :class:`~orchestrator.errors.Interrupted` at once, except inside
-:func:`shielded` (a command writing what it computed: summary.json, the last rows).
+honoured raises :class:`~orchestrator.errors.Interrupted` at once, except once the stepping
+loop has stopped for the first (:func:`hold`) and inside :func:`shielded` (a command writing
+what it computed: summary.json, the last rows).
 
 ``MDOF_TEST_HOOK=init|step|write`` (tests only) makes a run pause at that point, announcing
 ``mdof-test-hook: POINT`` on stderr, until a signal arrives (at most 60 s).
@@ -30,6 +31,13 @@ def _handler(signum, _frame) -> None:
         raise Interrupted(signum)
     if not _received:
         _received.append(signum)
+
+
+def hold() -> None:
+    """Once a signal was honoured (the stepping loop stopped for it), further signals are only
+    recorded until :func:`handled` ends: what was computed is written in full."""
+    if _received and not _shield:
+        _shield.append(True)
 
 
 @contextmanager
@@ -80,6 +88,7 @@ def handled() -> Iterator[None]:
         for s, h in old.items():
             signal.signal(s, h)
         _received.clear()
+        _shield.clear()
 
 
 def test_hook(point: str) -> None:

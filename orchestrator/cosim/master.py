@@ -365,6 +365,7 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
             terminated = (f"terminated by {exc.inst.name} at t = {reached:.6g} s"
                           + (f": {exc.log}" if exc.log else ""))
     finally:
+        interrupt.hold()  # stopped for a signal: further ones cannot cut the results short
         if pacer is not None:
             pacer.finish()
         bar.close()

@@ -122,8 +122,8 @@ def read_csv(path: str | Path) -> Record:
         if j == 1 and not re.fullmatch(_NUM, cols[0]):
             continue  # header
         if len(cols) != 2:
-            raise RecordError(f"{path}:{j}: {len(cols)} columns, expected 2 (time s, "
-                              "acceleration g)")
+            raise RecordError(f"{path}:{j}: {len(cols)} column{'s' * (len(cols) != 1)}, "
+                              "expected 2 (time s, acceleration g)")
         t.append(_number(cols[0], f"{path}:{j}"))
         a.append(_number(cols[1], f"{path}:{j}"))
         if len(t) > 1 and t[-1] <= t[-2]:
