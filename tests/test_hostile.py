@@ -208,8 +208,10 @@ def test_every_command_is_covered():
 @pytest.mark.parametrize("cmd, opt, value", CASES, ids=[f"{c}:{o}={v[-40:]}" for c, o, v in CASES])
 def test_bad_value_is_one_line_exit_2(capsys, tmp_path, monkeypatch, files, fmu_dir, cmd, opt,
                                      value):
-    tmp = tmp_path / "tmp"
+    tmp, cwd = tmp_path / "tmp", tmp_path / "cwd"
     tmp.mkdir()
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)  # a default output folder (results/...) would appear here
     monkeypatch.setenv("TMPDIR", str(tmp))
     monkeypatch.setattr("tempfile.tempdir", str(tmp))
     value = value.format(files=files)
@@ -231,7 +233,8 @@ def test_bad_value_is_one_line_exit_2(capsys, tmp_path, monkeypatch, files, fmu_
     assert "internal error" not in err
     assert not list(tmp.iterdir()), list(tmp.iterdir())  # no temporary file left
     assert sorted(p.name for p in files.iterdir()) == before
-    assert not [p for p in tmp_path.iterdir() if p.name != "tmp"]  # no output folder made
+    assert not list(cwd.iterdir()), list(cwd.iterdir())  # no default output folder made
+    assert not [p for p in tmp_path.iterdir() if p.name not in ("tmp", "cwd")]
 
 
 def test_every_help_listed_option_is_walked():

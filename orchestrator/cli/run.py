@@ -109,6 +109,9 @@ def _report(a) -> int:
     out = Path(a.out) if a.out else Path("results")
     if a.sets:
         raise MdofError("--set needs a scenario: mdof run SCENARIO --set KEY=VALUE")
+    if a.realtime is not None:
+        raise MdofError("--realtime needs a scenario: mdof run SCENARIO --realtime FACTOR (the "
+                        "report's experiment set is not paced)")
     build_report(out, progress=not a.no_progress, native=a.native)
     print(f"report: {out / 'report.md'} (also report.html, report.json)")
     return 0

@@ -20,6 +20,7 @@ from orchestrator.cli.arguments import (
 )
 from orchestrator.cli.registry import command
 from orchestrator.cosim.results import default_out
+from orchestrator.errors import MdofError
 from orchestrator.study.ioc_study import (
     ALGORITHMS,
     FIG_BETA,
@@ -33,16 +34,21 @@ from orchestrator.study.ioc_study import (
 
 
 def _ioc(a: argparse.Namespace) -> int:
-
+    if a.table:
+        given = [o for o, v in (("--qr", a.qr), ("--beta", a.beta), ("--jobs", a.jobs),
+                                ("--scheduler", a.scheduler),
+                                ("--algorithms", a.algorithms != list(ALGORITHMS))) if v]
+        if given:
+            raise MdofError(f"{given[0]} is for the Fig. 5-11 study, not --table (the Table "
+                            "5-III comparison runs the three ioc-*-35ms scenarios as they are)")
     from orchestrator.cosim.output import make_folder
+    from orchestrator.cosim.probe import probe
 
     sets = list(a.sets)
     if a.dt is not None:
         sets.append(f"controller.dt={a.dt!r}")
     if a.stop is not None:
         sets.append(f"experiment.stop={a.stop!r}")
-    from orchestrator.cosim.probe import probe
-
     for scn in dict.fromkeys(ALGORITHMS.values()):  # a bad --set: refused before the study
         probe(scn, sets)
 
