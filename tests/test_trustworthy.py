@@ -384,3 +384,17 @@ def test_time_grids_no_run_can_take_are_refused(capsys, value, fragment):
     """(was: a run of 1e303 steps started; analyze printed a rate of 1e300 1/s)"""
     for cmd in ("run", "analyze"):
         assert fragment in _one_line(capsys, [cmd, "uncontrolled", "--set", value])
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["run", "--realtime", "2"], "--realtime needs a scenario"),
+    (["study", "ioc", "--table", "--qr", "5e4"], "--qr is for the Fig. 5-11 study, not --table"),
+    (["sweep", "--out", "x"], "--out needs a sweep"),
+    (["study", "ioc", "--set", "frame.nope=1"], "ioc-open-35ms does not run"),
+])
+def test_options_a_mode_would_ignore_are_refused(capsys, tmp_path, monkeypatch, fmu_dir, argv,
+                                                 fragment):
+    """(were: ignored in silence; the study ran every point into a failure, exit 0)"""
+    monkeypatch.chdir(tmp_path)
+    assert fragment in _one_line(capsys, argv)
+    assert not list(tmp_path.iterdir())
