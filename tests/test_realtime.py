@@ -60,7 +60,7 @@ def test_cli_realtime(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "orchestrator", "run", "uncontrolled",
                           "--realtime", "0", "--out", str(tmp_path / "x")],
                          capture_output=True, text=True, timeout=300)
-    assert bad.returncode == 2 and "must be > 0" in bad.stderr
+    assert bad.returncode == 2 and "--realtime: 0: expected a number >= 1e-06" in bad.stderr
 
 
 def test_a_paced_c_run_writes_off_thread_and_equals_the_python_loop(tmp_path):

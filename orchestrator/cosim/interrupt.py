@@ -2,7 +2,9 @@
 
 The handler only records the signal: a KeyboardInterrupt raised inside a pythonfmu
 ``doStep`` would come back as an FMU error. A second signal while the first is still being
-honoured raises :class:`~orchestrator.errors.Interrupted` at once.
+honoured raises :class:`~orchestrator.errors.Interrupted` at once, except once the stepping
+loop has stopped for the first (:func:`hold`) and inside :func:`shielded` (a command writing
+what it computed: summary.json, the last rows).
 
 ``MDOF_TEST_HOOK=init|step|write`` (tests only) makes a run pause at that point, announcing
 ``mdof-test-hook: POINT`` on stderr, until a signal arrives (at most 60 s).
@@ -24,12 +26,31 @@ from orchestrator.errors import Interrupted
 
 _received: list[int] = []
 _in_c: list[Any] = []  # the engine library while its C handler is installed (in_c)
+_shield: list[bool] = []
 
 
 def _handler(signum, _frame) -> None:
-    if _received:
+    if _received and not _shield:
         raise Interrupted(signum)
-    _received.append(signum)
+    if not _received:
+        _received.append(signum)
+
+
+def hold() -> None:
+    """Once a signal was honoured (the stepping loop stopped for it), further signals are only
+    recorded until :func:`handled` ends: what was computed is written in full."""
+    if _received and not _shield:
+        _shield.append(True)
+
+
+@contextmanager
+def shielded() -> Iterator[None]:
+    """Inside, a second signal is recorded only: what was computed is written in full."""
+    _shield.append(True)
+    try:
+        yield
+    finally:
+        _shield.pop()
 
 
 def requested() -> int | None:
@@ -70,6 +91,7 @@ def handled() -> Iterator[None]:
         for s, h in old.items():
             signal.signal(s, h)
         _received.clear()
+        _shield.clear()
 
 
 def test_hook(point: str) -> None:

@@ -34,12 +34,12 @@ from orchestrator.cosim.engine import (
     library,
     unsupported,
 )
-from orchestrator.cosim.realtime import Pacer
+from orchestrator.cosim.realtime import Pacer, check_factor
 from orchestrator.cosim.recorder import Columns, MemorySink, Recorder, check_fits
 from orchestrator.cosim.resolve import resolve_fmu
 from orchestrator.cosim.results import Result
 from orchestrator.cosim.schedule import Schedule, Transfer, make_schedule
-from orchestrator.errors import MdofError
+from orchestrator.errors import Interrupted, MdofError
 from orchestrator.host.archive import file_sha256, load
 from orchestrator.host.base import DTYPE, STATUS, Instance
 from orchestrator.host.fmi2 import Instance2
@@ -322,7 +322,7 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
     signalled = interrupt.flag()  # a list, non-empty once SIGINT/SIGTERM asked us to stop
     hook_k = n_steps // 2 if interrupt.hooked("step") else -1
     wall0 = time.perf_counter()
-    pacer = Pacer(h, realtime, n_steps + 1) if realtime is not None else None
+    pacer = Pacer(h, realtime, n_steps + 1, signalled) if realtime is not None else None
     bar = _Progress(n_steps, progress, pacer)
     k = 0
     ci = 0  # rows in the chunk
@@ -395,6 +395,9 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
                     hook_k = -1
         if stopped:
             terminated = _terminated(min(stopped.values(), key=_StepError.terminated_at))
+    except Interrupted as exc:  # a second signal (interrupt.py): stop here, keep what is done
+        status = "interrupted"
+        error = f"interrupted by {interrupt.signal_name(exc.signum)} at t = {t0 + k * h:.6g} s"
     except _StepError as exc:
         if exc.terminated_at() is None:
             error = str(exc)
@@ -402,6 +405,7 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
         else:
             terminated = _terminated(exc)
     finally:
+        interrupt.hold()  # stopped for a signal: further ones cannot cut the results short
         if ceng is not None:
             k, ci = ceng.k, ceng.ci
             ceng.finish(rec)
@@ -616,6 +620,24 @@ class _Progress:
             sys.stderr.flush()
 
 
+def resolved(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None = None
+             ) -> sc.Scenario:
+    """The Scenario to run: ``scenario`` loaded with ``overrides``; a Scenario as it is.
+
+    MdofError for anything else, for ``overrides`` that are not a list of ``KEY=VALUE``
+    strings, and for overrides given with a resolved Scenario (its source may no longer say
+    what it holds, e.g. after :func:`~orchestrator.cosim.resolve.as_native`): load it with them.
+    """
+    overrides = sc.check_overrides(overrides)
+    if isinstance(scenario, sc.Scenario):
+        if overrides:
+            raise MdofError(f"{scenario.name}: a resolved Scenario takes no overrides: give the "
+                            "scenario's name, path or data with them (orchestrator.cosim."
+                            "scenario.load(ref, overrides))")
+        return scenario
+    return sc.load(scenario, overrides)
+
+
 def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None = None,
         progress: bool | None = False, sink: Any = None,
         realtime: float | None = None, engine: str | None = None,
@@ -640,7 +662,9 @@ def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None =
     priority : bool
         With ``realtime`` and the C engine: ask for SCHED_FIFO and mlockall.
     """
-    s = scenario if isinstance(scenario, sc.Scenario) else sc.load(scenario, overrides)
+    s = resolved(scenario, overrides)
+    if realtime is not None:
+        realtime = check_factor(realtime)
     plan = build_plan(s)
     try:
         return execute(s, plan, progress, sink, realtime, engine, priority=priority)

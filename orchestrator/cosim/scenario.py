@@ -18,9 +18,12 @@ from typing import Any
 from orchestrator import paths
 from orchestrator.cosim import parameter_sets, schema
 from orchestrator.errors import MdofError
+from orchestrator.files import read_toml
 from structure_fmu.structure import damping_conflict
 
 RESERVED = {"experiment", "delay", "guard", "record", "step_multiple"}
+#: the shortest step and the most steps of a run
+MIN_STEP, MAX_STEPS = 1e-9, 1e12
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 _RUN_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+\-]*$")
 
@@ -115,20 +118,6 @@ def _read(ref: str | Path, seen: tuple[Path, ...] = ()) -> tuple[dict[str, Any],
     return data, p.parent, p.stem
 
 
-def read_toml(p: Path) -> dict[str, Any]:
-    """A TOML file's data; MdofError for a file that cannot be read, is not UTF-8 or not TOML."""
-    try:
-        text = p.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise MdofError(f"{p}: not UTF-8 text (byte {exc.start}); save the file as UTF-8") from None
-    except OSError as exc:
-        raise MdofError(f"{p}: cannot read: {exc.strerror}") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise MdofError(f"{p}: TOML syntax error: {exc}") from None
-
-
 def merge(base: dict[str, Any], child: dict[str, Any]) -> dict[str, Any]:
     """Deep-merge ``child`` into ``base``; connections are keyed by their ``to`` input.
 
@@ -210,8 +199,29 @@ def multiple_of(value: float, step: float) -> int | None:
     return n if abs(n * step - value) <= 1e-9 * max(abs(value), step) else None
 
 
+def check_overrides(overrides: Any, what: str = "overrides") -> list[str]:
+    """``overrides`` as a list of strings; MdofError unless None or a list/tuple of str (a bare
+    string would be read character by character)."""
+    if overrides is None:
+        return []
+    if isinstance(overrides, str | bytes) or not isinstance(overrides, list | tuple) \
+            or not all(isinstance(o, str) for o in overrides):
+        raise MdofError(f"{what}: expected a list of 'KEY=VALUE' strings, got "
+                        f"{type(overrides).__name__} {overrides!r:.60}")
+    return list(overrides)
+
+
+def check_ref(ref: Any, what: str = "scenario") -> None:
+    """MdofError unless ``ref`` is a name, a path or scenario data (dict)."""
+    if isinstance(ref, bool) or not isinstance(ref, str | Path | dict):
+        raise MdofError(f"{what}: expected a name, a .toml path or scenario data (dict), got "
+                        f"{type(ref).__name__} {ref!r:.60}")
+
+
 def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -> Scenario:
     """Load and resolve a scenario (name, path or raw dict) with ``--set`` overrides."""
+    check_ref(ref)
+    overrides = check_overrides(overrides)
     if isinstance(ref, dict):
         data, base, name = copy.deepcopy(ref), Path.cwd(), str(ref.get("name", "scenario"))
         schema.check(data, name)
@@ -239,6 +249,13 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
         raise MdofError(f"{where}: experiment.step must be > 0, got {step}")
     if stop <= start:
         raise MdofError(f"{where}: experiment.stop ({stop}) must be > start ({start})")
+    if step < MIN_STEP:
+        raise MdofError(f"{where}: experiment.step {step:g} s is below {MIN_STEP:g} s: no model "
+                        "here needs it, and its rates (1/step) overflow the analysis")
+    if (stop - start) / step > MAX_STEPS:
+        raise MdofError(f"{where}: experiment.stop - start = {stop - start:g} s is "
+                        f"{(stop - start) / step:.3g} steps of {step:g} s, more than the "
+                        f"{MAX_STEPS:g} a run can take")
     oi = exp.get("output_interval")
     if oi is not None:
         oi = _number(exp, "output_interval", f"{where}: experiment")
@@ -268,6 +285,10 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
             raise MdofError(f"{where}: parameter set {sname!r} has the name of a component or "
                             "a reserved word: --set would be ambiguous; rename the set")
         targets = s.get("apply_to", [])
+        if not targets:
+            raise MdofError(f"{where}: parameter set {sname!r} reaches no component: give "
+                            "apply_to = [\"COMPONENT\", ...] (in the scenario or in the set's "
+                            "file)")
         for t in targets:
             if t not in comps:
                 raise MdofError(f"{where}: parameter_sets.{sname}.apply_to: unknown component "

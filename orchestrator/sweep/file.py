@@ -22,6 +22,7 @@ from orchestrator import paths
 from orchestrator.cosim import scenario as sc
 from orchestrator.cosim import schema
 from orchestrator.errors import MdofError
+from orchestrator.files import read_toml
 
 SWEEPS = paths.PACKAGE / "sweeps"
 SCENARIO_AXIS = "scenario"  # the one axis that is not a --set key: it varies the base scenario
@@ -109,7 +110,7 @@ def _read(ref: str | Path) -> tuple[dict[str, Any], Path, str]:
             raise MdofError(f"unknown sweep {str(ref)!r}; shipped: {', '.join(list_sweeps())}")
     if not p.is_file():
         raise MdofError(f"sweep file not found: {ref}")
-    return sc.read_toml(p), p.resolve().parent, p.stem
+    return read_toml(p), p.resolve().parent, p.stem
 
 
 def _scenario_ref(ref: Any, base: Path, where: str) -> str:
@@ -130,6 +131,8 @@ def _scenario_ref(ref: Any, base: Path, where: str) -> str:
 def _value(v: Any, base: Path, where: str) -> Any:
     if isinstance(v, dict | list):
         raise MdofError(f"{where}: axis values are TOML scalars, got {v!r}")
+    if isinstance(v, float) and math.isnan(v):
+        raise MdofError(f"{where}: nan is not a value a parameter can take")
     if isinstance(v, str) and not Path(v).is_absolute() and (base / v).is_file():
         return str((base / v).resolve())  # a record (or FMU) file relative to the sweep file
     return v
@@ -234,12 +237,23 @@ def _groups(axes: dict[str, list[Any]], zip_: Any, where: str) -> list[list[str]
     return groups
 
 
-def _set_list(raw: Any, where: str) -> list[str]:
+def _set_list(raw: Any, base: Path, where: str) -> list[str]:
+    """A ``set = ["KEY=VALUE", ...]``; a VALUE naming a file relative to the sweep file is
+    made absolute, as the same value of an axis is (:func:`_value`)."""
     if raw is None:
         return []
     if not isinstance(raw, list) or not all(isinstance(s, str) and "=" in s for s in raw):
         raise MdofError(f"{where}: expected a list of \"KEY=VALUE\" strings")
-    return list(raw)
+    out = []
+    for s in raw:
+        key, _, text = s.partition("=")
+        v = sc.parse_value(text.strip())
+        if isinstance(v, str):
+            resolved = _value(v, base, where)
+            if resolved != v:
+                s = f"{key}={literal(resolved)}"
+        out.append(s)
+    return out
 
 
 def load(ref: str | Path, overrides: list[str] | None = None,
@@ -261,7 +275,7 @@ def load(ref: str | Path, overrides: list[str] | None = None,
     for k in data:
         if k not in _KEYS:
             raise schema.unknown_key(name, k, k, _KEYS)
-    top_set = _set_list(data.get("set"), f"{name}: set")
+    top_set = _set_list(data.get("set"), base, f"{name}: set")
     grids = data.get("grid")
     if grids is None:
         grids = [{k: data[k] for k in ("axes", "zip") if k in data}]
@@ -283,7 +297,7 @@ def load(ref: str | Path, overrides: list[str] | None = None,
         base_ref = (None if SCENARIO_AXIS in axes and "scenario" not in g else
                     _scenario_ref(g.get("scenario", data.get("scenario")), base, f"{where}: scenario"))
         groups = _groups(axes, g.get("zip"), where)
-        fixed = top_set + _set_list(g.get("set"), f"{where}.set") + list(overrides or [])
+        fixed = top_set + _set_list(g.get("set"), base, f"{where}.set") + list(overrides or [])
         for a in axes:
             if a not in axis_names:
                 axis_names.append(a)
