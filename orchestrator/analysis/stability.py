@@ -99,6 +99,26 @@ def _assign(cand: np.ndarray, refs: np.ndarray) -> list[int | None]:
     return out
 
 
+def filter_poles(parts) -> np.ndarray:
+    """Every non-Frame component's oscillatory open-loop poles (a filter's, Im s > 0): they
+    compete with the Frame's as references so that none is taken for a structural mode."""
+    others: list[complex] = []
+    for p in parts:
+        if p.model != "Frame":
+            o = p.open_loop_poles()
+            others += list(o[(o.imag > 0) & np.isfinite(o)])
+    return np.array(others, dtype=complex)
+
+
+def match_modes(s: np.ndarray, refs: np.ndarray, others: np.ndarray) -> list[int | None]:
+    """Index into ``s`` (closed-loop poles) of each structural mode's pole: the oscillatory
+    poles nearest, one to one and in relative distance, to ``refs`` (the Frame's open-loop
+    poles) with ``others`` (:func:`filter_poles`) competing as references."""
+    cand_idx = np.flatnonzero((s.imag > 0) & np.isfinite(s))
+    pick = _assign(s[cand_idx], np.concatenate([refs, others]))
+    return [None if j is None else int(cand_idx[j]) for j in pick[:len(refs)]]
+
+
 def loop_modes(cl: Composed, parts: dict[str, Part]) -> LoopModes:
     """Classify the closed loop's poles.
 
@@ -111,15 +131,7 @@ def loop_modes(cl: Composed, parts: dict[str, Part]) -> LoopModes:
     """
     mu = cl.eigenvalues()
     s = _s_of(mu, cl.dt)
-    refs = frame_poles(parts)
-    others = []
-    for p in parts.values():
-        if p.model != "Frame":
-            o = p.open_loop_poles()
-            others += list(o[(o.imag > 0) & np.isfinite(o)])
-    cand_idx = np.flatnonzero((s.imag > 0) & np.isfinite(s))
-    pick = _assign(s[cand_idx], np.concatenate([refs, np.array(others, dtype=complex)]))
-    mode_index = [None if j is None else int(cand_idx[j]) for j in pick[:len(refs)]]
+    mode_index = match_modes(s, frame_poles(parts), filter_poles(parts.values()))
     mode_s = [None if j is None else complex(s[j]) for j in mode_index]
     # origins: one-to-one with the open-loop poles, mapped to the period P h
     ol, labels = [], []
