@@ -190,10 +190,13 @@ def sobol_ranking(f_a: np.ndarray, f_b: np.ndarray, f_ab: np.ndarray,
 
 
 # -- the worst case and the stability radius ----------------------------------------------------
-def local_worst(ev: Evaluator, start: np.ndarray, maxiter: int) -> dict[str, Any]:
+def local_worst(ev: Evaluator, start: np.ndarray, maxiter: int,
+                best_case: bool = False) -> dict[str, Any]:
     """Maximize the spectral radius in the specs' box from ``start`` (coordinates x):
     L-BFGS-B over the box scaled to [0, 1] (finite-difference gradient), then each grid
     coordinate scanned over its grid at the optimum (a gradient does not move it).
+    ``best_case``: minimize it instead (a loop unstable at nominal: the most stabilizing
+    error).
 
     Returns
     -------
@@ -204,10 +207,13 @@ def local_worst(ev: Evaluator, start: np.ndarray, maxiter: int) -> dict[str, Any
     span = np.where(hi > lo, hi - lo, 1.0)
     count = [0]
 
+    sign = -1.0 if best_case else 1.0
+
     def rho_v(v: np.ndarray) -> float:
+        """The objective (rho, or -rho for the best case); -inf off the physical plants."""
         count[0] += 1
         r = ev.rho(lo + np.clip(v, 0.0, 1.0) * span)
-        return -1.0 if r is None else r
+        return -1e3 if r is None else sign * r
 
     v0 = np.clip((np.asarray(start, dtype=float) - lo) / span, 0.0, 1.0)
     res = minimize(lambda v: -rho_v(v), v0, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(v0),
@@ -228,11 +234,13 @@ def local_worst(ev: Evaluator, start: np.ndarray, maxiter: int) -> dict[str, Any
                         v, best = w, r
         j0 += len(sp.dims)
     x = ev.unc.snap(lo + v * span)[0]
-    return {"x": x, "spectral_radius": best, "evaluations": count[0]}
+    return {"x": x, "spectral_radius": sign * best, "evaluations": count[0]}
 
 
-def stability_radius(ev: Evaluator, x_worst: np.ndarray, rtol: float = 1e-6) -> dict[str, Any]:
-    """The smallest perturbation along the worst direction that destabilizes the loop.
+def stability_radius(ev: Evaluator, x_worst: np.ndarray, rtol: float = 1e-6,
+                     stabilize: bool = False) -> dict[str, Any]:
+    """The smallest perturbation along the worst direction that destabilizes the loop
+    (``stabilize``: along the best direction, that stabilizes a loop unstable at nominal).
 
     The ray x(t) = x0 + t (x_worst - x0) from the nominal x0 is scanned at :data:`RAY`
     (t = 1 is the worst case in the box; beyond it the same direction, further) up to the
@@ -253,15 +261,15 @@ def stability_radius(ev: Evaluator, x_worst: np.ndarray, rtol: float = 1e-6) -> 
         out["scanned_to_t"] = float(t)
         if r is None:
             out["t_invalid"] = float(t)
-            out["note"] = (f"no destabilizing perturbation along the worst direction before "
-                           f"the plant stops being physical (t = {t:g})")
+            out["note"] = (f"no verdict change along the direction before the plant stops "
+                           f"being physical (t = {t:g})")
             return out
-        if r >= STABLE_RHO:
+        if (r < STABLE_RHO) == stabilize:
             a, b = prev, float(t)
             while b - a > rtol * b:
                 m = 0.5 * (a + b)
                 rm = ev.rho(x0 + m * d)
-                if rm is not None and rm >= STABLE_RHO:
+                if rm is not None and (rm < STABLE_RHO) == stabilize:
                     b = m
                 else:
                     a = m
@@ -271,5 +279,6 @@ def stability_radius(ev: Evaluator, x_worst: np.ndarray, rtol: float = 1e-6) -> 
                        if np.isfinite(rel).any() else None)
             return out
         prev = float(t)
-    out["note"] = f"stable along the worst direction up to t = {RAY[-1]:g}"
+    out["note"] = (f"{'unstable' if stabilize else 'stable'} along the direction up to "
+                   f"t = {RAY[-1]:g}")
     return out
