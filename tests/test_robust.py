@@ -1,0 +1,157 @@
+"""``mdof robust``: model errors of the plant against a hand-built closed loop (numpy and scipy
+only: frame ZOH, the controller's gains probed from its core, the delay line, the filter), the
+probability and its exact interval against a known answer, the specs' refusals, the files."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+import scipy.signal as ssig
+from scipy.optimize import brentq
+from scipy.stats import binomtest
+
+from controller_fmu.lqr import LqrControllerCore
+from orchestrator.analysis import robust_run
+from orchestrator.analysis import uncertainty as U
+from orchestrator.analysis.closed_loop import make_parts
+from orchestrator.cli.main import main
+from orchestrator.cosim import scenario as sc
+from structure_fmu.structure import Structure
+
+ST = Structure()
+E = np.eye(3) - np.eye(3, k=-1)  # drifts from floor displacements
+
+
+# -- the independent reference ------------------------------------------------------------
+def _zoh(a, b, h):
+    n, m = a.shape[0], b.shape[1]
+    e = sla.expm(np.block([[a, b], [np.zeros((m, n + m))]]) * h)
+    return e[:n, :n], e[:n, n:]
+
+
+def _hand_rho(name: str, k_matrix: np.ndarray, delay_steps: int | None = None) -> float:
+    """Spectral radius of scenario ``name``'s loop built by hand with the frame's stiffness
+    ``k_matrix`` (M and C of Table 5-I kept) and the controller's gains of the NOMINAL design:
+    frame ZOH, u(k) = g [E x; E v], a shift register of ``delay_steps`` cells, the 5 Hz
+    Butterworth (order 3) when the scenario has one, tendon force b * command on floor 1."""
+    s = sc.load(name)
+    h = s.step
+    n_d = delay_steps if delay_steps is not None else round(
+        next(c.delay for c in s.connections if c.src == "controller") / h)
+    mi = np.linalg.inv(ST.M)
+    a = np.block([[np.zeros((3, 3)), np.eye(3)], [-mi @ k_matrix, -mi @ ST.C]])
+    ad, bd = _zoh(a, np.vstack([np.zeros((3, 1)), mi[:, :1]]), h)
+    core = LqrControllerCore(dict(s.components["controller"].parameters))
+    g = np.column_stack([core.outputs(e) for e in np.eye(6)])[0]
+    filt = "filter" in s.components
+    if filt:
+        fa, fb, fc, _ = ssig.zpk2ss(*ssig.butter(3, 2 * np.pi * 5.0, analog=True, output="zpk"))
+        fad, fbd = _zoh(fa, fb, h)
+    nf = 3 if filt else 0
+    n = 6 + nf + n_d
+    iz, i_f, ic = 0, 6, 6 + nf
+    big = np.zeros((n, n))
+    sense = np.zeros((6, n))
+    sense[:3, :3], sense[3:, 3:6] = E, E
+    u = g @ sense  # the command at step k from the state
+    cmd = np.eye(n)[ic + n_d - 1] if n_d else u  # what reaches the filter / the tendon
+    if filt:
+        big[i_f:i_f + 3, i_f:i_f + 3] = fad
+        big[i_f:i_f + 3] += fbd @ cmd[None, :]
+        force = np.zeros(n)
+        force[i_f:i_f + 3] = fc[0]
+    else:
+        force = cmd
+    big[iz:iz + 6, iz:iz + 6] = ad
+    big[iz:iz + 6] += bd @ (ST.tendon_gain * force)[None, :]
+    if n_d:
+        big[ic] = u
+        for j in range(1, n_d):
+            big[ic + j, ic + j - 1] = 1.0
+    return float(np.abs(np.linalg.eigvals(big)).max())
+
+
+def _crit_scale(name: str) -> float:
+    return brentq(lambda f: _hand_rho(name, f * ST.K) - 1.0, 0.85, 1.0, xtol=1e-10)
+
+
+def _cfg(name, vary, **kw):
+    kw.setdefault("margins", 0)
+    kw.setdefault("starts", 0)
+    kw.setdefault("workers", 0)
+    return robust_run.Config(name, vary, **kw)
+
+
+# -- against the hand-built loop ------------------------------------------------------------
+def test_sample_by_sample_verdicts_match_hand_built_loop():
+    """frame.K=normal:0.08 on the compensated 3-mode loop: a mix of verdicts, each sample's
+    spectral radius equal to the hand-built loop's with the sampled K and the nominal gains."""
+    out = robust_run.run(_cfg("lqr-3modes-35ms", ["frame.K=normal:0.08"], samples=24, seed=3))
+    x, rows = out["x"], out["rows"]
+    ev = out["evaluator"]
+    verdicts = []
+    for i in range(len(x)):
+        params, _ = ev.unc.values(x[i])
+        k = np.array([[params["frame"][f"K[{a},{b}]"] for b in (1, 2, 3)] for a in (1, 2, 3)])
+        assert np.allclose(k, k.T) and np.linalg.eigvalsh(k).min() > 0
+        rho = _hand_rho("lqr-3modes-35ms", k)
+        assert rows[i, 1] == pytest.approx(rho, abs=1e-9)
+        assert bool(rows[i, 0]) == (rho < 1 - 1e-9)
+        verdicts.append(rho < 1)
+    assert 0 < sum(verdicts) < len(verdicts)  # both verdicts occur: the test can fail
+    assert _hand_rho("lqr-3modes-35ms", ST.K) == pytest.approx(out["result"]["nominal"]
+                                                               ["spectral_radius"], abs=1e-9)
+
+
+def test_critical_common_scale_of_the_uncompensated_filter_loop():
+    """The mode-1 loop with the 5 Hz filter and no compensation: its crossing along a common
+    scale on K (hand-built: brentq) is the stabilizing radius mdof robust finds, within 0.5 %.
+    The loop is unstable at nominal and stable below the crossing near 0.9166."""
+    name = "lqr-1mode-filter-uncompensated"
+    crit = _crit_scale(name)
+    assert 0.91 < crit < 0.92 and _hand_rho(name, ST.K) > 1
+    out = robust_run.run(_cfg(name, ["frame.K=scale:uniform:0.8:1.2"], samples=8, starts=1,
+                              maxiter=10))
+    r = out["result"]
+    assert r["nominal"]["stable"] is False
+    rad = r["worst_case"]["stabilizing_radius"]
+    assert 1 - rad["relative"] == pytest.approx(crit, rel=5e-3)
+    assert 1 - rad["relative"] == pytest.approx(crit, rel=1e-5)  # bisection to 1e-6
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_probability_interval_is_scipys_and_covers_the_true_p(seed):
+    """Uniform common scale on [0.85, 1.0]: the true P(unstable) is the share of the range
+    above the hand-built crossing."""
+    name = "lqr-1mode-filter-uncompensated"
+    crit = _crit_scale(name)
+    p_true = (1.0 - crit) / 0.15
+    out = robust_run.run(_cfg(name, ["frame.K=scale:uniform:0.85:1.0"], samples=40, seed=seed))
+    e = out["result"]["summary"][0]
+    k, n = e["p_unstable"]["k"], e["p_unstable"]["n"]
+    assert n == 40
+    # sample by sample: unstable exactly where the sampled scale is above the crossing
+    assert k == int((out["x"][:, 0] > crit).sum())
+    ci = binomtest(k, n).proportion_ci(method="exact")
+    assert e["p_unstable"]["ci95"] == [ci.low, ci.high]
+    assert ci.low <= p_true <= ci.high
+
+
+def test_known_destabilizing_delay_on_the_grid():
+    """lqr-3modes-35ms (compensated for 35 ms): the hand-built loop is stable for a 35 ms
+    transport delay and unstable for 60 ms; a delay varied on the 1 ms grid over 30-60 ms is
+    unstable exactly where the hand-built loop is."""
+    name = "lqr-3modes-35ms"
+    assert _hand_rho(name, ST.K, 35) < 1 < _hand_rho(name, ST.K, 60)
+    out = robust_run.run(_cfg(name, ["delay.tendon.stroke_cmd=grid:0.030:0.060"], samples=20,
+                              seed=5))
+    x, rows = out["x"][:, 0], out["rows"]
+    steps = np.round(x / 0.001).astype(int)
+    assert np.allclose(x, steps * 0.001)
+    for d, st in zip(steps, rows[:, 0], strict=True):
+        assert bool(st) == (_hand_rho(name, ST.K, int(d)) < 1 - 1e-9)
+    assert 0 < rows[:, 0].sum() < len(rows)
