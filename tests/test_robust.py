@@ -155,3 +155,126 @@ def test_known_destabilizing_delay_on_the_grid():
     for d, st in zip(steps, rows[:, 0], strict=True):
         assert bool(st) == (_hand_rho(name, ST.K, int(d)) < 1 - 1e-9)
     assert 0 < rows[:, 0].sum() < len(rows)
+
+
+# -- specs: refusals, symmetry, redraws, designs --------------------------------------------
+@pytest.mark.parametrize("spec, words", [
+    ("frame.Q=normal:0.1", "has no parameter 'Q'"),
+    ("nope.K=normal:0.1", "unknown component 'nope'"),
+    ("ground.scale=uniform:0.1:0.2", "the excitation, not a model error"),
+    ("sensors.noise_drift=uniform:0:1e-4", "sensor noise or a seed"),
+    ("sensors.seed=uniform:0:3", "sensor noise or a seed"),
+    ("frame.x0[1]=uniform:0:0.01", "initial condition"),
+    ("experiment.step=uniform:0.001:0.002", "not a model parameter"),
+    ("structure.K=normal:0.1", "re-design the controllers"),
+    ("frame.K[1,1]=uniform:2e6:1e6", "bounds in the wrong order"),
+    ("frame.K=scale:uniform:1.1:0.9", "bounds in the wrong order"),
+    ("delay.tendon.stroke_cmd=grid:0.0305:0.040", "off the step grid"),
+    ("delay.tendon.stroke_cmd=uniform:0.030:0.040", "on the step grid only"),
+    ("frame.modal_damping[2]=uniform:0.002:0.02", "damping = 'modal'"),
+    ("frame.K=normal:-0.05", "must be > 0"),
+    ("frame.K", "expected TARGET=DIST"),
+])
+def test_bad_specs_one_line_exit_2(capsys, spec, words):
+    assert main(["robust", "lqr-3modes-35ms", "--vary", spec, "--workers", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("mdof: error: --vary") and words in err[0], err
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--samples", "0"], "--samples"), (["--design", "halton"], "--design"),
+    (["--levels", "0.5,x"], "--levels"), (["--levels", "0,1"], "--levels"),
+    (["--exceed", "frame.drift[1]=0.005"], "--exceed needs --simulate"),
+])
+def test_bad_options_exit_2(capsys, args, words):
+    assert main(["robust", "lqr-3modes-35ms", "--vary", "frame.K=normal:0.05", "--workers",
+                 "0", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+
+
+def _unc(name: str, specs: list[str], sets: list[str] | None = None):
+    s = sc.load(name, sets or [])
+    parts = make_parts(s)
+    return U.uncertainty(specs, s, parts)
+
+
+def test_normal_k_symmetric_positive_definite_redraws_counted():
+    unc = _unc("lqr-3modes-35ms", ["frame.K=normal:0.3"])
+    assert unc.labels == ["frame.K[1,1]", "frame.K[1,2]", "frame.K[1,3]", "frame.K[2,2]",
+                          "frame.K[2,3]", "frame.K[3,3]"]
+    rng = np.random.default_rng(0)
+    u = U.unit_draws(400, 6, "random", rng)
+    raw = unc.quantile(u, 1.0)
+    d = U.draw(unc, u, 1.0, rng)
+    n_bad = int((~unc.valid(raw)).sum())
+    assert n_bad > 0 and d.redrawn >= n_bad  # redraws can themselves be redrawn
+    for x in d.x:
+        p = unc.values(x)[0]["frame"]
+        k = np.array([[p[f"K[{a},{b}]"] for b in (1, 2, 3)] for a in (1, 2, 3)])
+        assert np.array_equal(k, k.T) and np.linalg.eigvalsh(k).min() > 0
+        assert np.all(np.sign(k) == np.sign(ST.K))
+    # the factors' spread: relative sd 0.3 on each entry (the redraws trim the tails a little)
+    rel = d.x / unc.nominal - 1
+    assert 0.2 < rel.std() < 0.32
+
+
+def test_scale_and_level_and_designs():
+    unc = _unc("lqr-3modes-35ms", ["frame.K=scale:uniform:0.9:1.1",
+                                   "delay.tendon.stroke_cmd=grid:0.030:0.040"])
+    assert unc.nominal.tolist() == [1.0, 0.035]
+    rng = np.random.default_rng(1)
+    for design in U.DESIGNS:
+        u = U.unit_draws(64, 2, design, rng)
+        x = unc.quantile(u, 0.5)  # half the spread: [0.95, 1.05], delays 33..37 ms
+        assert x[:, 0].min() >= 0.95 and x[:, 0].max() <= 1.05
+        assert set(np.round(x[:, 1] * 1000).astype(int)) <= set(range(33, 38))
+        if design == "lhs":  # one point in each of the 64 strata of every coordinate
+            for j in range(2):
+                assert sorted(np.floor(u[:, j] * 64).astype(int)) == list(range(64))
+    p = unc.values(np.array([1.1, 0.031]))
+    assert p[0]["frame"]["K[1,2]"] == pytest.approx(1.1 * ST.K[0, 1])
+    assert p[1] == {"controller.u -> tendon.stroke_cmd": 0.031}
+
+
+def test_modal_damping_with_modal_frame():
+    unc = _unc("lqr-3modes-35ms", ["frame.modal_damping[2]=uniform:0.002:0.02"],
+               ["frame.damping=modal"])
+    assert unc.labels == ["frame.modal_damping[2]"]
+    lo, hi = unc.box()
+    assert lo.tolist() == [0.002] and hi.tolist() == [0.02]
+
+
+# -- the command: flags, files, exit codes -----------------------------------------------------
+def test_cli_controller_flag_files_and_exit_code(capsys, tmp_path):
+    """A controller's own parameter varies (flagged); the loop is stable for a compensation
+    of 30-40 ms at the 35 ms delay (exit 0); --out writes strict JSON, parquet, figure."""
+    code = main(["robust", "lqr-3modes-35ms", "--vary", "controller.delay=uniform:0.030:0.040",
+                 "--samples", "6", "--levels", "0.5,1", "--margins", "1", "--starts", "1",
+                 "--maxiter", "3", "--workers", "0", "--json", "--out", str(tmp_path)])
+    r = json.loads(capsys.readouterr().out)
+    assert code == 0 and r["unstable_samples"] == 0
+    assert r["controller_variations"] == ["controller.delay=uniform:0.030:0.040"]
+    assert r["specs"][0]["controller_variation"] is True
+    assert r["components"]["frame"]["varied"] is False
+    assert r["components"]["controller"]["varied"] is True
+    assert [e["level"] for e in r["summary"]] == [0.5, 1.0]
+    assert r["worst_case"]["stability_radius"]["relative"] is not None or \
+        r["worst_case"]["stability_radius"]["note"]
+    doc = json.loads((tmp_path / "robust.json").read_text(),
+                     parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))
+    assert len(doc["samples"]) == 12
+    import pandas as pd
+
+    df = pd.read_parquet(tmp_path / "samples.parquet")
+    assert len(df) == 12 and "spectral_radius" in df and "controller.delay" in df
+    assert (tmp_path / "p_unstable.png").stat().st_size > 1000
+    assert "delay_margins" in doc["worst_samples"][0]
+
+
+def test_cli_exit_1_when_some_sample_is_unstable(capsys):
+    assert main(["robust", "lqr-3modes-35ms", "--vary",
+                 "delay.tendon.stroke_cmd=grid:0.040:0.060", "--samples", "10", "--margins",
+                 "0", "--starts", "0", "--workers", "0"]) == 1
+    out = capsys.readouterr().out
+    assert "P(unstable)" in out and math.isfinite(float(out.split("\n")[4].split()[1]))

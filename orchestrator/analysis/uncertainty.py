@@ -102,7 +102,9 @@ class Spec:
             return x0 * (1.0 + level * self.a * z)
         lo, hi = self.spread(level)
         if self.kind == "grid":
-            n_lo, n_hi = round(lo / self.step), round(hi / self.step)
+            # the grid points inside the scaled range (the nominal is one of them)
+            n_lo = math.ceil(lo / self.step - 1e-9)
+            n_hi = math.floor(hi / self.step + 1e-9)
             k = np.minimum(np.floor(u * (n_hi - n_lo + 1)), n_hi - n_lo)
             return (n_lo + k) * self.step
         return lo + u * (hi - lo)
