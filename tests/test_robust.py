@@ -278,3 +278,28 @@ def test_cli_exit_1_when_some_sample_is_unstable(capsys):
                  "0", "--starts", "0", "--workers", "0"]) == 1
     out = capsys.readouterr().out
     assert "P(unstable)" in out and math.isfinite(float(out.split("\n")[4].split()[1]))
+
+
+def test_predicted_against_simulated_free_vibration(tmp_path):
+    """lqr-3modes-35ms-uncompensated with the delay varied over 0-40 ms on the grid: every
+    sample's predicted verdict agrees with the growth or decay of a free-vibration run (the
+    master on the FMUs), and the simulated envelope rate is the predicted slowest rate.
+    benchmarks/bench_robust.py runs the issue's 50 samples."""
+    from orchestrator.analysis import robust_sim
+
+    sets = ["ground.scale=0", "frame.x0[1]=0.001", "experiment.stop=3"]
+    out = robust_run.run(_cfg("lqr-3modes-35ms-uncompensated",
+                              ["delay.tendon.stroke_cmd=grid:0.000:0.040"], sets=sets,
+                              samples=6, seed=0))
+    sim = robust_sim.simulate(out, 6, {"frame.drift[1]": 0.002}, 0, str(tmp_path),
+                              lambda _m: None)
+    runs = sim["samples"]
+    assert len(runs) == 6 and {r["predicted_stable"] for r in runs} == {True, False}
+    for r in runs:
+        assert abs(r["predicted_rate_per_s"]) > 0.5
+        assert r["predicted_stable"] != r["simulated_grows"]
+        assert r["simulated_rate_per_s"] == pytest.approx(r["predicted_rate_per_s"], rel=0.1)
+        assert r["diverged"] == (not r["predicted_stable"])  # the 5 cm guard trips
+    assert sim["disagreements"] == []
+    ex = sim["exceed"]["frame.drift[1]"]
+    assert ex["k"] == sum(1 for r in runs if r["diverged"] or r["peaks"]["frame.drift[1]"] > 0.002)
