@@ -102,24 +102,39 @@ def _chunk(key: tuple, x: np.ndarray) -> tuple[np.ndarray, list[str | None]]:
 
 def evaluate_all(key: tuple, x: np.ndarray, workers: int | None,
                  note: Callable[[str], None]) -> tuple[np.ndarray, list[str | None]]:
-    """Rows of every sample; on ``workers`` Dask worker processes (0: here)."""
-    n = len(x)
-    if workers == 0 or (workers is None and n < IN_PROCESS_BELOW):
-        return evaluator(*key).evaluate_many(x)
-    from orchestrator.sweep.engine import _client
+    """Rows of every sample, in chunks of :data:`CHUNK`; on ``workers`` Dask worker processes
+    (0: here). A one-line progress bar on stderr when it is a terminal."""
+    import sys
 
+    from tqdm import tqdm
+
+    n = len(x)
     rows = np.full((n, len(COLUMNS)), np.nan)
     errors: list[str | None] = [None] * n
-    t0 = time.perf_counter()
-    with _client(workers, None) as client:
-        note(f"robust: {n} samples on {len(client.scheduler_info()['workers'])} Dask workers "
-             f"(cluster up in {time.perf_counter() - t0:.1f} s)")
-        starts = list(range(0, n, CHUNK))
-        futs = [client.submit(_chunk, key, x[i:i + CHUNK], pure=False) for i in starts]
-        for i, fut in zip(starts, futs, strict=True):
-            r, e = fut.result()
-            rows[i:i + len(r)] = r
-            errors[i:i + len(r)] = e
+    starts = list(range(0, n, CHUNK))
+    with tqdm(total=n, desc="robust", unit="sample", disable=None, file=sys.stderr,
+              leave=False) as bar:
+        if workers == 0 or (workers is None and n < IN_PROCESS_BELOW):
+            ev = evaluator(*key)
+            for i in starts:
+                r, e = ev.evaluate_many(x[i:i + CHUNK])
+                rows[i:i + len(r)], errors[i:i + len(r)] = r, e
+                bar.update(len(r))
+            return rows, errors
+        from dask.distributed import as_completed
+
+        from orchestrator.sweep.engine import _client
+
+        t0 = time.perf_counter()
+        with _client(workers, None) as client:
+            note(f"robust: {n} samples on {len(client.scheduler_info()['workers'])} Dask "
+                 f"workers (cluster up in {time.perf_counter() - t0:.1f} s)")
+            futs = {client.submit(_chunk, key, x[i:i + CHUNK], pure=False): i for i in starts}
+            for fut in as_completed(futs):
+                i = futs[fut]
+                r, e = fut.result()
+                rows[i:i + len(r)], errors[i:i + len(r)] = r, e
+                bar.update(len(r))
     return rows, errors
 
 
