@@ -32,7 +32,8 @@ def speed(samples: int = 10_000, workers: int = 2) -> None:
     e = r["summary"][0]
     print(f"speed: {samples} samples of lqr-3modes-35ms, frame.K=normal:0.05, {workers} "
           f"workers: {wall:.1f} s total ({r['wall_time_s']['evaluation']:.1f} s evaluating, "
-          f"cluster start included), P(unstable) = {e['p_unstable']['p']:.4f} "
+          f"cluster start included; CPU {1e3 * r['wall_time_s']['evaluation_cpu'] / samples:.2f} "
+          f"ms a sample, summed over the workers), P(unstable) = {e['p_unstable']['p']:.4f} "
           f"{e['p_unstable']['ci95']}, {e['redrawn']} redrawn; {_load()}")
 
 

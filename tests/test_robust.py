@@ -303,3 +303,30 @@ def test_predicted_against_simulated_free_vibration(tmp_path):
     assert sim["disagreements"] == []
     ex = sim["exceed"]["frame.drift[1]"]
     assert ex["k"] == sum(1 for r in runs if r["diverged"] or r["peaks"]["frame.drift[1]"] > 0.002)
+
+
+def test_dask_workers_give_the_in_process_rows():
+    """The same samples on one Dask worker (chunks of 250) and in this process."""
+    vary = ["frame.K=normal:0.05"]
+    here = robust_run.run(_cfg("lqr-3modes-35ms", vary, samples=260, seed=7))
+    dask = robust_run.run(_cfg("lqr-3modes-35ms", vary, samples=260, seed=7, workers=1))
+    assert np.array_equal(here["x"], dask["x"])
+    assert np.allclose(here["rows"], dask["rows"], rtol=0, atol=1e-12, equal_nan=True)
+
+
+def test_sobol_design_indices():
+    """--design sobol: Sobol indices of the spectral radius with a known answer: the tendon's
+    force limit does not enter the small-signal loop (exactly 0, first order and total), the
+    common scale on K carries all the variance (about 1)."""
+    out = robust_run.run(_cfg("lqr-3modes-35ms", ["frame.K=scale:uniform:0.9:1.1",
+                                                  "tendon.force_limit=uniform:1000:2000"],
+                              samples=64, design="sobol"))
+    sob = out["result"]["sobol"]
+    assert sob["n"] == 32 and sob["evaluations"] == 128
+    idx = {e["parameter"]: e for e in sob["indices"]}
+    inert = idx["tendon.force_limit"]
+    assert inert["first_order"] == 0.0 and inert["total"] == 0.0
+    assert idx["frame.K (common scale)"]["total"] == pytest.approx(1.0, abs=0.2)
+    rk = {e["parameter"]: e for e in out["result"]["summary"][0]["ranking"]}
+    assert abs(rk["frame.K (common scale)"]["spearman"]) > 0.9
+    assert abs(rk["tendon.force_limit"]["spearman"]) < 0.5

@@ -95,15 +95,20 @@ def evaluator(scenario: str, sets: tuple[str, ...], vary: tuple[str, ...]) -> Ev
     return _CACHE[key]
 
 
-def _chunk(key: tuple, x: np.ndarray) -> tuple[np.ndarray, list[str | None]]:
-    """A Dask task: the rows of samples ``x`` (:meth:`Evaluator.evaluate_many`)."""
-    return evaluator(*key).evaluate_many(x)
+def _chunk(key: tuple, x: np.ndarray) -> tuple[np.ndarray, list[str | None], float]:
+    """A Dask task: the rows of samples ``x`` (:meth:`Evaluator.evaluate_many`) and the CPU
+    time they took (s)."""
+    c0 = time.process_time()
+    rows, errors = evaluator(*key).evaluate_many(x)
+    return rows, errors, time.process_time() - c0
 
 
 def evaluate_all(key: tuple, x: np.ndarray, workers: int | None,
-                 note: Callable[[str], None]) -> tuple[np.ndarray, list[str | None]]:
+                 note: Callable[[str], None]) -> tuple[np.ndarray, list[str | None], float]:
     """Rows of every sample, in chunks of :data:`CHUNK`; on ``workers`` Dask worker processes
-    (0: here). A one-line progress bar on stderr when it is a terminal."""
+    (0: here). A one-line progress bar on stderr when it is a terminal. Also returns the CPU
+    time of the evaluations (s, summed over the workers: a figure the machine's load does not
+    inflate)."""
     import sys
 
     from tqdm import tqdm
@@ -112,15 +117,16 @@ def evaluate_all(key: tuple, x: np.ndarray, workers: int | None,
     rows = np.full((n, len(COLUMNS)), np.nan)
     errors: list[str | None] = [None] * n
     starts = list(range(0, n, CHUNK))
+    cpu = 0.0
     with tqdm(total=n, desc="robust", unit="sample", disable=None, file=sys.stderr,
               leave=False) as bar:
         if workers == 0 or (workers is None and n < IN_PROCESS_BELOW):
-            ev = evaluator(*key)
             for i in starts:
-                r, e = ev.evaluate_many(x[i:i + CHUNK])
+                r, e, c = _chunk(key, x[i:i + CHUNK])
                 rows[i:i + len(r)], errors[i:i + len(r)] = r, e
+                cpu += c
                 bar.update(len(r))
-            return rows, errors
+            return rows, errors, cpu
         from dask.distributed import as_completed
 
         from orchestrator.sweep.engine import _client
@@ -132,10 +138,11 @@ def evaluate_all(key: tuple, x: np.ndarray, workers: int | None,
             futs = {client.submit(_chunk, key, x[i:i + CHUNK], pure=False): i for i in starts}
             for fut in as_completed(futs):
                 i = futs[fut]
-                r, e = fut.result()
+                r, e, c = fut.result()
                 rows[i:i + len(r)], errors[i:i + len(r)] = r, e
+                cpu += c
                 bar.update(len(r))
-    return rows, errors
+    return rows, errors, cpu
 
 
 # -- the run ----------------------------------------------------------------------------------
@@ -244,10 +251,10 @@ def run(cfg: Config, note: Callable[[str], None] = lambda _m: None) -> dict[str,
     draws = [unc_mod.draw(unc, u, lev, rng) for lev in cfg.levels]
     x_all = np.vstack([d.x for d in draws])
     t1 = time.perf_counter()
-    rows, errors = evaluate_all(key, x_all, cfg.workers, note)
+    rows, errors, cpu = evaluate_all(key, x_all, cfg.workers, note)
     t_eval = time.perf_counter() - t1
     note(f"robust: {len(x_all)} samples evaluated in {t_eval:.1f} s "
-         f"({1e3 * t_eval / len(x_all):.2f} ms each)")
+         f"({1e3 * t_eval / len(x_all):.2f} ms each; CPU {1e3 * cpu / len(x_all):.2f} ms each)")
     lev_col = np.repeat(np.arange(len(cfg.levels)), cfg.samples)
     levels_out = []
     for i, (lev, d) in enumerate(zip(cfg.levels, draws, strict=True)):
@@ -307,7 +314,8 @@ def run(cfg: Config, note: Callable[[str], None] = lambda _m: None) -> dict[str,
              + (f" ({rad['note']})" if rad.get("note") else "")
              + f"; {wc['evaluations']} evaluations in {wc['wall_time_s']:.1f} s")
     result["unstable_samples"] = int(np.sum(rows[np.isfinite(rows[:, 1]), 0] == 0))
-    result["wall_time_s"] = {"total": time.perf_counter() - t0, "evaluation": t_eval}
+    result["wall_time_s"] = {"total": time.perf_counter() - t0, "evaluation": t_eval,
+                             "evaluation_cpu": cpu}
     return {"result": result, "scenario_ref": key[0], "x": x_all, "rows": rows, "errors": errors,
             "level_index": lev_col, "evaluator": ev}
 
@@ -332,7 +340,7 @@ def _sobol(key: tuple, ev: Evaluator, cfg: Config, note: Callable[[str], None]) 
     lev = cfg.levels[-1]
     xs = np.vstack([ev.unc.quantile(mm, lev) for mm in mats])
     valid = ev.unc.valid(xs).reshape(d + 2, n).all(axis=0)
-    rows, _ = evaluate_all(key, xs, cfg.workers, note)
+    rows, _, _ = evaluate_all(key, xs, cfg.workers, note)
     f = rows[:, 1].reshape(d + 2, n)
     keep = valid & np.isfinite(f).all(axis=0)
     if keep.sum() < 8:
