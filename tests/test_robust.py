@@ -330,3 +330,20 @@ def test_sobol_design_indices():
     rk = {e["parameter"]: e for e in out["result"]["summary"][0]["ranking"]}
     assert abs(rk["frame.K (common scale)"]["spearman"]) > 0.9
     assert abs(rk["tendon.force_limit"]["spearman"]) < 0.5
+
+
+def test_report_section_small(tmp_path, monkeypatch):
+    """The report's section on a reduced budget: every loop has its row, the figure is
+    written, both claims are checked (their verdict depends on the numbers)."""
+    from orchestrator.study import robust_section as rs
+
+    monkeypatch.setattr(rs, "SAMPLES", 4)
+    monkeypatch.setattr(rs, "MAXITER", 2)
+    md = rs.robust_section(tmp_path)
+    assert (tmp_path / "robust.png").stat().st_size > 1000
+    for name in rs.STABLE + rs.UNSTABLE:
+        assert f"| `{name}` |" in md
+    assert md.count("UNSTABLE, P(stable)") == 2
+    assert "**Claim 1**" in md and "**Claim 2**" in md
+    # the uncompensated mode-1 loop's crossing along a common scale: 0.917 x
+    assert "(0.917 x)" in md

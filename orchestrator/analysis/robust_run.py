@@ -313,11 +313,30 @@ def run(cfg: Config, note: Callable[[str], None] = lambda _m: None) -> dict[str,
              + f" radius {_pct(rad['relative'])} along it"
              + (f" ({rad['note']})" if rad.get("note") else "")
              + f"; {wc['evaluations']} evaluations in {wc['wall_time_s']:.1f} s")
+    result["smallest_flip_sample"] = _smallest_flip(ev, x_all, rows, lev_col, cfg,
+                                                    nominal_stable)
     result["unstable_samples"] = int(np.sum(rows[np.isfinite(rows[:, 1]), 0] == 0))
     result["wall_time_s"] = {"total": time.perf_counter() - t0, "evaluation": t_eval,
                              "evaluation_cpu": cpu}
     return {"result": result, "scenario_ref": key[0], "x": x_all, "rows": rows, "errors": errors,
             "level_index": lev_col, "evaluator": ev}
+
+
+def _smallest_flip(ev: Evaluator, x: np.ndarray, rows: np.ndarray, lev_col: np.ndarray,
+                   cfg: Config, nominal_stable: bool) -> dict[str, Any] | None:
+    """The sample whose verdict differs from the nominal's (unstable, for a loop stable at
+    nominal) with the smallest largest relative change of a coordinate: with the stability
+    radius along the worst direction, a second upper bound on the smallest destabilizing
+    error (a direction the search did not follow)."""
+    flip = np.isfinite(rows[:, 1]) & ((rows[:, 0] == 0) if nominal_stable else (rows[:, 0] == 1))
+    if not flip.any():
+        return None
+    rel = np.abs(ev.unc.relative(x[flip]))
+    size = np.where(np.isfinite(rel), rel, 0.0).max(axis=1)
+    j = int(np.argmin(size))
+    i = int(np.flatnonzero(flip)[j])
+    return {"level": cfg.levels[lev_col[i]], "sample": int(i % cfg.samples),
+            "relative": float(size[j]), **_point(ev, x[i])}
 
 
 def _pct(v: float | None) -> str:

@@ -77,6 +77,11 @@ def _print(r: dict) -> None:
                   "perturbation")
         else:
             print(f"{what}: none ({rad.get('note', '')})")
+    flip = r.get("smallest_flip_sample")
+    if flip:
+        print(f"smallest {'destabilizing' if nom['stable'] else 'stabilizing'} sample: largest "
+              f"relative change {100 * flip['relative']:.3f} % (level {flip['level']:g}, "
+              f"sample {flip['sample']})")
     sim = r.get("simulate")
     if sim:
         print(f"\nsimulated: {sim['runs']} samples ({sim['ok']} ran to the end); "

@@ -37,6 +37,7 @@ from orchestrator.cosim import scenario as sc
 from orchestrator.errors import MdofError
 from orchestrator.study import measurement
 from orchestrator.study.ioc_study import FIG_QR, plot_study, run_study, study_points
+from orchestrator.study.robust_section import robust_section
 from orchestrator.study.stability_section import stability_section
 from orchestrator.sweep import engine as sw
 from structure_fmu.report_numbers import TABLE_5_I, TABLE_5_II, TABLE_5_III
@@ -438,8 +439,10 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
     say(f"running {len(jobs)} scenarios on {workers} processes")
     with ThreadPoolExecutor(1) as pool:  # the analysis needs no run: beside the runs
         stability = pool.submit(stability_section, out)
+        robust = pool.submit(robust_section, out)
         runs = run_all(jobs, workers, out / "runs")
         stability_md = stability.result()
+        robust_md = robust.result()
     ec = runs[:len(EL_CENTRO)]
     demos = runs[len(EL_CENTRO):len(EL_CENTRO) + len(DEMOS)]
     wn = runs[len(EL_CENTRO) + len(DEMOS):len(EL_CENTRO) + len(DEMOS) + len(WHITE_NOISE)]
@@ -523,6 +526,7 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
         "![Fig. 5-11: efficiency against Q/R and beta](fig5_11.png)",
         "",
         stability_md,
+        robust_md,
         "## Stability demonstrations",
         "| demonstration | scenario | verdict (this model) | report |", "|---|---|---|---|",
         *demo_md, "",
