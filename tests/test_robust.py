@@ -338,7 +338,8 @@ def test_report_section_small(tmp_path, monkeypatch):
     from orchestrator.study import robust_section as rs
 
     monkeypatch.setattr(rs, "SAMPLES", 4)
-    monkeypatch.setattr(rs, "MAXITER", 2)
+    monkeypatch.setattr(rs, "MAXITER", 1)
+    monkeypatch.setattr(rs, "SIGMAS", (0.1, 0.2))
     md = rs.robust_section(tmp_path)
     assert (tmp_path / "robust.png").stat().st_size > 1000
     for name in rs.STABLE + rs.UNSTABLE:

@@ -45,6 +45,15 @@ RAY = (*np.round(np.arange(0.05, 1.0001, 0.05), 10), 1.25, 1.5, 2.0, 2.5, 3.0, 4
        8.0, 10.0)
 
 
+def _ports_once(cls: type) -> type:
+    """``cls`` with its port declarations computed once: a core builds its ports (a Frame: the
+    default structure's modes) at every construction, half the cost of a sample; the
+    subclass's equations are the core's own (nothing else is overridden)."""
+    ports = cls.ports()
+    return type(cls.__name__, (cls,), {"ports": classmethod(lambda _c: list(ports)),
+                                       "__module__": cls.__module__})
+
+
 class Evaluator:
     """A scenario's closed loop at sampled coordinates x (one row of an :class:`Uncertainty`).
 
@@ -61,7 +70,8 @@ class Evaluator:
     def __init__(self, s: sc.Scenario, parts: dict[str, Part], unc: Uncertainty) -> None:
         self.s, self.parts, self.unc = s, parts, unc
         self.varied = sorted({sp.component for sp in unc.specs if sp.component is not None})
-        self.cls = {c: core_of(s.components[c].fmu, s.base_dir) for c in self.varied}
+        self.cls = {c: _ports_once(core_of(s.components[c].fmu, s.base_dir))
+                    for c in self.varied}
         self._fixed = filter_poles([p for n, p in parts.items() if n not in self.varied])
 
     def loop(self, x: np.ndarray) -> tuple[sc.Scenario, dict[str, Part]]:

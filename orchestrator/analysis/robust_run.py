@@ -336,7 +336,7 @@ def _smallest_flip(ev: Evaluator, x: np.ndarray, rows: np.ndarray, lev_col: np.n
     j = int(np.argmin(size))
     i = int(np.flatnonzero(flip)[j])
     return {"level": cfg.levels[lev_col[i]], "sample": int(i % cfg.samples),
-            "relative": float(size[j]), **_point(ev, x[i])}
+            **_point(ev, x[i]), "largest_relative_change": float(size[j])}
 
 
 def _pct(v: float | None) -> str:

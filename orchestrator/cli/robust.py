@@ -80,7 +80,7 @@ def _print(r: dict) -> None:
     flip = r.get("smallest_flip_sample")
     if flip:
         print(f"smallest {'destabilizing' if nom['stable'] else 'stabilizing'} sample: largest "
-              f"relative change {100 * flip['relative']:.3f} % (level {flip['level']:g}, "
+              f"relative change {100 * flip['largest_relative_change']:.3f} % (level {flip['level']:g}, "
               f"sample {flip['sample']})")
     sim = r.get("simulate")
     if sim:
