@@ -214,7 +214,7 @@ def local_worst(ev: Evaluator, start: np.ndarray, maxiter: int,
         ``x`` (the optimum), ``spectral_radius``, ``evaluations``.
     """
     lo, hi = ev.unc.box()
-    span = np.where(hi > lo, hi - lo, 1.0)
+    span = hi - lo  # 0 for a coordinate the box fixes
     count = [0]
 
     sign = -1.0 if best_case else 1.0
@@ -225,7 +225,9 @@ def local_worst(ev: Evaluator, start: np.ndarray, maxiter: int,
         r = ev.rho(lo + np.clip(v, 0.0, 1.0) * span)
         return -1e3 if r is None else sign * r
 
-    v0 = np.clip((np.asarray(start, dtype=float) - lo) / span, 0.0, 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v0 = np.clip(np.where(span > 0, (np.asarray(start, dtype=float) - lo) / span, 0.0),
+                     0.0, 1.0)
     res = minimize(lambda v: -rho_v(v), v0, method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(v0),
                    options={"maxiter": maxiter})
     v, best = res.x, -float(res.fun)
@@ -238,7 +240,7 @@ def local_worst(ev: Evaluator, start: np.ndarray, maxiter: int,
             if sp.kind == "grid":
                 for g in np.arange(round(lo[j] / sp.step), round(hi[j] / sp.step) + 1):
                     w = v.copy()
-                    w[j] = (g * sp.step - lo[j]) / span[j]
+                    w[j] = (g * sp.step - lo[j]) / span[j] if span[j] > 0 else 0.0
                     r = rho_v(w)
                     if r > best:
                         v, best = w, r

@@ -268,6 +268,12 @@ def resolve(text: str, s: sc.Scenario, parts: dict[str, Part]) -> Spec:
                         f"{head}.{param} has {len(keys)} entries: vary one entry "
                         f"({keys[0]}) or give normal:S, scale:uniform:A:B")
     nom = {k: float(part.params.get(k, ports[k].start)) for k in keys}
+    if kind in ("normal", "scale-normal", "scale-uniform"):
+        # a relative error leaves a nominal 0 at 0 (M's off-diagonal entries): not a coordinate
+        keys = [k for k in keys if nom[k] != 0.0]
+        if not keys:
+            raise MdofError(f"--vary {text}: {head}.{param} is 0 at nominal, so a relative "
+                            "error cannot move it: give uniform:A:B")
     dims = _dims(head, keys, nom, kind)
     spec = Spec(text, target, head, None, kind, a, b, dims, part.model in CONTROLLERS,
                 s.step if kind == "grid" else 0.0)
