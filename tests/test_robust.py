@@ -348,3 +348,18 @@ def test_report_section_small(tmp_path, monkeypatch):
     assert "**Claim 1**" in md and "**Claim 2**" in md
     # the uncompensated mode-1 loop's crossing along a common scale: 0.917 x
     assert "(0.917 x)" in md
+
+
+def test_each_spec_alone():
+    """Two specs: each alone (the other nominal) on the same samples; the delay alone is
+    unstable exactly where the hand-built loop is with that delay, the +-5 % scale alone
+    never (its crossing is beyond +-50 %)."""
+    name = "lqr-3modes-35ms"
+    out = robust_run.run(_cfg(name, ["frame.K=scale:uniform:0.95:1.05",
+                                     "delay.tendon.stroke_cmd=grid:0.040:0.055"], samples=12,
+                              seed=2))
+    per = {e["spec"].split("=")[0]: e for e in out["result"]["per_spec"]}
+    assert per["frame.K"]["p_unstable"]["k"] == 0
+    steps = np.round(out["x"][:, 1] / 0.001).astype(int)
+    hand = sum(1 for d in steps if _hand_rho(name, ST.K, int(d)) >= 1 - 1e-9)
+    assert per["delay.tendon.stroke_cmd"]["p_unstable"]["k"] == hand > 0

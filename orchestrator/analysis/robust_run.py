@@ -282,6 +282,8 @@ def run(cfg: Config, note: Callable[[str], None] = lambda _m: None) -> dict[str,
         "specs": _specs(unc), "controller_variations": [sp.text for sp in unc.specs
                                                         if sp.controller],
         "components": _components(ev), "nominal": nominal, "summary": levels_out}
+    if len(unc.specs) > 1:
+        result["per_spec"] = _per_spec(key, ev, draws[-1], cfg, note)
     if cfg.design == "sobol":
         result["sobol"] = _sobol(key, ev, cfg, note)
     # delay margins of the worst samples (largest spectral radius, every level)
@@ -337,6 +339,29 @@ def _smallest_flip(ev: Evaluator, x: np.ndarray, rows: np.ndarray, lev_col: np.n
     i = int(np.flatnonzero(flip)[j])
     return {"level": cfg.levels[lev_col[i]], "sample": int(i % cfg.samples),
             **_point(ev, x[i]), "largest_relative_change": float(size[j])}
+
+
+def _per_spec(key: tuple, ev: Evaluator, d: unc_mod.Draw, cfg: Config,
+              note: Callable[[str], None]) -> list[dict[str, Any]]:
+    """Each spec alone at the largest level: the same samples with every other spec at its
+    nominal; P(unstable) with its interval and the spectral radius' spread (one evaluation
+    per sample and spec)."""
+    out = []
+    cols = ev.unc._cols()
+    for sp, c in zip(ev.unc.specs, cols, strict=True):
+        x = np.repeat(ev.unc.nominal[None], len(d.x), axis=0)
+        x[:, c] = d.x[:, c]
+        ok = ev.unc.valid(x)
+        rows, _, _ = evaluate_all(key, x[ok], cfg.workers, note)
+        fin = np.isfinite(rows[:, 1])
+        n, k = int(fin.sum()), int((rows[fin, 0] == 0).sum())
+        entry: dict[str, Any] = {"spec": sp.text, "level": d.level, "evaluated": n}
+        if n:
+            entry["p_unstable"] = probability(k, n)
+            entry["spectral_radius"] = {"p50": float(np.median(rows[fin, 1])),
+                                        "max": float(rows[fin, 1].max())}
+        out.append(entry)
+    return sorted(out, key=lambda e: -e.get("spectral_radius", {}).get("max", 0.0))
 
 
 def _pct(v: float | None) -> str:

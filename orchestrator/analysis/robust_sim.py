@@ -74,6 +74,11 @@ def simulate(out: dict[str, Any], m: int, exceed: dict[str, float], workers: int
     from orchestrator.sweep.file import Point, Sweep
 
     res, ev = out["result"], out["evaluator"]
+    known = {f"{n}.{o}" for n, p in ev.parts.items() for o in p.outputs}
+    for var in exceed:
+        if var not in known:
+            raise MdofError(f"--exceed {var}: not an output of {res['scenario']} (e.g. "
+                            f"{', '.join(sorted(v for v in known if v.startswith('frame.d')))})")
     top = np.flatnonzero(out["level_index"] == len(res["levels"]) - 1)
     idx = [int(i) for i in top if np.isfinite(out["rows"][i, 1])][:m]
     if not idx:

@@ -48,6 +48,13 @@ def _print(r: dict) -> None:
         for e in top["ranking"][:8]:
             rho = "-" if e["spearman"] is None else f"{e['spearman']:+.3f}"
             print(f"  {e['parameter']:<36} {rho}")
+    if r.get("per_spec"):
+        print(f"\neach spec alone at level {r['per_spec'][0]['level']:g} (the others nominal):")
+        for e in r["per_spec"]:
+            if "p_unstable" in e:
+                p = e["p_unstable"]
+                print(f"  {e['spec']:<44} P(unstable) {p['p']:.4f} [{p['ci95'][0]:.4f}, "
+                      f"{p['ci95'][1]:.4f}], rho max {e['spectral_radius']['max']:.6f}")
     if r.get("sobol", {}).get("indices"):
         print(f"\nSobol indices of the spectral radius ({r['sobol']['used']} rows):")
         for e in r["sobol"]["indices"][:8]:
