@@ -185,6 +185,9 @@ def test_bad_specs_one_line_exit_2(capsys, spec, words):
     (["--samples", "0"], "--samples"), (["--design", "halton"], "--design"),
     (["--levels", "0.5,x"], "--levels"), (["--levels", "0,1"], "--levels"),
     (["--exceed", "frame.drift[1]=0.005"], "--exceed needs --simulate"),
+    (["--simulate", "1", "--exceed", "frame.drift[7]=0.005"], "not an output"),
+    (["--simulate", "1", "--exceed", "frame.drift[1]=-1"], "a threshold > 0"),
+    (["--out", __file__], "not a folder"),
 ])
 def test_bad_options_exit_2(capsys, args, words):
     assert main(["robust", "lqr-3modes-35ms", "--vary", "frame.K=normal:0.05", "--workers",

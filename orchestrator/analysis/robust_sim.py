@@ -48,6 +48,15 @@ def parse_exceed(texts: list[str]) -> dict[str, float]:
     return out
 
 
+def check_exceed(ev: Any, exceed: dict[str, float]) -> None:
+    """Refuse an ``--exceed`` variable that is not an output of the scenario."""
+    known = {f"{n}.{o}" for n, p in ev.parts.items() for o in p.outputs}
+    for var in exceed:
+        if var not in known:
+            raise MdofError(f"--exceed {var}: not an output of {ev.s.name} (e.g. "
+                            f"{', '.join(sorted(v for v in known if v.startswith('frame.d')))})")
+
+
 def growth(frame: Any) -> float | None:
     """ln(envelope of the last third / envelope of the middle third) / (T / 3) of the floor
     displacements (1/s); None when the run is too short or at rest."""
@@ -74,11 +83,7 @@ def simulate(out: dict[str, Any], m: int, exceed: dict[str, float], workers: int
     from orchestrator.sweep.file import Point, Sweep
 
     res, ev = out["result"], out["evaluator"]
-    known = {f"{n}.{o}" for n, p in ev.parts.items() for o in p.outputs}
-    for var in exceed:
-        if var not in known:
-            raise MdofError(f"--exceed {var}: not an output of {res['scenario']} (e.g. "
-                            f"{', '.join(sorted(v for v in known if v.startswith('frame.d')))})")
+    check_exceed(ev, exceed)
     top = np.flatnonzero(out["level_index"] == len(res["levels"]) - 1)
     idx = [int(i) for i in top if np.isfinite(out["rows"][i, 1])][:m]
     if not idx:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from orchestrator.cli.registry import command
 
@@ -145,6 +146,14 @@ def _robust(p: argparse.ArgumentParser):
             from orchestrator.errors import MdofError
 
             raise MdofError("--exceed needs --simulate M (peaks come from co-simulations)")
+        if a.out and Path(a.out).exists() and not Path(a.out).is_dir():
+            from orchestrator.errors import MdofError
+
+            raise MdofError(f"--out {a.out}: exists and is not a folder")
+        if exceed:
+            cfg.check()
+            robust_sim.check_exceed(robust_run.evaluator(robust_run.scenario_ref(a.scenario),
+                                                         tuple(a.sets), tuple(a.vary)), exceed)
         out = robust_run.run(cfg, note)
         if a.simulate:
             out["result"]["simulate"] = robust_sim.simulate(out, a.simulate, exceed, a.workers,
