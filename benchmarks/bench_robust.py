@@ -3,6 +3,18 @@ modes, no margins, no worst case) on 2 Dask workers (issue target: <= 60 s), and
 predicted-against-simulated check of lqr-3modes-35ms-uncompensated with the delay varied over
 0-40 ms on the grid (50 free-vibration runs).
 
+Measured once (2026-12-18, a shared 2-core machine at load average 19-21, i.e. about ten
+runnable processes per core):
+
+* speed: 10,000 samples in 241.6 s wall on 2 workers (cluster start 16 s of it); the CPU
+  time summed over the workers is 4.59 ms a sample (2.3-2.9 ms in a single process), so on
+  two idle cores the run is about 10,000 x 4.59 ms / 2 = 23 s plus the cluster start: within
+  the 60 s target by this estimate, not by a wall-clock measurement on an idle machine.
+  P(unstable) = 0.0340 [0.0305, 0.0377], 362 redraws (non-positive-definite K).
+* simulate: 50 free-vibration runs (3 s), 49 with a predicted rate beyond +-0.5 1/s: all 49
+  agree with the predicted verdict, no disagreement in all 50; the envelope rate of the
+  simulation is within 0.167 1/s of the predicted slowest rate.
+
 Run: ``python benchmarks/bench_robust.py [speed|simulate|all]``. Prints the figures; the
 machine's load average is printed with them (timings are noisy on a shared machine).
 """
