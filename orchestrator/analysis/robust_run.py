@@ -347,7 +347,7 @@ def _per_spec(key: tuple, ev: Evaluator, d: unc_mod.Draw, cfg: Config,
     nominal; P(unstable) with its interval and the spectral radius' spread (one evaluation
     per sample and spec)."""
     out = []
-    cols = ev.unc._cols()
+    cols = ev.unc.columns()
     for sp, c in zip(ev.unc.specs, cols, strict=True):
         x = np.repeat(ev.unc.nominal[None], len(d.x), axis=0)
         x[:, c] = d.x[:, c]

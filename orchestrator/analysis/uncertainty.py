@@ -343,7 +343,8 @@ class Uncertainty:
     def nominal(self) -> np.ndarray:
         return np.array([d.nominal for d in self.dims])
 
-    def _cols(self) -> list[slice]:
+    def columns(self) -> list[slice]:
+        """Each spec's columns of the coordinates x."""
         out, i = [], 0
         for sp in self.specs:
             out.append(slice(i, i + len(sp.dims)))
@@ -353,7 +354,7 @@ class Uncertainty:
     def quantile(self, u: np.ndarray, level: float) -> np.ndarray:
         """Coordinates x (n, D) of unit-cube draws ``u`` at ``level``."""
         return np.hstack([sp.quantile(u[:, c], level)
-                          for sp, c in zip(self.specs, self._cols(), strict=True)])
+                          for sp, c in zip(self.specs, self.columns(), strict=True)])
 
     def box(self) -> tuple[np.ndarray, np.ndarray]:
         lo, hi = zip(*(sp.box() for sp in self.specs), strict=True)
@@ -361,7 +362,7 @@ class Uncertainty:
 
     def snap(self, x: np.ndarray) -> np.ndarray:
         x = np.atleast_2d(np.asarray(x, dtype=float)).copy()
-        for sp, c in zip(self.specs, self._cols(), strict=True):
+        for sp, c in zip(self.specs, self.columns(), strict=True):
             x[:, c] = sp.snap(x[:, c])
         return x
 
@@ -369,7 +370,7 @@ class Uncertainty:
         """(component -> parameter values, connection label -> delay in s) of one row x."""
         params: dict[str, dict[str, float]] = {}
         delays: dict[str, float] = {}
-        for sp, c in zip(self.specs, self._cols(), strict=True):
+        for sp, c in zip(self.specs, self.columns(), strict=True):
             xs = sp.snap(x[c])
             if sp.connection is not None:
                 delays[sp.connection] = float(xs[0])
@@ -392,11 +393,11 @@ class Uncertainty:
         symmetric positive definite (C semi-definite)."""
         x = np.atleast_2d(x)
         ok = np.ones(len(x), dtype=bool)
-        for sp, c in zip(self.specs, self._cols(), strict=True):
+        for sp, c in zip(self.specs, self.columns(), strict=True):
             ok &= sp.keeps_sign(x[:, c])
         for (comp, name), m0 in self.matrices.items():
             mats = np.repeat(m0[None], len(x), axis=0)
-            for sp, c in zip(self.specs, self._cols(), strict=True):
+            for sp, c in zip(self.specs, self.columns(), strict=True):
                 if sp.component != comp:
                     continue
                 for j, d in zip(range(c.start, c.stop), sp.dims, strict=True):
