@@ -40,6 +40,7 @@ from orchestrator.errors import MdofError
 from orchestrator.files import write_json
 from orchestrator.study import measurement
 from orchestrator.study.ioc_study import FIG_QR, plot_study, run_study, study_points
+from orchestrator.study.robust_section import robust_section
 from orchestrator.study.stability_section import stability_section
 from orchestrator.sweep import engine as sw
 from structure_fmu.report_numbers import TABLE_5_I, TABLE_5_II, TABLE_5_III
@@ -493,9 +494,11 @@ def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
     say(f"running {len(jobs)} scenarios on {workers} processes ({fmus} FMUs)")
     with ThreadPoolExecutor(1) as pool:  # the analysis needs no run: beside the runs
         stability = pool.submit(stability_section, out)
+        robust = pool.submit(robust_section, out)
         runs = run_all(jobs, workers, out / "runs", fmus)
         phase(f"{len(jobs)} runs")
         stability_md = stability.result()
+        robust_md = robust.result()
     ec = runs[:len(EL_CENTRO)]
     demos = runs[len(EL_CENTRO):len(EL_CENTRO) + len(DEMOS)]
     wn = runs[len(EL_CENTRO) + len(DEMOS):len(EL_CENTRO) + len(DEMOS) + len(WHITE_NOISE)]
@@ -580,6 +583,7 @@ def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
         "![Fig. 5-11: efficiency against Q/R and beta](fig5_11.png)",
         "",
         stability_md,
+        robust_md,
         "## Stability demonstrations",
         "| demonstration | scenario | verdict (this model) | report |", "|---|---|---|---|",
         *demo_md, "",
