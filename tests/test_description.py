@@ -39,7 +39,7 @@ ERRORS: dict[str, float] = {}
 
 # typical input amplitudes per port prefix (SI)
 AMP = {"ag": 2.0, "F": 500.0, "x": 5e-3, "v": 0.05, "a": 2.0, "drift": 3e-3,
-       "drift_velocity": 0.05, "stroke_cmd": 2e-3, "u": 1.0}
+       "drift_velocity": 0.05, "stroke_cmd": 2e-3, "u": 1.0, "x1": 5e-3}
 
 
 def _inputs(core, n: int, seed: int = 0, smooth: bool = False) -> np.ndarray:
@@ -87,6 +87,10 @@ CASES = {
                                           stroke_limit=1.5e-3, force_limit=1500.0),
     "ActiveTendon ideal limits": _default(ActiveTendonCore, stroke_limit=1.0e-3,
                                           force_limit=1000.0),
+    "ActiveTendon hydraulic": _default(ActiveTendonCore, actuator="hydraulic"),
+    "ActiveTendon hydraulic soft leaky limits": _default(
+        ActiveTendonCore, actuator="hydraulic", servo_gain=40.0, bulk_modulus=1e8,
+        leakage=5e-12, stroke_limit=1.5e-3, force_limit=1500.0),
     "Sensors": _default(SensorsCore),
     "Sensors differentiator": _default(SensorsCore, differentiator_bandwidth=25.0,
                                        **{"measured[2]": False}),
@@ -152,7 +156,7 @@ def test_sensor_noise_is_a_sequence_of_the_core_draws():
 
 def test_the_trip_stops_at_the_same_step():
     p = {"stroke_limit": 1e-3, "trip_on_limit": True, "servo_bandwidth": 10.0}
-    u = np.zeros((50, 1))
+    u = np.zeros((50, 2))
     u[:, 0] = np.linspace(0, 2e-3, 50)
     core, run = ActiveTendonCore(p), Runner(ActiveTendonCore(p).describe(H))
     for k in range(50):
@@ -254,7 +258,8 @@ def _run_ss(ss, w: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize("key", ["Frame", "ActiveTendon", "Butterworth6 order 5", "Delay", "VelocityFeedback",
                                  "Sensors differentiator", "ActiveTendon servo limits",
-                                 "LqrController", "IocOpenLoop 2-11a", "IocOpenClosedLoop"])
+                                 "ActiveTendon hydraulic", "LqrController", "IocOpenLoop 2-11a",
+                                 "IocOpenClosedLoop"])
 def test_linearize_equals_the_evaluator_on_small_inputs(key):
     core = CASES[key]()
     if key == "Delay":

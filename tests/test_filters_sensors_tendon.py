@@ -76,17 +76,19 @@ def test_sensors_drifts_noise_subset_and_differentiator():
 def test_tendon_gain_lag_and_limits():
     s = Structure()
     ideal = ActiveTendonCore()
-    y = ideal.simulate(np.array([[0.001]]), 0.001)
+    y = ideal.simulate(np.array([[0.001, 0.002]]), 0.001)
     assert y[0, 0] == pytest.approx(s.tendon_gain * 0.001) == pytest.approx(
         4 * s.kc * np.cos(np.radians(36)) * 0.001)
+    # the tension: 4 kc (stroke - cos(alpha) x1), floor 1 at 2 mm
+    assert y[0, 2] == pytest.approx(4 * s.kc * (0.001 - np.cos(np.radians(36)) * 0.002))
     lag = ActiveTendonCore({"servo_bandwidth": 10.0})
-    step = lag.simulate(np.full((200, 1), 0.001), 0.001)
+    step = lag.simulate(np.full((200, 2), 0.001), 0.001)
     tau = 1 / (2 * np.pi * 10.0)
     np.testing.assert_allclose(step[:, 1], 0.001 * (1 - np.exp(-np.arange(201) * 0.001 / tau)),
                                rtol=1e-12)
     lim = ActiveTendonCore({"stroke_limit": 0.002, "force_limit": 1000.0})
-    y = lim.simulate(np.array([[0.01], [-0.01]]), 0.001)
+    y = lim.simulate(np.array([[0.01, 0.0], [-0.01, 0.0]]), 0.001)
     assert y[0, 1] == 0.002 and y[0, 0] == 1000.0 and y[1, 0] == -1000.0
     trip = ActiveTendonCore({"stroke_limit": 0.002, "trip_on_limit": True})
     with pytest.raises(Terminate, match="interlock"):
-        trip.simulate(np.array([[0.01]]), 0.001)
+        trip.simulate(np.array([[0.01, 0.0]]), 0.001)

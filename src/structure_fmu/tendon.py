@@ -1,12 +1,22 @@
 """Servo-hydraulic actuator and active tendons (report Section 5.1, Table 5-I).
 
-The actuator stroke u pulls four tendons of stiffness kc inclined at alpha; the horizontal
-force on floor 1 is 4 kc cos(alpha) u. The servo loop is a first-order lag of bandwidth
-``servo_bandwidth`` (ideal, i.e. stroke = command, when 0), discretized exactly:
-s_(k+1) = c s_k + (1 - c) cmd_k with c = exp(-2 pi f h).
+The actuator stroke x_p pulls four tendons of stiffness kc inclined at alpha; the horizontal
+force on floor 1 that the frame's K does not already hold is 4 kc cos(alpha) x_p (K holds the
+tendons with the piston held, docs/models.md), and the tension a load cell reads is
+4 kc (x_p - cos(alpha) x1).
+
+``actuator = "kinematic"`` (default): the stroke is the command, or follows it through a
+first-order lag of bandwidth ``servo_bandwidth``, discretized exactly:
+s_(k+1) = c s_k + (1 - c) cmd_k with c = exp(-2 pi f h), whatever the structure does.
+``actuator = "hydraulic"``: the servo-hydraulic actuator with control-structure interaction
+(:mod:`structure_fmu.hydraulic`): the stroke follows from the valve flow, the oil column and
+the tendons, so floor 1's displacement ``x1`` moves the piston; its exact ZOH over each step
+holds cmd and x1.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 
@@ -15,7 +25,10 @@ from fmu_kit.lti import lag_coefficient
 from fmu_kit.ports import Core, Port
 from fmu_kit.terminate import Terminate
 
+from .hydraulic import PARAMETERS, Hydraulic, calculated_ports, hydraulic_ports
 from .structure import tendon_ports
+
+ACTUATORS = ("kinematic", "hydraulic")
 
 
 def _clip(v: float, limit: float) -> float:
@@ -24,16 +37,18 @@ def _clip(v: float, limit: float) -> float:
 
 
 class ActiveTendonCore(Core):
-    """Commanded stroke -> tendon force on floor 1."""
+    """Commanded stroke (and floor 1's displacement) -> tendon force on floor 1."""
 
     MODEL = "ActiveTendon"
     DESCRIPTION = "Servo-hydraulic actuator and active tendons: stroke command to floor-1 force"
 
     @classmethod
     def ports(cls) -> list[Port]:
+        dep = ("stroke_cmd", "x1")
         return tendon_ports() + [
             Port("servo_bandwidth", "parameter", "Hz",
-                 "Servo bandwidth of the first-order lag (0: ideal, stroke = command)", 0.0),
+                 "Servo bandwidth of the first-order lag (0: ideal, stroke = command; "
+                 "kinematic actuator only)", 0.0),
             Port("stroke_limit", "parameter", "m", "Stroke limit |stroke| (0: none)", 0.0),
             Port("force_limit", "parameter", "N", "Force limit |F| (0: none)", 0.0),
             Port("trip_on_limit", "parameter", "",
@@ -41,33 +56,78 @@ class ActiveTendonCore(Core):
                  "master to end the simulation there, instead of clipping the command", False,
                  type="Boolean"),
             Port("stroke_cmd", "input", "m", "Commanded actuator stroke"),
-            Port("F", "output", "N", "Horizontal tendon force on floor 1",
-                 depends=("stroke_cmd",)),
-            Port("stroke", "output", "m", "Actual actuator stroke", depends=("stroke_cmd",)),
+            Port("F", "output", "N", "Horizontal tendon force on floor 1 beyond the tendons' "
+                 "stiffness in K: 4 kc cos(alpha) stroke", depends=dep),
+            Port("stroke", "output", "m", "Actual actuator stroke", depends=dep),
+            # declared after the variables above, so that their value references stay
+            Port("actuator", "parameter", "", "Actuator model: 'kinematic' (the stroke is the "
+                 "command, or its servo_bandwidth lag) or 'hydraulic' (servo-valve, oil column "
+                 "and tendons with control-structure interaction: connect x1)", "kinematic",
+                 type="String"),
+            *hydraulic_ports(),
+            Port("x1", "input", "m", "Displacement of floor 1 relative to the ground (moves the "
+                 "piston of the hydraulic actuator; sets the tension of both)"),
+            Port("tension", "output", "N", "Change of the four tendons' tension from the piston "
+                 "held at rest: 4 kc (stroke - cos(alpha) x1), what a load cell reads",
+                 depends=dep),
+            *calculated_ports(),
         ]
 
     def setup(self) -> None:
         p = self.params
-        self.gain = 4.0 * float(p["kc"]) * np.cos(float(p["alpha"]))
+        kc, alpha = float(p["kc"]), float(p["alpha"])
+        self.gain = 4.0 * kc * np.cos(alpha)
+        self._tension = (4.0 * kc, -4.0 * kc * np.cos(alpha))
+        self.actuator = str(p["actuator"])
+        if self.actuator not in ACTUATORS:
+            raise ValueError(f"actuator = {self.actuator!r}: expected one of "
+                             + ", ".join(repr(a) for a in ACTUATORS))
         self.bandwidth = float(p["servo_bandwidth"])
         if self.bandwidth < 0:
             raise ValueError(f"servo_bandwidth must be >= 0, got {self.bandwidth}")
+        self.hydraulic = Hydraulic.from_params(p, kc, alpha)
+        self._check_model(p)
         self.stroke_limit = float(p["stroke_limit"]) or np.inf
         self.force_limit = float(p["force_limit"]) or np.inf
         self.trip = bool(p["trip_on_limit"])
-        self.s = 0.0
+        self.s = 0.0  # the stroke (kinematic) or the delivered oil volume per area z (hydraulic)
         self._h = None
+        if self.actuator == "hydraulic":
+            _, _, c, d = self.hydraulic.continuous
+            self._cd = np.hstack([c, d])[0].tolist()  # x_p = [c d] [z, cmd, x1]
+
+    def _check_model(self, p: dict[str, Any]) -> None:
+        """No setting is ignored in silence: the hydraulic parameters need the hydraulic
+        actuator, the servo lag the kinematic one."""
+        if self.actuator == "hydraulic" and self.bandwidth:
+            raise ValueError("servo_bandwidth is the kinematic actuator's lag; actuator = "
+                             "'hydraulic' takes its dynamics from servo_gain, valve_gain and the "
+                             "oil column: leave servo_bandwidth at 0")
+        if self.actuator == "kinematic":
+            changed = [n for n, (_, _, start, _) in PARAMETERS.items()
+                       if float(p[n]) != start]
+            if changed:
+                raise ValueError(f"{', '.join(changed)} differ from their defaults but actuator "
+                                 "= 'kinematic' would ignore them: also set actuator = "
+                                 "'hydraulic'")
 
     def describe(self, h: float, stop: float | None = None) -> Description:
-        """Clamp the command to the stroke limit, the servo lag (or nothing when ideal), clamp
-        the stroke, gain 4 kc cos(alpha), clamp the force; a Trip on the command when
-        ``trip_on_limit`` (and a stroke limit is set)."""
+        """Clamp the command to the stroke limit, the actuator (none when ideal, the servo
+        lag, or the hydraulic actuator's exact ZOH with inputs cmd and x1), clamp the stroke,
+        gain 4 kc cos(alpha), clamp the force; the tension 4 kc (stroke - cos(alpha) x1); a
+        Trip on the command when ``trip_on_limit`` (and a stroke limit is set)."""
         sl, fl = self.stroke_limit, self.force_limit
         blocks: list = [Clamp("cmd_limit", ["stroke_cmd"], ["cmd"], -sl, sl)]
         if self.trip and np.isfinite(sl):
             blocks.append(Trip("interlock", "stroke_cmd", sl, "stroke command beyond the "
                                "stroke limit: interlock tripped"))
-        if self.bandwidth == 0:
+        if self.actuator == "hydraulic":
+            ad, bd = self.hydraulic.discrete(h)
+            _, _, c, d = self.hydraulic.continuous
+            blocks += [Lti("actuator", ["cmd", "x1"], ["xp"], ad, bd, c, d, [self.s]),
+                       Clamp("stroke_limit", ["xp"], ["stroke"], -sl, sl),
+                       Lti.gain("gain", ["stroke"], ["F_raw"], [[self.gain]])]
+        elif self.bandwidth == 0:
             blocks.append(Lti.gain("gain", ["cmd"], ["F_raw", "stroke"], [[self.gain], [1.0]]))
         else:
             c = lag_coefficient(self.bandwidth, h)
@@ -75,24 +135,46 @@ class ActiveTendonCore(Core):
                            [self.s]),
                        Clamp("stroke_limit", ["s"], ["stroke"], -sl, sl),
                        Lti.gain("gain", ["stroke"], ["F_raw"], [[self.gain]])]
-        blocks.append(Clamp("force_limit", ["F_raw"], ["F"], -fl, fl))
+        blocks += [Clamp("force_limit", ["F_raw"], ["F"], -fl, fl),
+                   Lti.gain("tension", ["stroke", "x1"], ["tension"], [self._tension])]
         tunable = {"stroke_limit": "cmd_limit, stroke_limit (lo, hi), interlock.threshold",
-                   "force_limit": "force_limit (lo, hi)", "kc": "gain.D", "alpha": "gain.D"}
+                   "force_limit": "force_limit (lo, hi)", "kc": "gain.D, tension.D",
+                   "alpha": "gain.D, tension.D"}
         return Description(self.MODEL, h, self.t, self.input_names, self.output_names, blocks,
                            tunable)
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
-        s = _clip(float(u[0]) if self.bandwidth == 0 else self.s, self.stroke_limit)
-        return np.array([_clip(self.gain * s, self.force_limit), s])
+        cmd, x1 = _clip(float(u[0]), self.stroke_limit), float(u[1])
+        if self.actuator == "hydraulic":
+            c0, c1, c2 = self._cd
+            s = _clip(c0 * self.s + c1 * cmd + c2 * x1, self.stroke_limit)
+        else:
+            s = _clip(cmd if self.bandwidth == 0 else self.s, self.stroke_limit)
+        k, kx = self._tension
+        return np.array([_clip(self.gain * s, self.force_limit), s, k * s + kx * x1])
 
     def advance(self, t: float, h: float, u: np.ndarray) -> None:
         if self.trip and abs(u[0]) > self.stroke_limit:
             raise Terminate(f"stroke command {u[0]:.6g} m exceeds the stroke limit "
                                f"{self.stroke_limit:g} m at t = {t:.6g} s: interlock tripped")
         cmd = _clip(float(u[0]), self.stroke_limit)
-        if self.bandwidth == 0:
+        if self.actuator == "kinematic" and self.bandwidth == 0:
             self.s = cmd
             return
         if h != self._h:
-            self._c, self._h = lag_coefficient(self.bandwidth, h), h
-        self.s = self._c * self.s + (1.0 - self._c) * cmd
+            self._h = h
+            if self.actuator == "hydraulic":
+                ad, bd = self.hydraulic.discrete(h)
+                self._c = np.hstack([ad, bd])[0].tolist()  # z+ = [ad bd] [z, cmd, x1]
+            else:
+                self._c = lag_coefficient(self.bandwidth, h)
+        if self.actuator == "hydraulic":
+            c0, c1, c2 = self._c
+            self.s = c0 * self.s + c1 * cmd + c2 * float(u[1])
+        else:
+            self.s = self._c * self.s + (1.0 - self._c) * cmd
+
+    def calculated(self) -> dict[str, Any]:
+        hy = self.hydraulic
+        return {"loop_gain": hy.loop_gain, "oil_stiffness": hy.oil_stiffness,
+                "actuator_pole": hy.pole}

@@ -1,0 +1,152 @@
+"""The servo-hydraulic actuator with control-structure interaction (Dyke, Spencer, Quast and
+Sain 1995), linearized, for the active tendons of NCEER-88-0025 (derivation: docs/models.md).
+
+Four tendons of total stiffness k_t = 4 kc along the piston's axis, inclined at alpha, run
+from the piston to floor 1; their elongation is e = x_p - cos(alpha) x1. With the servo's
+proportional control on the stroke error, a valve flow proportional to the valve command and
+a massless piston:
+
+    valve:       q = k_q k_p (cmd - x_p)
+    oil column:  (V / 2 beta) dp/dt = q - A x_p' - c_l p
+    piston:      A p = k_t e
+
+A = piston area, V = oil volume of each chamber, beta = effective bulk modulus, k_q = flow at
+full valve opening, k_p = valve opening per m of stroke error, c_l = leakage. With the state
+z = x_p + A p / k_h (the oil volume the valve has delivered, net of leakage, per unit area;
+k_h = 2 beta A^2 / V the oil column's stiffness) the floor's velocity drops out and x1 is the
+only input from the structure:
+
+    z' = -(w_a + g_l) / (1 + r) z + w_a cmd + cos(alpha) (g_l - r w_a) / (1 + r) x1
+    x_p = (z + r cos(alpha) x1) / (1 + r)
+
+with r = k_t / k_h, w_a = k_q k_p / A (the loop gain) and g_l = c_l k_t / A^2 (the leakage
+rate). The force on floor 1 that K does not hold is 4 kc cos(alpha) x_p; the tension a load
+cell reads is k_t e.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from fmu_kit.lti import zoh
+from fmu_kit.ports import Port
+from fmu_kit.units import INCH
+
+from .structure import ALPHA_SI, KC_SI
+
+#: Placeholders (the report gives no actuator data; docs/models.md says where each comes from)
+AREA = 2.0 * INCH ** 2  # m2: 2 in^2, a 6 kip actuator at 3000 psi
+VOLUME = 1.0e-4  # m3: each chamber at mid-stroke with its line to the valve (6.1 in^3)
+BULK_MODULUS = 100_000 * 4.4482216152605 / INCH ** 2  # Pa: 100 ksi, Merritt's design value
+VALVE_GAIN = 10 * 3.785411784e-3 / 60  # m3/s: 10 gpm at full opening
+SERVO_GAIN = 200.0  # 1/m: full opening at 5 mm of stroke error (loop gain 97.8 1/s)
+LEAKAGE = 5.0e-13  # m3/(s.Pa): the valve's flow-pressure coefficient at null plus the piston's
+
+#: parameter name -> (unit, description, default, Hydraulic field)
+PARAMETERS: dict[str, tuple[str, str, float, str]] = {
+    "piston_area": ("m2", "Hydraulic actuator: piston area A", AREA, "area"),
+    "oil_volume": ("m3", "Hydraulic actuator: oil volume V of each chamber at mid-stroke, line "
+                   "to the valve included", VOLUME, "volume"),
+    "bulk_modulus": ("Pa", "Hydraulic actuator: effective bulk modulus beta of the oil",
+                     BULK_MODULUS, "bulk_modulus"),
+    "valve_gain": ("m3/s", "Hydraulic actuator: valve flow k_q at full opening (valve command "
+                   "1)", VALVE_GAIN, "valve_gain"),
+    "servo_gain": ("1/m", "Hydraulic actuator: servo gain k_p, valve command per m of stroke "
+                   "error", SERVO_GAIN, "servo_gain"),
+    "leakage": ("m3/(s.Pa)", "Hydraulic actuator: leakage coefficient c_l, flow per unit "
+                "pressure (the valve's flow-pressure coefficient included)", LEAKAGE, "leakage"),
+}
+
+
+def hydraulic_ports() -> list[Port]:
+    """The hydraulic actuator's parameters (used when ``actuator = "hydraulic"``)."""
+    return [Port(name, "parameter", unit, f"{text} (used when actuator = 'hydraulic')", start)
+            for name, (unit, text, start, _) in PARAMETERS.items()]
+
+
+def calculated_ports() -> list[Port]:
+    """The lumped quantities the parameters give (docs/models.md)."""
+    h = Hydraulic.from_params({})
+    return [Port("loop_gain", "calculatedParameter", "1/s", "Hydraulic actuator: loop gain "
+                 "k_q k_p / A (the servo's bandwidth with a rigid oil column), rad/s", h.loop_gain),
+            Port("oil_stiffness", "calculatedParameter", "N/m", "Hydraulic actuator: stiffness "
+                 "2 beta A^2 / V of the oil column", h.oil_stiffness),
+            Port("actuator_pole", "calculatedParameter", "1/s", "Hydraulic actuator: rate of its "
+                 "real pole with floor 1 held, (loop_gain + leakage rate) / (1 + 4 kc / "
+                 "oil_stiffness)", h.pole)]
+
+
+@dataclass(frozen=True)
+class Hydraulic:
+    """The linearized actuator (module docstring), SI units."""
+
+    kc: float
+    alpha: float
+    area: float = AREA
+    volume: float = VOLUME
+    bulk_modulus: float = BULK_MODULUS
+    valve_gain: float = VALVE_GAIN
+    servo_gain: float = SERVO_GAIN
+    leakage: float = LEAKAGE
+
+    def __post_init__(self) -> None:
+        for name, (_, _, _, f) in PARAMETERS.items():
+            v = getattr(self, f)
+            ok = v >= 0 if name == "leakage" else v > 0
+            if not (np.isfinite(v) and ok):
+                raise ValueError(f"{name} must be {'>= 0' if name == 'leakage' else '> 0'} "
+                                 f"and finite, got {v!r}")
+
+    @classmethod
+    def from_params(cls, p: dict[str, Any], kc: float | None = None,
+                    alpha: float | None = None) -> Hydraulic:
+        """From flat FMU parameters (missing ones at their defaults)."""
+        kw = {f: float(p.get(name, start)) for name, (_, _, start, f) in PARAMETERS.items()}
+        return cls(KC_SI if kc is None else kc, ALPHA_SI if alpha is None else alpha, **kw)
+
+    @property
+    def tendon_stiffness(self) -> float:
+        """k_t = 4 kc: the tendons' stiffness along the piston's axis (N/m)."""
+        return 4.0 * self.kc
+
+    @property
+    def oil_stiffness(self) -> float:
+        """k_h = 2 beta A^2 / V (N/m)."""
+        return 2.0 * self.bulk_modulus * self.area ** 2 / self.volume
+
+    @property
+    def loop_gain(self) -> float:
+        """w_a = k_q k_p / A (1/s)."""
+        return self.valve_gain * self.servo_gain / self.area
+
+    @property
+    def leakage_rate(self) -> float:
+        """g_l = c_l k_t / A^2 (1/s)."""
+        return self.leakage * self.tendon_stiffness / self.area ** 2
+
+    @property
+    def pole(self) -> float:
+        """(w_a + g_l) / (1 + r): the rate of the actuator's pole with x1 held (1/s)."""
+        return (self.loop_gain + self.leakage_rate) / (1.0 + self.tendon_stiffness
+                                                       / self.oil_stiffness)
+
+    @cached_property
+    def continuous(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(a, b, c, d): z' = a z + b [cmd, x1], x_p = c z + d [cmd, x1]."""
+        r = self.tendon_stiffness / self.oil_stiffness
+        ca = float(np.cos(self.alpha))
+        wa, gl = self.loop_gain, self.leakage_rate
+        a = np.array([[-(wa + gl) / (1.0 + r)]])
+        b = np.array([[wa, ca * (gl - r * wa) / (1.0 + r)]])
+        c = np.array([[1.0 / (1.0 + r)]])
+        d = np.array([[0.0, r * ca / (1.0 + r)]])
+        return a, b, c, d
+
+    def discrete(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """(ad, bd): the exact ZOH over h with cmd and x1 held."""
+        a, b, _, _ = self.continuous
+        return zoh(a, b, h)
