@@ -31,8 +31,8 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
+import scipy.linalg as sla
 
-from fmu_kit.lti import zoh
 from fmu_kit.ports import Port
 from fmu_kit.units import INCH
 
@@ -62,10 +62,19 @@ PARAMETERS: dict[str, tuple[str, str, float, str]] = {
 }
 
 
+#: the communication step the outputs are averaged over, by default the shipped scenarios'
+OUTPUT_STEP = 1e-3
+
+
 def hydraulic_ports() -> list[Port]:
     """The hydraulic actuator's parameters (used when ``actuator = "hydraulic"``)."""
     return [Port(name, "parameter", unit, f"{text} (used when actuator = 'hydraulic')", start)
-            for name, (unit, text, start, _) in PARAMETERS.items()]
+            for name, (unit, text, start, _) in PARAMETERS.items()] + [
+        Port("output_step", "parameter", "s", "Hydraulic actuator: the communication step its "
+             "outputs are averaged over: stroke, F and tension at t_k are the means of the exact "
+             "trajectory over [t_k, t_k + output_step] with the inputs held (0: the "
+             "instantaneous values at t_k); a master step other than it is refused",
+             OUTPUT_STEP)]
 
 
 def calculated_ports() -> list[Port]:
@@ -146,7 +155,27 @@ class Hydraulic:
         d = np.array([[0.0, r * ca / (1.0 + r)]])
         return a, b, c, d
 
-    def discrete(self, h: float) -> tuple[np.ndarray, np.ndarray]:
-        """(ad, bd): the exact ZOH over h with cmd and x1 held."""
-        a, b, _, _ = self.continuous
-        return zoh(a, b, h)
+    def discrete(self, h: float, mean: bool = True
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(ad, bd, cm, dm) over a step h with cmd and x1 held: the exact ZOH
+        z_(k+1) = ad z_k + bd u_k, and the piston's mean over the step,
+        mean x_p = cm z_k + dm u_k, u = [cmd, x1] (docs/models.md); ``mean`` False: the
+        instantaneous x_p = c z_k + d u_k instead.
+
+        The mean is what the frame should hold over the step: its impulse equals that of the
+        exact force, so the one-step lag of an instantaneous output disappears in the stiff
+        (kinematic) limit. From one matrix exponential of the system augmented with the
+        integral w of z: [w, z, u]' = [[0, 1, 0], [0, a, b], [0, 0, 0]] [w, z, u].
+        """
+        a, b, c, d = self.continuous
+        n, m = a.shape[0], b.shape[1]
+        aug = np.zeros((2 * n + m, 2 * n + m))
+        aug[:n, n:2 * n] = np.eye(n)
+        aug[n:2 * n, n:2 * n] = a
+        aug[n:2 * n, 2 * n:] = b
+        e = sla.expm(aug * h)
+        if not mean:
+            return e[n:2 * n, n:2 * n], e[n:2 * n, 2 * n:], c, d
+        ad, bd = e[n:2 * n, n:2 * n], e[n:2 * n, 2 * n:]
+        mz, mu = e[:n, n:2 * n] / h, e[:n, 2 * n:] / h  # mean z = mz z_k + mu u_k
+        return ad, bd, c @ mz, c @ mu + d

@@ -25,7 +25,7 @@ from fmu_kit.lti import lag_coefficient
 from fmu_kit.ports import Core, Port
 from fmu_kit.terminate import Terminate
 
-from .hydraulic import PARAMETERS, Hydraulic, calculated_ports, hydraulic_ports
+from .hydraulic import OUTPUT_STEP, PARAMETERS, Hydraulic, calculated_ports, hydraulic_ports
 from .structure import tendon_ports
 
 ACTUATORS = ("kinematic", "hydraulic")
@@ -92,9 +92,24 @@ class ActiveTendonCore(Core):
         self.trip = bool(p["trip_on_limit"])
         self.s = 0.0  # the stroke (kinematic) or the delivered oil volume per area z (hydraulic)
         self._h = None
+        self.output_step = float(p["output_step"])
+        if not (np.isfinite(self.output_step) and self.output_step >= 0):
+            raise ValueError(f"output_step must be >= 0 and finite, got {self.output_step!r}")
         if self.actuator == "hydraulic":
-            _, _, c, d = self.hydraulic.continuous
+            hs = self.output_step
+            ad, bd, c, d = (self.hydraulic.discrete(hs) if hs else
+                            (None, None, *self.hydraulic.continuous[2:]))
             self._cd = np.hstack([c, d])[0].tolist()  # x_p = [c d] [z, cmd, x1]
+            if hs:
+                self._h, self._c = hs, np.hstack([ad, bd])[0].tolist()
+
+    def _check_step(self, h: float) -> None:
+        """The outputs are means over output_step: a step of another length is refused."""
+        hs = self.output_step
+        if self.actuator == "hydraulic" and hs and abs(h - hs) > 1e-9 * hs:
+            raise ValueError(f"the hydraulic actuator averages its outputs over output_step = "
+                             f"{hs:g} s but is stepped with h = {h:g} s: set tendon.output_step "
+                             f"= {h:g} (or 0 for instantaneous outputs)")
 
     def _check_model(self, p: dict[str, Any]) -> None:
         """No setting is ignored in silence: the hydraulic parameters need the hydraulic
@@ -106,6 +121,8 @@ class ActiveTendonCore(Core):
         if self.actuator == "kinematic":
             changed = [n for n, (_, _, start, _) in PARAMETERS.items()
                        if float(p[n]) != start]
+            if float(p["output_step"]) != OUTPUT_STEP:
+                changed.append("output_step")
             if changed:
                 raise ValueError(f"{', '.join(changed)} differ from their defaults but actuator "
                                  "= 'kinematic' would ignore them: also set actuator = "
@@ -113,7 +130,8 @@ class ActiveTendonCore(Core):
 
     def describe(self, h: float, stop: float | None = None) -> Description:
         """Clamp the command to the stroke limit, the actuator (none when ideal, the servo
-        lag, or the hydraulic actuator's exact ZOH with inputs cmd and x1), clamp the stroke,
+        lag, or the hydraulic actuator's exact ZOH with inputs cmd and x1 and its output the
+        piston's mean over the step when ``output_step`` > 0), clamp the stroke,
         gain 4 kc cos(alpha), clamp the force; the tension 4 kc (stroke - cos(alpha) x1); a
         Trip on the command when ``trip_on_limit`` (and a stroke limit is set)."""
         sl, fl = self.stroke_limit, self.force_limit
@@ -122,8 +140,8 @@ class ActiveTendonCore(Core):
             blocks.append(Trip("interlock", "stroke_cmd", sl, "stroke command beyond the "
                                "stroke limit: interlock tripped"))
         if self.actuator == "hydraulic":
-            ad, bd = self.hydraulic.discrete(h)
-            _, _, c, d = self.hydraulic.continuous
+            self._check_step(h)
+            ad, bd, c, d = self.hydraulic.discrete(h, mean=bool(self.output_step))
             blocks += [Lti("actuator", ["cmd", "x1"], ["xp"], ad, bd, c, d, [self.s]),
                        Clamp("stroke_limit", ["xp"], ["stroke"], -sl, sl),
                        Lti.gain("gain", ["stroke"], ["F_raw"], [[self.gain]])]
@@ -162,9 +180,10 @@ class ActiveTendonCore(Core):
             self.s = cmd
             return
         if h != self._h:
+            self._check_step(h)
             self._h = h
             if self.actuator == "hydraulic":
-                ad, bd = self.hydraulic.discrete(h)
+                ad, bd, _, _ = self.hydraulic.discrete(h, mean=False)
                 self._c = np.hstack([ad, bd])[0].tolist()  # z+ = [ad bd] [z, cmd, x1]
             else:
                 self._c = lag_coefficient(self.bandwidth, h)
