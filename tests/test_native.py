@@ -84,6 +84,19 @@ def test_full_record(built):
     print(f"lqr-3modes-35ms full record: {_both('lqr-3modes-35ms', []):.2e}")
 
 
+@pytest.mark.parametrize("scenario, sets", [
+    ("uncontrolled-as-run", []),
+    ("lqr-3modes-35ms", ["tendon.actuator=hydraulic", "tendon.servo_gain=40",
+                         "tendon.bulk_modulus=1e8", "tendon.leakage=5e-12",
+                         "tendon.stroke_limit=5e-4", "experiment.stop=5.0"])])
+def test_hydraulic_actuator(scenario, sets, built):
+    """The servo-hydraulic actuator (docs/models.md): native equals pythonfmu within 1e-12 of
+    each signal's peak."""
+    worst = _both(scenario, sets)
+    print(f"{scenario} {sets}: {worst:.2e}")
+    assert worst <= 1e-12
+
+
 def _record(tmp: Path) -> Path:
     t = np.arange(0, 6.0, 0.01)
     a = 0.3 * np.sin(2 * np.pi * 2.0 * t) * np.exp(-0.3 * t)
