@@ -25,6 +25,7 @@ import pytest
 import scipy.linalg as sla
 
 from orchestrator.analysis.closed_loop import compose, make_parts
+from orchestrator.analysis.frf import loop_input_frf
 from orchestrator.analysis.stability import loop_modes
 from orchestrator.cosim import master
 from orchestrator.cosim import scenario as sc
@@ -124,13 +125,7 @@ def test_analyze_poles_converge_to_the_continuous_model():
 def _frf(sets: list[str], out: str, f: np.ndarray) -> np.ndarray:
     """Exact FRF of the composed loop from the command (loop cut at the controller's output,
     so the frame, actuator and tendons respond open loop) to ``out``."""
-    s = sc.load("lqr-3modes-35ms", sets)
-    cl = compose(s, make_parts(s), cut=CMD)
-    a, b, c, d = cl.phases[0]
-    i, o = cl.inputs.index(f"break:{CMD}"), cl.outputs.index(out)
-    z = np.exp(2j * np.pi * f * cl.h)
-    return np.array([(c[o] @ np.linalg.solve(zk * np.eye(len(a)) - a, b[:, i]) + d[o, i])
-                     for zk in z])
+    return loop_input_frf("lqr-3modes-35ms", sets, CMD, [out], f)[out]
 
 
 def test_frf_zero_at_the_frame_without_the_tendons():

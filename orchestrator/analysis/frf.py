@@ -6,7 +6,9 @@
   acceleration, from a :class:`~orchestrator.cosim.results.Result` of a white-noise run;
 * :func:`find_peaks_in_bands`: the peak of |H| in given frequency bands (one per mode);
 * :func:`loop_frf`: the exact frequency response of the frame under a delayed (and filtered)
-  linear state feedback, the analytic reference the estimates are compared with.
+  linear state feedback, the analytic reference the estimates are compared with;
+* :func:`loop_input_frf`: the exact FRF of a scenario's composed sampled loop from a signal
+  injected at a connection (e.g. the actuator's command) to any outputs.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.signal as sig
 
 from structure_fmu.structure import Structure
@@ -145,3 +148,29 @@ def loop_frf(s: Structure, f_hz: np.ndarray, gain: np.ndarray | None = None, del
         c = -(k @ z)[0]
         out[:, j] = c_acc @ z + minv @ b * c
     return out
+
+
+def loop_input_frf(scenario: str, sets: list[str], cut: str, outputs: list[str],
+                   f_hz: np.ndarray) -> dict[str, np.ndarray]:
+    """Exact frequency responses of a scenario's composed discrete loop (``mdof analyze``'s
+    engine) from the signal injected at connection ``cut`` (the loop broken there, the
+    connection's delay kept) to each of ``outputs`` ("comp.var"), at ``f_hz`` (Hz):
+    H(e^(j w h)) of the sampled system (single-rate loops).
+    """
+    from orchestrator.analysis.closed_loop import compose, make_parts
+    from orchestrator.cosim import scenario as sc
+
+    s = sc.load(scenario, sets)
+    cl = compose(s, make_parts(s), cut=cut)
+    if cl.period != 1:
+        raise ValueError(f"{scenario}: loop_input_frf needs a single-rate loop")
+    a, b, c, d = cl.phases[0]
+    i = cl.inputs.index(f"break:{cut}")
+    rows = [cl.outputs.index(o) for o in outputs]
+    t, q = sla.schur(a.astype(complex), output="complex")  # one triangular solve per frequency
+    qb, cq = q.conj().T @ b[:, i], c[rows] @ q
+    eye = np.eye(len(a))
+    z = np.exp(2j * np.pi * np.asarray(f_hz, dtype=float) * cl.h)
+    h = np.array([cq @ sla.solve_triangular(zk * eye - t, qb) for zk in z]).T
+    h = h + d[rows, i][:, None]
+    return {o: h[k] for k, o in enumerate(outputs)}
