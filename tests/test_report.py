@@ -27,7 +27,8 @@ def test_report_json_has_exactly_the_documented_shape(report):
     assert set(m) == {"uncontrolled", "reductions", "summary"}
     assert set(m["reductions"]) == {"open", "open-closed", "closed"}
     assert set(m["uncontrolled"]["a[1]"]) == {"report", "nominal", "nominal_diff_pct", "calibrated",
-                                              "calibrated_diff_pct"}
+                                              "calibrated_diff_pct", "csi", "csi_diff_pct"}
+    assert set(m["summary"]["closed"]) == {"nominal", "calibrated", "csi", "report_efficiency"}
     assert set(j["modal"]) == {"frequency_hz", "damping_pct"}
     assert all(len(v) == 3 for v in j["modal"].values())
     assert set(j["lqr"]) == {"3", "1"}
@@ -51,7 +52,8 @@ def test_report_md_and_html_carry_every_figure(report):
     md = (out / "report.md").read_text()
     for fig in ["5-5", "5-8", "5-11", "5-12", "5-15", "5-18", "5-19", "5-22"]:
         assert f"Fig. {fig}" in md or f"Figs. {fig}" in md, fig
-    for table in ("Table 5-I", "Table 5-II", "Table 5-III", "## Model against measurement"):
+    for table in ("Table 5-I", "Table 5-II", "Table 5-III", "## Model against measurement",
+                  "**Control-structure interaction.**", "Actuator FRFs from the command"):
         assert table in md
     images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
     assert len(images) >= 11 and all((out / i).is_file() for i in images)

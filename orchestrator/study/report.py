@@ -29,10 +29,11 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import scipy.linalg as sla
 
 from fmu_kit.units import G0, INCH, LBF
 from orchestrator.analysis.design import design_report
-from orchestrator.analysis.frf import acceleration_frfs, find_peaks_in_bands
+from orchestrator.analysis.frf import acceleration_frfs, find_peaks_in_bands, loop_input_frf
 from orchestrator.cosim import scenario as sc
 from orchestrator.errors import MdofError
 from orchestrator.study import measurement
@@ -325,6 +326,38 @@ def fig_forces(runs: list[Run], number: int, what: str, path: Path) -> str:
     return path.name
 
 
+def fig_actuator_frfs(path: Path) -> str:
+    """|F / cmd| and |tension / cmd| of the coupled frame and tendons (``lqr-3modes-35ms``, the
+    loop cut at the command) for the kinematic, default hydraulic and calibrated actuators."""
+    plt = _plt()
+    cut = "controller.u -> tendon.stroke_cmd"
+    f = np.linspace(0.2, 15.0, 1500)
+    models = {"kinematic": [], "hydraulic (defaults)": ["tendon.actuator=hydraulic"],
+              "hydraulic (calibrated)": measurement.tendon_overrides()}
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4), sharey=True)
+    for label, sets in models.items():
+        h = loop_input_frf("lqr-3modes-35ms", sets, cut, ["tendon.F", "tendon.tension"], f)
+        for ax, (var, what) in zip(axes, (("tendon.F", "applied force 4 kc cos(alpha) x_p"),
+                                          ("tendon.tension", "tendon tension (load cell)")),
+                                   strict=True):
+            ax.semilogy(f, np.abs(h[var]) / 1e6, label=label)
+            ax.set_title(what)
+    k0 = Structure().K.copy()
+    k0[0, 0] -= 4 * Structure().kc * np.cos(Structure().alpha) ** 2
+    f0 = float(np.sqrt(sla.eigh(k0, Structure().M, eigvals_only=True)[0]) / (2 * np.pi))
+    for ax in axes:
+        ax.axvline(f0, color="0.6", ls=":", label=f"frame without tendons {f0:.3f} Hz")
+        ax.set_xlabel("frequency (Hz)")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("|output / command| (N/um)")
+    axes[1].legend(fontsize=8)
+    fig.suptitle("Frequency response from the actuator command (exact, sampled loop at 1 ms)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path.name
+
+
 def fig_demo(r: Run, expected: str, note: str, path: Path) -> tuple[str, str]:
     """Floor displacements of a stability demonstration with its verdict written on it."""
     plt = _plt()
@@ -429,7 +462,8 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
 
     jobs = ([(n, (), lbl) for n, lbl in EL_CENTRO] + [(n, o, lbl) for n, o, lbl, _ in DEMOS]
             + [(n, o, lbl) for n, o, lbl in WHITE_NOISE]
-            + measurement.jobs())  # the shipped calibrated frame, not re-calibrated here
+            + measurement.jobs()  # the shipped calibrated frame, not re-calibrated here
+            + measurement.csi_jobs())  # the shipped calibrated actuator, likewise
     short = () if stop is None else (f"experiment.stop={stop!r}",)
     jobs = [(n, (*o, *short), lbl) for n, o, lbl in jobs]
     if native:  # the 14 runs on native FMUs; the Fig. 5-11 study stays on the pythonfmu FMUs
@@ -443,7 +477,10 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
     ec = runs[:len(EL_CENTRO)]
     demos = runs[len(EL_CENTRO):len(EL_CENTRO) + len(DEMOS)]
     wn = runs[len(EL_CENTRO) + len(DEMOS):len(EL_CENTRO) + len(DEMOS) + len(WHITE_NOISE)]
-    calibrated = {r.name: r for r in runs[len(EL_CENTRO) + len(DEMOS) + len(WHITE_NOISE):]}
+    n_cal = len(EL_CENTRO) + len(DEMOS) + len(WHITE_NOISE)
+    n_csi = n_cal + len(measurement.jobs())
+    calibrated = {r.name: r for r in runs[n_cal:n_csi]}
+    csi = {("uncontrolled" if r.name == measurement.AS_RUN else r.name): r for r in runs[n_csi:]}
     say("Fig. 5-11 parameter study")
     points = (study_points(qr=FIG_QR[:5], beta=[0.0, 0.5, 1.0]) if stop is None
               else study_points(qr=[5e4], beta=[0.5], sets=short))
@@ -481,7 +518,9 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
 
 
     delayed = design_report(3, delay=0.035)
-    against = measurement.compare(by, calibrated)
+    against = measurement.compare(by, calibrated, csi)
+    csi_md = measurement.csi_markdown(against, measurement.lqr_damping())
+    figs["actuator_frf"] = fig_actuator_frfs(out / "actuator_frf.png")
     md = [
         "# NCEER-88-0025 reproduced: active tendon control of a 3-story frame",
         "",
@@ -508,6 +547,9 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
         "", efficiency_table(ec), "",
         "## Model against measurement",
         "", measurement.markdown(against), "",
+        csi_md, "",
+        f"![Actuator FRFs from the command: applied force and tendon tension, kinematic and "
+        f"hydraulic]({figs['actuator_frf']})", "",
         "## Figures",
         f"![Figs. 5-8 to 5-10: floor accelerations, classical algorithms]({figs['acc_classical']})",
         f"![Figs. 5-19 to 5-21: floor relative displacements, classical algorithms]"
