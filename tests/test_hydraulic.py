@@ -185,3 +185,26 @@ def test_the_kinematic_default_ignores_the_new_connection(name, tmp_path: Path):
     assert "tendon.x1" not in b or not b["tendon.x1"].any()
     cols = [c for c in b.columns if c not in ("tendon.x1", "tendon.tension")]
     assert a[cols].to_numpy().tobytes() == b[cols].to_numpy().tobytes()
+
+
+def test_the_shipped_calibrated_actuator_reproduces_its_cost():
+    """calibrated-actuator (docs/calibration.md): its recorded cost is what its values give on
+    uncontrolled-as-run, and it is no better than the frame without actuator dynamics (the
+    finding: within its bounds, linear CSI does not close the uncontrolled gap)."""
+    from orchestrator.cosim.parameter_sets import read_set
+    from orchestrator.study import calibration as cal
+    from orchestrator.study.measurement import tendon_overrides
+
+    shipped = read_set("calibrated-actuator")
+    assert shipped["values"]["actuator"] == "hydraulic"
+    targets = cal.read_targets(cal.TARGETS / "table-5-iii-uncontrolled.csv")
+
+    def cost(res) -> float:
+        v = res.summary()["variables"]
+        return 0.5 * sum(t.weight * ((v[t.variable][t.metric] - t.value) / t.value) ** 2
+                         for t in targets)
+
+    got = cost(master.run("uncontrolled-as-run", tendon_overrides()))
+    assert got == pytest.approx(shipped["source"]["cost"], rel=1e-6)
+    assert got >= cost(master.run("uncontrolled"))
+    assert not any(p["identified"] for p in shipped["source"]["parameters"].values())
