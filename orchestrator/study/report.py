@@ -331,7 +331,7 @@ def fig_actuator_frfs(path: Path) -> str:
     loop cut at the command) for the kinematic, default hydraulic and calibrated actuators."""
     plt = _plt()
     cut = "controller.u -> tendon.stroke_cmd"
-    f = np.linspace(0.2, 15.0, 1500)
+    f = np.linspace(0.2, 15.0, 741)  # 0.02 Hz
     models = {"kinematic": [], "hydraulic (defaults)": ["tendon.actuator=hydraulic"],
               "hydraulic (calibrated)": measurement.tendon_overrides()}
     fig, axes = plt.subplots(1, 2, figsize=(13, 4), sharey=True)
