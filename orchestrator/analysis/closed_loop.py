@@ -175,7 +175,9 @@ class Composed:
     h : float
         Base step.
     small_signal : list of str
-        Components with finite clamps or trips (taken as inactive).
+        Components with finite clamps or trips (taken as inactive) or nonlinear ones.
+    nonlinear : dict
+        Component -> what its description stands for (a nonlinear core's linearization).
     delays : dict
         Connection label -> delay in base steps, as composed.
     """
@@ -188,6 +190,7 @@ class Composed:
     small_signal: list[str]
     delays: dict[str, int]
     origin: list[str]  # the component (or delay line) each state belongs to
+    nonlinear: dict[str, str] = field(default_factory=dict)
 
     @property
     def period(self) -> int:
@@ -386,5 +389,6 @@ def compose(s: sc.Scenario, parts: dict[str, Part], delays: dict[str, int] | Non
                 a[r0 + j, r0 + j - 1] = 1.0
         phases.append((a, b, yz, yw))
     small = [n for n, p in parts.items() if p.small_signal]
+    nonlinear = {n: p.desc.nonlinear for n, p in parts.items() if p.desc.nonlinear}
     return Composed(phases, states, inputs, outputs, h, small,
-                    {c.label: n_delay[c.label] for c in s.connections}, origin)
+                    {c.label: n_delay[c.label] for c in s.connections}, origin, nonlinear)

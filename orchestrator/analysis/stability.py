@@ -502,7 +502,8 @@ def analyze(s: sc.Scenario, parts: dict[str, Part] | None = None, margins: bool 
     """``mdof analyze`` of a resolved scenario as plain data (the ``--json`` shape).
 
     Keys: ``stable``, ``spectral_radius``, ``period_steps``, ``period_s``, ``small_signal``
-    (components whose limits were taken as inactive), ``modes`` (the structure's modes 1-3),
+    (components whose limits were taken as inactive, and nonlinear ones), ``nonlinear``
+    (component -> the marker of its linearization), ``modes`` (the structure's modes 1-3),
     ``other_poles``, ``fastest`` (the least-decaying pole), ``delay_margins`` (per delayed
     connection), ``classical_margins`` (per controller output), ``rms`` (white-noise runs).
     """
@@ -515,7 +516,7 @@ def analyze(s: sc.Scenario, parts: dict[str, Part] | None = None, margins: bool 
         "scenario": s.name, "stable": lm.stable, "spectral_radius": lm.spectral_radius,
         "step_s": s.step, "period_steps": cl.period, "period_s": cl.dt,
         "states": len(cl.states), "small_signal": cl.small_signal,
-        "exact": not cl.small_signal,
+        "nonlinear": cl.nonlinear, "exact": not cl.small_signal,
         "modes": modes, "other_poles": other,
         "fastest": {"origin": origin, "rate_per_s": rate},
     }
@@ -623,7 +624,7 @@ def preflight(s: sc.Scenario) -> dict[str, Any]:
     origin, rate = lm.fastest()
     out = {"stable": lm.stable, "spectral_radius": lm.spectral_radius,
            "fastest": {"origin": origin, "rate_per_s": rate}, "small_signal": cl.small_signal,
-           "warning": None}
+           "nonlinear": cl.nonlinear, "warning": None}
     if not lm.stable:
         kind = " (small-signal)" if cl.small_signal else ""
         out["warning"] = (f"mdof: warning: {s.name} is predicted unstable{kind}: {origin} grows "

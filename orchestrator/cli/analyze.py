@@ -18,7 +18,11 @@ def _fmt(v, spec: str, none: str = "-") -> str:
 
 
 def _print(r: dict) -> None:
-    kind = "small-signal (limits taken as inactive: " + ", ".join(r["small_signal"]) + ")" \
+    nonlinear = r.get("nonlinear", {})
+    limits = [n for n in r["small_signal"] if n not in nonlinear]
+    kind = "small-signal (" + "; ".join(
+        [f"{n}: {m}" for n, m in nonlinear.items()]
+        + (["limits taken as inactive: " + ", ".join(limits)] if limits else [])) + ")" \
         if r["small_signal"] else "exact (linear loop)"
     print(f"{r['scenario']}: {'STABLE' if r['stable'] else 'UNSTABLE'}, spectral radius "
           f"{r['spectral_radius']:.9f} over {r['period_steps']} step(s) of {r['step_s']:g} s; "

@@ -17,7 +17,8 @@ if TYPE_CHECKING:
 
     from orchestrator.cosim.scenario import Scenario
 
-PACKAGES = ("mdof-active-control", "fmpy", "pythonfmu", "numpy", "scipy", "pandas", "matplotlib")
+PACKAGES = ("mdof-active-control", "fmpy", "pythonfmu", "numpy", "scipy", "pandas", "matplotlib",
+            "openseespy")
 
 
 def default_out(name: str) -> Path:

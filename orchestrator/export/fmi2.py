@@ -95,7 +95,8 @@ def model_description(core: type[Core], guid: str) -> bytes:
         "modelIdentifier": core.MODEL, "needsExecutionTool": "false",
         "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
         "canBeInstantiatedOnlyOncePerProcess": "false", "canNotUseMemoryManagementFunctions": "true",
-        "canGetAndSetFMUstate": "true", "canSerializeFMUstate": "true"})
+        "canGetAndSetFMUstate": str(core.FMU_STATE).lower(),
+        "canSerializeFMUstate": str(core.FMU_STATE).lower()})
     common_elements(root, {p.unit for p in ports if p.unit}, core.DEFAULT_EXPERIMENT)
     mv = SubElement(root, "ModelVariables")
     for vr, p in enumerate(ports):
@@ -160,7 +161,7 @@ def fmu_contents(core: type[Core]) -> tuple[str, dict[str, bytes]]:
                         f"{Path(pythonfmu.__file__).parent / 'resources' / 'binaries'}")
     needs = cshim.python_needs()
     if needs is not None and cshim.shim_library()[0] is not None:
-        files[cshim.CONFIG] = needs.text().encode()
+        files[cshim.CONFIG] = needs.text(core.REQUIRES).encode()
     guid = content_guid(model_description(core, "{guid}"), files)
     files["modelDescription.xml"] = model_description(core, guid)
     return guid, files

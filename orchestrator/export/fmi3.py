@@ -106,8 +106,10 @@ def model_description3(core: type[Core], token: str) -> bytes:
         "variableNamingConvention": "structured"})
     SubElement(root, "CoSimulation", {
         "modelIdentifier": core.MODEL, "needsExecutionTool": "false",
-        "canBeInstantiatedOnlyOncePerProcess": "false", "canGetAndSetFMUState": "true",
-        "canSerializeFMUState": "true", "canHandleVariableCommunicationStepSize": "true",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canGetAndSetFMUState": str(core.FMU_STATE).lower(),
+        "canSerializeFMUState": str(core.FMU_STATE).lower(),
+        "canHandleVariableCommunicationStepSize": "true",
         "providesIntermediateUpdate": "false", "canReturnEarlyAfterIntermediateUpdate": "false",
         "hasEventMode": "false"})
     used = {p.unit for p in ports if p.unit and p.type == "Real"}

@@ -10,14 +10,15 @@ from structure_fmu.butterworth import Butterworth6Core, ButterworthCore
 from structure_fmu.delay import DelayCore
 from structure_fmu.frame import FrameCore
 from structure_fmu.ground import GroundMotionCore
+from structure_fmu.nonlinear_frame import NonlinearFrameCore
 from structure_fmu.sensors import SensorsCore
 from structure_fmu.tendon import ActiveTendonCore
 
-#: plant side, then the controllers
+#: plant side, then the controllers; NonlinearFrame last (it needs openseespy)
 CORES: tuple[type[Core], ...] = (
     GroundMotionCore, FrameCore, ActiveTendonCore, SensorsCore, ButterworthCore, Butterworth6Core,
     DelayCore, IocOpenLoopCore, IocClosedLoopCore, IocOpenClosedLoopCore, LqrControllerCore,
-    VelocityFeedbackCore)
+    VelocityFeedbackCore, NonlinearFrameCore)
 
 
 def all_cores() -> list[type[Core]]:

@@ -413,6 +413,8 @@ def make_export(core: type[Core], params: dict[str, Any] | None = None, h: float
         The core uses an element the runtime cannot express (naming the component and the
         element), or refuses the parameters.
     """
+    if core.NOT_NATIVE:
+        raise MdofError(f"--native: {core.MODEL} cannot be a native FMU: {core.NOT_NATIVE}")
     t0, t1, h0 = core.DEFAULT_EXPERIMENT
     h = float(h0 if h is None else h)
     start = float(t0 if start is None else start)
@@ -724,6 +726,8 @@ def build_all_native(dest: Path | None = None, only: Iterable[str] | None = None
     dest = Path(dest) if dest else native_dir()
     out: list[Path] = []
     for core in select_cores(only):
+        if core.NOT_NATIVE and not only:  # named explicitly: refused by make_export
+            continue
         out += ensure_native(core, None, None, None, None, dest / f"{core.MODEL}.fmu",
                              dest / "fmi3" / f"{core.MODEL}.fmu",
                              "mdof build --native --scenario SCENARIO (or mdof run --native)")

@@ -42,9 +42,11 @@ class PythonNeeds:
     executable: str
     packages: tuple[tuple[str, str], ...]
 
-    def text(self) -> str:
-        """The file's contents (key = value lines, read by the shim)."""
-        pkgs = ", ".join(f"{n} {v}" for n, v in self.packages)
+    def text(self, extra: tuple[str, ...] = ()) -> str:
+        """The file's contents (key = value lines, read by the shim); ``extra``: further
+        distributions the FMU's core needs (a core's ``REQUIRES``), with their versions here."""
+        pkgs = ", ".join(f"{n} {v}" for n, v in self.packages + tuple(
+            (n, installed_version(n)) for n in extra))
         return ("# The Python this FMU needs (written by mdof build; docs/hosts.md).\n"
                 "# In a Python process (fmpy, libcosimpy, ...) the FMU uses that process's Python,\n"
                 "# which must be the same major.minor version and have the packages below.\n"
@@ -66,6 +68,14 @@ def python_needs() -> PythonNeeds | None:
                 pkgs = tuple((p, importlib.metadata.version(p)) for p in PACKAGES)
                 return PythonNeeds(platform.python_version(), str(folder / name), executable(), pkgs)
     return None
+
+
+def installed_version(name: str) -> str:
+    """The installed version of distribution ``name``, or "not installed"."""
+    try:
+        return importlib.metadata.version(name)
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
 
 
 def executable() -> str:

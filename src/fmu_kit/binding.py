@@ -104,7 +104,11 @@ class CoreBinding:
             if t != core.t and abs(t - core.t) > 1e-9 * (abs(t) + h + 1.0):
                 raise ValueError(f"doStep from t = {t!r} s, but the FMU is at t = {core.t!r} s "
                                  "(steps must continue from the last communication point)")
-            core.advance(t, h, self._input_vector())
+            try:
+                core.advance(t, h, self._input_vector())
+            finally:
+                for line in core.log_lines():
+                    info(f"{self.CORE.MODEL}: {line}")
             core.t = t + h
         except Terminate as exc:
             info(f"{self.CORE.MODEL}: terminating: {exc}")
@@ -156,8 +160,16 @@ class CoreBinding:
                 self._vals[i] = v
         self._dirty = False
 
+    def _close(self) -> None:
+        """Terminate: the core releases what it holds outside this process."""
+        if self._core is not None:
+            self._core.close()
+
     # -- FMU state: the whole core, deep-copied ------------------------------------------
     def _get_fmu_state(self) -> Any:
+        if not self.CORE.FMU_STATE:
+            raise RuntimeError(f"{self.CORE.MODEL} has no FMU state (canGetAndSetFMUstate is "
+                               "false)")
         return copy.deepcopy(tuple(getattr(self, a) for a in ("_vals", "_core", "_dirty",
                                                                *self.STATE)))
 

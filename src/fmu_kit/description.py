@@ -257,6 +257,9 @@ class Description:
     tunable : dict
         Parameter -> the block field(s) it sets directly (tunable in a runtime); every other
         parameter is baked into the matrices at describe time.
+    nonlinear : str
+        Empty for a core whose equations these are; else what the blocks stand for instead
+        (e.g. a nonlinear core's small-signal linearization at its initial stiffness).
     """
 
     model: str
@@ -266,6 +269,7 @@ class Description:
     outputs: list[str]
     blocks: list[Block]
     tunable: dict[str, str] = field(default_factory=dict)
+    nonlinear: str = ""
 
     def __post_init__(self) -> None:
         _order(self.blocks, self.inputs, self.model)
@@ -283,14 +287,14 @@ class Description:
 
     @property
     def small_signal(self) -> bool:
-        """True if a Trip or a Clamp with a finite bound exists (a linearization then holds
-        for small signals only)."""
+        """True if a Trip or a Clamp with a finite bound exists or the core is nonlinear (a
+        linearization then holds for small signals only)."""
         def limits(b: Any) -> bool:
             if isinstance(b, Clamp):
                 return bool(np.isfinite(b.lo).any() or np.isfinite(b.hi).any())
             return isinstance(b, Trip) or (isinstance(b, Sampled) and any(map(limits, b.blocks)))
 
-        return any(limits(b) for b in self.blocks)
+        return bool(self.nonlinear) or any(limits(b) for b in self.blocks)
 
 
 def _order(blocks: list, inputs: list[str], where: str) -> list:

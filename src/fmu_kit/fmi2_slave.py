@@ -59,6 +59,9 @@ class CoreSlave(CoreBinding, _PythonFmuSlave):
     def exit_initialization_mode(self) -> None:
         self._exit_init(self._t0, self._log_error)
 
+    def terminate(self) -> None:
+        self._close()
+
     def do_step(self, current_time: float, step_size: float) -> bool:
         # False: fmi2Discard, which the shim makes fmi2Error for a refused step
         return self._advance(current_time, step_size, self._log_error, self._log_info) == STEP_OK

@@ -119,7 +119,7 @@ class CoreSlave3(CoreBinding, _PythonFmu3Slave):
         self.log(msg, Fmi3Status.ok)
 
     def terminate(self) -> None:
-        pass
+        self._close()
 
     # -- values -------------------------------------------------------------------------
     def _getter(typ: str):  # noqa: N805  (a method factory evaluated in the class body)

@@ -116,6 +116,13 @@ class Core:
     DESCRIPTION: ClassVar[str] = ""
     #: Default experiment (start, stop, step) written to the modelDescription.
     DEFAULT_EXPERIMENT: ClassVar[tuple[float, float, float]] = (0.0, 10.0, 0.001)
+    #: The FMU state is the deep-copied core (canGetAndSetFMUstate); False for a core whose
+    #: state lives outside it.
+    FMU_STATE: ClassVar[bool] = True
+    #: Distributions the core needs in the host's Python besides numpy and scipy.
+    REQUIRES: ClassVar[tuple[str, ...]] = ()
+    #: Why ``mdof build --native`` must refuse the core ("" if it can be exported).
+    NOT_NATIVE: ClassVar[str] = ""
 
     def __init__(self, params: dict[str, Any] | None = None, start_time: float = 0.0) -> None:
         ports = self.ports()
@@ -172,6 +179,13 @@ class Core:
     def calculated(self) -> dict[str, Any]:
         """Values of the calculated parameters (available after :meth:`setup`)."""
         return {}
+
+    def log_lines(self) -> list[str]:
+        """Messages for the FMU logger since the last call (an external solver's output)."""
+        return []
+
+    def close(self) -> None:
+        """Release what the core holds outside this process (at the FMU's terminate)."""
 
     @classmethod
     def feedthrough(cls) -> bool:
