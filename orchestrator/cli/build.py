@@ -26,9 +26,23 @@ def _builder(p: argparse.ArgumentParser, dest: str, build: Callable, what: str,
         for f in out:
             print(f"built {f}")
         print(f"{len(out)} {what} in {time.perf_counter() - t0:.1f} s; {where()}")
+        _requires_note(out)
         return 0
 
     return run
+
+
+def _requires_note(out: list[Path]) -> None:
+    """One line per built model that needs a distribution besides numpy and scipy."""
+    from orchestrator.export.models import all_cores
+    from orchestrator.export.shim import installed_version
+
+    built = {f.stem for f in out}
+    for core in all_cores():
+        if core.MODEL in built and core.REQUIRES:
+            have = ", ".join(f"{n} {installed_version(n)}" for n in core.REQUIRES)
+            print(f"{core.MODEL} needs {', '.join(core.REQUIRES)} in the host's Python "
+                  f"(here: {have}); pip install 'mdof-active-control[opensees]'")
 
 
 def _build_fmi2(dest, models):

@@ -18,6 +18,7 @@ and R (OpenSees' nodeAccel would lag one load step).
 
 from __future__ import annotations
 
+import importlib.util
 import itertools
 import json
 import os
@@ -120,6 +121,14 @@ def python_executable() -> str:
         if cand.is_file():
             return str(cand)
     return exe or "python3"
+
+
+def openseespy_installed() -> bool:
+    """True if this Python can import openseespy (checked without loading OpenSees)."""
+    try:
+        return importlib.util.find_spec("openseespy") is not None
+    except (ImportError, ValueError):
+        return False
 
 
 class OpenSeesProcess:
@@ -241,6 +250,9 @@ class NonlinearFrameCore(Core):
         )
 
     def setup(self) -> None:
+        if not openseespy_installed():
+            raise ValueError("NonlinearFrame needs openseespy in the host's Python "
+                             f"({python_executable()}): pip install 'mdof-active-control[opensees]'")
         p = self.params
         s = self.structure = Structure.from_params(p)
         n = s.n
