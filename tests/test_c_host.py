@@ -25,11 +25,12 @@ from orchestrator.export import shim as cshim
 from orchestrator.export.models import all_cores
 
 from .fmi2_drive import SCALES, input_value, python_host_run, spec
+from .util import runnable_models
 
 HOST_SRC = Path(__file__).parent / "c_host" / "fmi2_host.c"
 STEPS, H = 1000, 1e-3
 CLEAN_ENV = ["env", "-i", "PATH=/usr/bin:/bin"]
-MODELS = [c.MODEL for c in all_cores()]
+MODELS = runnable_models(all_cores())
 #: real parameters set before initialization (a non-zero gain; sensor noise, which must
 #: reproduce from its seed in both hosts)
 PARAMS = {"VelocityFeedback": {"g[1]": 0.02, "g[2]": -0.01}, "Sensors": {"noise_drift": 1e-5}}

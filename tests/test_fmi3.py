@@ -29,8 +29,10 @@ from orchestrator.export.fmi3 import build_fmu3, slave_module3
 from orchestrator.export.models import all_cores
 from structure_fmu.structure import K_SI
 
+from .util import model_params
+
 CORES = all_cores()
-MODELS = [c.MODEL for c in CORES]
+MODELS = model_params(CORES)
 HOST_SRC = Path(__file__).parent / "c_host3" / "fmi3_host.c"
 STEPS, H = 1000, 0.001
 
@@ -137,7 +139,7 @@ def _python_env() -> dict[str, str]:
             "PYTHONPATH": sysconfig.get_paths()["purelib"]}
 
 
-@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("model", model_params(CORES, state=True))
 def test_c_fmi3_host_runs_two_instances_and_restores_state(fmu3_dir, c_host3, tmp_path, model):
     core = next(c for c in CORES if c.MODEL == model)
     path = fmu3_dir / f"{model}.fmu"

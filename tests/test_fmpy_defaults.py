@@ -18,7 +18,9 @@ import orchestrator
 from orchestrator import paths
 from orchestrator.export.models import select_cores
 
-MODELS = [c.MODEL for c in select_cores(None)]
+from .util import model_params
+
+MODELS = model_params(select_cores(None))
 
 
 def _fmpy_interval(md) -> tuple[float, float, float]:
@@ -29,8 +31,8 @@ def _fmpy_interval(md) -> tuple[float, float, float]:
     return t0, t1, h
 
 
-def test_there_are_twelve():
-    assert len(MODELS) == 12
+def test_there_are_thirteen():
+    assert len(MODELS) == 13
 
 
 @pytest.mark.parametrize("model", MODELS)

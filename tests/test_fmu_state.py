@@ -16,8 +16,9 @@ import pytest
 from orchestrator.export.models import all_cores
 
 from .fmi2_drive import input_value, instantiate, spec
+from .util import model_params
 
-MODELS = [c.MODEL for c in all_cores()]
+MODELS = model_params(all_cores(), state=True)
 H = 1e-3
 SAVE_AT, RUN = 200, 300  # steps before the save, steps compared after it
 

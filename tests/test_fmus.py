@@ -14,7 +14,9 @@ from fmpy.validation import validate_fmu
 from orchestrator.export.fmi2 import build_all, slave_module
 from orchestrator.export.models import CORES, all_cores
 
-MODELS = [c.MODEL for c in all_cores()]
+from .util import model_params
+
+MODELS = model_params(all_cores())
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -32,7 +32,8 @@ from orchestrator.errors import MdofError
 from orchestrator.export import native
 from orchestrator.export.models import all_cores
 
-MODELS = [c.MODEL for c in all_cores()]
+#: every core with a native FMU (NonlinearFrame has none: tests/test_nonlinear_frame.py)
+MODELS = [c.MODEL for c in all_cores() if not c.NOT_NATIVE]
 HOST_SRC = Path(__file__).parent / "c_host" / "native_host.c"
 HEADERS = native.fmi_headers()
 CLEAN_ENV = ["env", "-i", "PATH=/usr/bin:/bin"]

@@ -50,6 +50,9 @@ SUBSTEPS = 10
 TOLERANCE = 1e-8
 #: what ``mdof analyze`` is told about this core's description
 NONLINEAR = "nonlinear: small-signal at the initial stiffness"
+#: the child's program, read when this module is imported: a host that extracts FMUs of the same
+#: content to several folders reuses the first one's modules, whose folder may be gone since
+CHILD_SOURCE = Path(child.__file__).read_text(encoding="utf-8")
 
 
 def shear_stiffness(k: np.ndarray) -> np.ndarray:
@@ -142,7 +145,7 @@ class OpenSeesProcess:
         self.log = tempfile.TemporaryFile()
         self._read = 0
         self.proc = subprocess.Popen(
-            [python_executable(), "-u", child.__file__], stdin=subprocess.PIPE,
+            [python_executable(), "-u", "-c", CHILD_SOURCE], stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, stderr=self.log, close_fds=True, start_new_session=True)
         self._finalizer = weakref.finalize(self, _stop, self.proc, self.log)
         self.request(b"I" + json.dumps(cfg).encode())

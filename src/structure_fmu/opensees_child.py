@@ -31,6 +31,8 @@ from typing import Any, BinaryIO
 
 #: supported hysteresis models (the story springs' uniaxial materials)
 HYSTERESIS = ("bilinear", "steel02", "boucwen")
+#: plastic deformation increments below this fraction of the yield drift are round-off
+PLASTIC_ROUNDOFF = 1e-9
 
 
 def send(out: BinaryIO, payload: bytes) -> None:
@@ -126,7 +128,8 @@ class Model:
         ops.algorithm("Newton")
         ops.integrator("Newmark", 0.5, 0.25)
         ops.analysis("Transient")
-        self.work = [0.0] * n  # integral of s_i d(drift_i), trapezoidal over substeps
+        self.energy = 0.0  # dissipated by the story springs (J)
+        self.dy = [float(v) for v in cfg["yield_drift"]]
         self.drift = [0.0] * n
         self.force = [0.0] * n
 
@@ -161,16 +164,19 @@ class Model:
         if ops.analyze(self.substeps, dt) != 0:
             raise RuntimeError(f"OpenSees: the Newton iterations did not converge by t = "
                                f"{ops.getTime():.6g} s (steps of {dt:.3g} s)")
-        for i, e in enumerate(self.story):  # trapezoidal over the communication step
+        for i, e in enumerate(self.story):
             d = ops.eleResponse(e, "deformation")[0]
             f = ops.eleResponse(e, "force")[1]
-            self.work[i] += 0.5 * (f + self.force[i]) * (d - self.drift[i])
+            # dissipated work over the step, trapezoidal: the mean force times the plastic
+            # deformation increment (the drift increment less its elastic part); increments
+            # below 1e-9 of the yield drift are round-off (an elastic step dissipates nothing)
+            plastic = (d - self.drift[i]) - (f - self.force[i]) / self.k0[i]
+            if abs(plastic) > PLASTIC_ROUNDOFF * self.dy[i]:
+                self.energy += 0.5 * (f + self.force[i]) * plastic
             self.drift[i], self.force[i] = d, f
         x = [ops.nodeDisp(i + 1, 1) for i in range(n)]
         v = [ops.nodeVel(i + 1, 1) for i in range(n)]
-        # hysteretic energy: the work done on the story springs less their recoverable
-        # elastic energy s^2 / (2 k0)
-        e = sum(w - f * f / (2.0 * k) for w, f, k in zip(self.work, self.force, self.k0, strict=True))
+        e = self.energy
         return x + v + list(self.force) + [e]
 
 
