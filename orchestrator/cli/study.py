@@ -65,10 +65,25 @@ def _ioc(a: argparse.Namespace) -> int:
     return 0
 
 
-STUDIES: dict[str, Callable[[argparse.Namespace], int]] = {"ioc": _ioc}
+def _beyond_yield(a: argparse.Namespace) -> int:
+    from orchestrator.study.beyond_yield import SCALES, YIELD_SWEEP, markdown, study
+
+    out = Path(a.out) if a.out else default_out("study-beyond-yield")
+    scales = tuple(_floats(a.scales)) if a.scales else SCALES
+    drifts = tuple(_floats(a.yield_drifts)) if a.yield_drifts else YIELD_SWEEP
+    result = study(out, scales, a.stop, drifts, list(a.sets))
+    print(markdown(result))
+    print(f"\nbeyond yield in {out / 'beyond_yield.md'}, {out / 'beyond_yield.json'} and "
+          f"{out / 'loops.png'}")
+    return 0
 
 
-@command("study", "parameter studies: 'ioc' = Fig. 5-11 (and --table: Table 5-III)")
+STUDIES: dict[str, Callable[[argparse.Namespace], int]] = {"ioc": _ioc,
+                                                           "beyond-yield": _beyond_yield}
+
+
+@command("study", "parameter studies: 'ioc' = Fig. 5-11 (and --table: Table 5-III); "
+                  "'beyond-yield' = the controllers on the yielding frame (NonlinearFrame)")
 def _study(p: argparse.ArgumentParser):
     p.add_argument("study", choices=sorted(STUDIES), help="which study")
     p.add_argument("--out", help="output folder (default: results/study-ioc-<time>)")
@@ -83,6 +98,10 @@ def _study(p: argparse.ArgumentParser):
     p.add_argument("--jobs", type=int, default=0, help="local worker processes (default: 2)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
                    help="run the points on an existing Dask cluster (see mdof sweep)")
+    p.add_argument("--scales", help="beyond-yield: El Centro scales, comma-separated "
+                                    "(default: 0.25,0.5,1)")
+    p.add_argument("--yield-drifts", help="beyond-yield: yield drifts of the sweep (m), "
+                                          "comma-separated (default: 0.006,0.008,0.01,0.012)")
     p.add_argument("--table", action="store_true",
                    help="instead: the Table 5-III comparison of the three ioc-*-35ms scenarios")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
