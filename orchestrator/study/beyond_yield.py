@@ -65,6 +65,29 @@ def metrics(res: Any, yield_drift: float = YIELD_DRIFT) -> dict[str, Any]:
     return out
 
 
+def energy_balance(res: Any) -> dict[str, float]:
+    """The run's energy balance from its outputs alone (relative coordinates; not the FMU's
+    energy output): the input work of F - M ag (held over each step) on the displacement
+    increments against kinetic energy + damping work + restoring work (trapezoidal).
+    Returns the largest |imbalance| and the largest |input energy| (J)."""
+    s = Structure()
+    m = np.diag(s.M)
+    x = np.column_stack([res[f"frame.x[{i}]"] for i in (1, 2, 3)])
+    v = np.column_stack([res[f"frame.v[{i}]"] for i in (1, 2, 3)])
+    r = np.column_stack([res[f"frame.R[{i}]"] for i in (1, 2, 3)])
+    f = np.zeros_like(x)
+    if "tendon.F" in res.names:
+        f[:, 0] = res["tendon.F"]
+    load = f - np.outer(res["ground.ag"], m)
+    dx = np.diff(x, axis=0)
+    work = (np.sum(load[:-1] * dx, axis=1) - np.sum((0.5 * (v[1:] + v[:-1]) @ s.C.T) * dx, axis=1)
+            - np.sum(0.5 * (r[1:] + r[:-1]) * dx, axis=1))
+    e_in = np.cumsum(np.sum(load[:-1] * dx, axis=1))
+    imbalance = 0.5 * np.sum(m * v[1:] ** 2, axis=1) - np.cumsum(work)
+    return {"max_imbalance": float(np.abs(imbalance).max()),
+            "max_input": float(np.abs(e_in).max())}
+
+
 def tangent_stiffness(pattern: tuple[int, ...], ratio: float = POST_YIELD_RATIO) -> np.ndarray:
     """Table 5-I's tangent stiffness with the stories of ``pattern`` (0/1 each) yielded."""
     s = Structure()
