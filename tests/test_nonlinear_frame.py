@@ -66,8 +66,10 @@ def test_shear_fit_keeps_the_coupling_positive_semidefinite():
     np.testing.assert_allclose(k / LB_PER_IN, [6724.2, 3981.0, 6264.7], atol=0.5)
     d = ST.K - shear_stiffness(k)
     lam = np.linalg.eigvalsh(d)
-    assert lam.min() > -1e-9 * np.abs(ST.K).max()  # PSD up to round-off
-    assert lam.min() < 1e-6 * np.abs(ST.K).max()  # and on the boundary: the trace is maximal
+    assert lam.min() > 0  # PSD, by a margin (the fit is backed off by 1e-5 from the optimum)
+    assert lam.min() < 1e-5 * np.abs(ST.K).max()  # near the boundary: the trace is maximal
+    # 1e-4 more stiffness in every story breaks it
+    assert np.linalg.eigvalsh(ST.K - shear_stiffness(k * (1 + 1e-4))).min() < 0
     # the natural fit (off-diagonals matched: k2 = -K12, k3 = -K23, k1 = K11 - k2) is indefinite
     k2, k3 = -ST.K[0, 1], -ST.K[1, 2]
     natural = ST.K - shear_stiffness(np.array([ST.K[0, 0] - k2, k2, k3]))
@@ -304,3 +306,36 @@ def test_nonlinear_scenarios_load():
         s = sc.load(name)
         assert s.components["frame"].fmu == "NonlinearFrame"
         assert s.stop - 31.18 >= 10.0 - 1e-9  # a zero-input tail of 10 s after the record
+
+
+def test_sweep_on_one_worker_with_a_nonlinear_reference_equals_runs_one_by_one(tmp_path):
+    import pandas as pd
+
+    from orchestrator.cosim import master
+    from orchestrator.sweep import engine as sw
+
+    f = tmp_path / "nl.toml"
+    f.write_text("""
+name = "nl"
+scenario = "lqr-3modes-35ms-nonlinear-100"
+set = ["experiment.stop=1.0"]
+reference = { scenario = "uncontrolled-nonlinear-100", components = ["ground", "frame"] }
+[axes]
+"ground.scale" = [0.5, 1.0]
+""")
+    s = sw.load(f)
+    res = sw.run(s, out=tmp_path / "out", workers=1, outputs=True, progress=False)
+    t = res.table
+    assert list(t["status"]) == ["ok", "ok"] and res.ran == 4  # 2 points, 2 references
+    for p in s.points:
+        seq = master.run(p.scenario, list(p.overrides))
+        got = pd.read_parquet(res.out / "points" / f"{p.id}.parquet")
+        diff = np.abs(got[seq.names].to_numpy() - seq.data).max(axis=0)
+        assert np.array_equal(got[seq.names].to_numpy(), seq.data), \
+            {n: (d, t["reused"].tolist()) for n, d in zip(seq.names, diff, strict=True) if d}
+        ref = master.run("uncontrolled-nonlinear-100", ["experiment.stop=1.0",
+                                                        *[o for o in p.overrides
+                                                          if o.startswith("ground.")]])
+        row = t.iloc[p.index]
+        red = 100 * (1 - seq.peak("frame.x[1]") / ref.peak("frame.x[1]"))
+        assert row["red_pct:frame.x[1]"] == pytest.approx(red, rel=1e-12)

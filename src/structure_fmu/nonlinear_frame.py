@@ -68,7 +68,7 @@ def shear_fit(K: np.ndarray) -> np.ndarray:
     stays positive semi-definite (trace D, the sum of its eigenvalues, is minimal). Solved
     from a feasible start (k_i = lambda_min(K) / 4: lambda_max(K_shear) <= 4 k_i), then scaled
     back onto the feasible set by bisection (D + (1 - t) K_shear(k) is monotone in t). For
-    Table 5-I: 6724.3 / 3980.9 / 6264.7 lb/in.
+    Table 5-I: 6724.2 / 3981.0 / 6264.7 lb/in.
     """
     K = 0.5 * (K + K.T)
     n = K.shape[0]
@@ -83,6 +83,12 @@ def shear_fit(K: np.ndarray) -> np.ndarray:
                       constraints=[{"type": "ineq", "fun": low}],
                       bounds=[(0.0, None)] * n, options={"maxiter": 500, "ftol": 1e-14})
     k = r.x if r.success and np.all(r.x > 0) else x0
+    # the optimizer's stopping point depends on the BLAS threads (a Dask worker has one; ~1e-8
+    # relative for Table 5-I, the optimum is flat): backed off by 1e-5 and rounded down to
+    # 1e-5 of max |K|, so that the fit is the same bits in every process. Lowering any k_i
+    # adds K_shear(dk) >= 0 to D, so D stays PSD with a smallest eigenvalue ~1e-5 k > 0
+    # rather than round-off
+    k = np.floor(k * (1.0 - 1e-5) * 1e5) / 1e5
     if low(k) < 0:
         lo, hi = 0.0, 1.0
         for _ in range(60):
@@ -134,6 +140,12 @@ def openseespy_installed() -> bool:
         return False
 
 
+#: the child's OpenMP / BLAS threads: one, whatever the host's environment says (Dask workers
+#: set 1, a shell usually nothing), so that a run gives the same bits in every process; for a
+#: 3-DOF model more threads are only overhead
+ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
 class OpenSeesProcess:
     """One child Python running :mod:`structure_fmu.opensees_child` over two pipes.
 
@@ -146,7 +158,8 @@ class OpenSeesProcess:
         self._read = 0
         self.proc = subprocess.Popen(
             [python_executable(), "-u", "-c", CHILD_SOURCE], stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE, stderr=self.log, close_fds=True, start_new_session=True)
+            stdout=subprocess.PIPE, stderr=self.log, close_fds=True, start_new_session=True,
+            env={**os.environ, **ONE_THREAD})
         self._finalizer = weakref.finalize(self, _stop, self.proc, self.log)
         self.request(b"I" + json.dumps(cfg).encode())
 
