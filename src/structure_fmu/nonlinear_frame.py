@@ -68,7 +68,7 @@ def shear_fit(K: np.ndarray) -> np.ndarray:
     stays positive semi-definite (trace D, the sum of its eigenvalues, is minimal). Solved
     from a feasible start (k_i = lambda_min(K) / 4: lambda_max(K_shear) <= 4 k_i), then scaled
     back onto the feasible set by bisection (D + (1 - t) K_shear(k) is monotone in t). For
-    Table 5-I: 6724.2 / 3981.0 / 6264.7 lb/in.
+    Table 5-I: 6724.0 / 3980.8 / 6264.5 lb/in.
     """
     K = 0.5 * (K + K.T)
     n = K.shape[0]
