@@ -339,3 +339,26 @@ reference = { scenario = "uncontrolled-nonlinear-100", components = ["ground", "
         row = t.iloc[p.index]
         red = 100 * (1 - seq.peak("frame.x[1]") / ref.peak("frame.x[1]"))
         assert row["red_pct:frame.x[1]"] == pytest.approx(red, rel=1e-12)
+
+
+def test_post_yield_tangent_stability_is_what_a_run_at_that_stiffness_shows():
+    """mdof analyze's verdict on the LQR loop with the frame frozen at a post-yield tangent
+    (story 1 yielded: a real pole grows at ~+7.7 1/s; story 2 yielded: stable) against a
+    co-simulation of the same linear loop from rest under the 25 % record."""
+    from orchestrator.study.beyond_yield import tangent_stability, tangent_stiffness
+
+    rows = {(r["case"], r["yielded"]): r for r in tangent_stability()}
+    assert len(rows) == 16 and rows["lqr", "000"]["stable"] and rows["ioc", "000"]["stable"]
+    assert not rows["lqr", "100"]["stable"] and rows["lqr", "100"]["rate_per_s"] > 5
+    assert rows["lqr", "010"]["stable"]
+    peaks = {}
+    for pattern in ("100", "010"):
+        kt = tangent_stiffness(tuple(int(c) for c in pattern))
+        res = orchestrator.run("lqr-3modes-35ms", ["experiment.stop=3.0", *[
+            f"frame.K[{i + 1},{j + 1}]={float(kt[i, j])!r}" for i in range(3) for j in range(3)]])
+        d = np.abs(res["frame.drift[1]"])
+        peaks[pattern] = (res.ok, d[res.time <= 1.0].max(), d[-200:].max())
+    ok, early, late = peaks["100"]
+    assert not ok or late > 20 * early  # grows (exp(7.7 * 2) is far beyond the guard)
+    ok, early, late = peaks["010"]
+    assert ok and late < 10 * early
