@@ -29,7 +29,7 @@ def test_wheel_in_a_fresh_venv_builds_and_runs(tmp_path):
     work.mkdir()
     mdof = str(venv / "bin" / "mdof")
     _run([mdof, "build"], work)
-    assert len(list((work / "fmus").glob("*.fmu"))) == 12
+    assert len(list((work / "fmus").glob("*.fmu"))) == 13  # NonlinearFrame too (openseespy or not)
     _run([mdof, "run", "uncontrolled", "--set", "experiment.stop=0.5", "--out", "r"], work)
     rows = (work / "r" / "results.csv").read_text().splitlines()
     assert len(rows) == 1 + 501
