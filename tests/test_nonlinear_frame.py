@@ -203,9 +203,18 @@ def test_beyond_yield_energy_balances_from_outputs(yielding):
     assert np.abs(res[[f"frame.drift[{i}]" for i in (1, 2, 3)]]).to_numpy().max() > 0.008
     imbalance, e_in = _energy_balance(res)
     assert np.abs(imbalance).max() < 0.01 * np.abs(e_in).max()
-    # the FMU's own hysteretic energy: the restoring work less the recoverable elastic energy
-    # is bounded by it and by the restoring work (independent of how the FMU sums it)
-    assert res["frame.hysteretic_energy"].iloc[-1] <= np.abs(e_in).max()
+    # the FMU's own hysteretic energy against the restoring work from the outputs less the
+    # recoverable elastic energy (x^T D x / 2 in the coupling, s^2 / 2 k in the springs)
+    k = shear_fit(ST.K)
+    d = ST.K - shear_stiffness(k)
+    x = res[[f"frame.x[{i}]" for i in (1, 2, 3)]].to_numpy()
+    r = res[[f"frame.R[{i}]" for i in (1, 2, 3)]].to_numpy()
+    s = res[[f"frame.spring_force[{i}]" for i in (1, 2, 3)]].to_numpy()
+    work = np.concatenate([[0], np.cumsum(np.sum(0.5 * (r[1:] + r[:-1]) * np.diff(x, axis=0),
+                                                 axis=1))])
+    elastic = 0.5 * np.einsum("ti,ij,tj->t", x, d, x) + np.sum(s * s / (2 * k), axis=1)
+    e = res["frame.hysteretic_energy"].to_numpy()
+    assert np.abs(work - elastic - e).max() < 1e-4 * e[-1]
 
 
 def test_default_substeps_agree_with_four_times_finer(yielding):
