@@ -288,6 +288,10 @@ def test_analyze_marks_the_linearization():
     assert "frame" in nl["small_signal"] and not nl["exact"]
     assert nl["stable"] and nl["spectral_radius"] == pytest.approx(lin["spectral_radius"],
                                                                    rel=1e-12)
+    # the structural modes are named as on Frame (README: -3.230, -7.097, -4.888 1/s)
+    assert [m["rate_per_s"] for m in nl["modes"]] == pytest.approx(
+        [m["rate_per_s"] for m in lin["modes"]], rel=1e-9)
+    assert len(nl["modes"]) == 3
 
 
 class _Block(importlib.abc.MetaPathFinder):

@@ -44,10 +44,14 @@ def _s_of(mu: np.ndarray, dt: float) -> np.ndarray:
         return np.log(np.asarray(mu, dtype=complex)) / dt
 
 
+#: the structure models whose open-loop poles are the structural modes
+STRUCTURES = ("Frame", "NonlinearFrame")
+
+
 def frame_poles(parts: dict[str, Part]) -> np.ndarray:
     """The Frame's open-loop poles (Im > 0), by increasing magnitude: the structure's modes."""
     for p in parts.values():
-        if p.model == "Frame":
+        if p.model in STRUCTURES:
             s = p.open_loop_poles()
             s = s[s.imag > 0]
             return s[np.argsort(np.abs(s))]
@@ -114,7 +118,7 @@ def loop_modes(cl: Composed, parts: dict[str, Part]) -> LoopModes:
     refs = frame_poles(parts)
     others = []
     for p in parts.values():
-        if p.model != "Frame":
+        if p.model not in STRUCTURES:
             o = p.open_loop_poles()
             others += list(o[(o.imag > 0) & np.isfinite(o)])
     cand_idx = np.flatnonzero((s.imag > 0) & np.isfinite(s))
