@@ -44,6 +44,10 @@ def _s_of(mu: np.ndarray, dt: float) -> np.ndarray:
         return np.log(np.asarray(mu, dtype=complex)) / dt
 
 
+#: the structure models whose open-loop poles are the structural modes
+STRUCTURES = ("Frame", "NonlinearFrame")
+
+
 def frame_poles(parts: dict[str, Part]) -> np.ndarray:
     """The Frame's open-loop poles, one per mode (mode i: undamped shape i, the frame core's
     :class:`~structure_fmu.structure.Modal`): the pole with Im > 0 of an oscillating mode; for
@@ -56,6 +60,10 @@ def frame_poles(parts: dict[str, Part]) -> np.ndarray:
             m = FrameCore(p.params).structure.modal
             return np.array([pr[0] if pr[0].imag > 0 else complex(-2 * np.pi * f)
                              for pr, f in zip(m.poles, m.frequency_hz, strict=True)])
+        if p.model in STRUCTURES:  # NonlinearFrame: its linearization's poles
+            s = p.open_loop_poles()
+            s = s[s.imag > 0]
+            return s[np.argsort(np.abs(s))]
     return np.zeros(0, dtype=complex)
 
 
@@ -522,7 +530,8 @@ def analyze(s: sc.Scenario, parts: dict[str, Part] | None = None, margins: bool 
     """``mdof analyze`` of a resolved scenario as plain data (the ``--json`` shape).
 
     Keys: ``stable``, ``spectral_radius``, ``period_steps``, ``period_s``, ``small_signal``
-    (components whose limits were taken as inactive), ``modes`` (the structure's modes 1-3),
+    (components whose limits were taken as inactive, and nonlinear ones), ``nonlinear``
+    (component -> the marker of its linearization), ``modes`` (the structure's modes 1-3),
     ``other_poles``, ``least_decaying`` (the least-decaying pole), ``delay_margins`` (per delayed
     connection), ``classical_margins`` (per controller output), ``rms`` (white-noise runs).
     """
@@ -535,7 +544,7 @@ def analyze(s: sc.Scenario, parts: dict[str, Part] | None = None, margins: bool 
         "scenario": s.name, "stable": lm.stable, "spectral_radius": lm.spectral_radius,
         "step_s": s.step, "period_steps": cl.period, "period_s": cl.dt,
         "states": len(cl.states), "small_signal": cl.small_signal,
-        "exact": not cl.small_signal,
+        "nonlinear": cl.nonlinear, "exact": not cl.small_signal,
         "modes": modes, "other_poles": other,
         "least_decaying": {"origin": origin, "rate_per_s": rate},
     }
@@ -642,7 +651,7 @@ def preflight(s: sc.Scenario) -> dict[str, Any]:
     origin, rate = lm.least_decaying()
     out = {"stable": lm.stable, "spectral_radius": lm.spectral_radius,
            "least_decaying": {"origin": origin, "rate_per_s": rate}, "small_signal": cl.small_signal,
-           "warning": None}
+           "nonlinear": cl.nonlinear, "warning": None}
     if not lm.stable:
         kind = " (small-signal)" if cl.small_signal else ""
         out["warning"] = (f"mdof: warning: {s.name} is predicted unstable{kind}: {origin} grows "

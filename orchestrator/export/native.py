@@ -418,6 +418,8 @@ def make_export(core: type[Core], params: dict[str, Any] | None = None, h: float
         The core uses an element the runtime cannot express (naming the component and the
         element), or refuses the parameters.
     """
+    if core.NOT_NATIVE:
+        raise MdofError(f"--native: {core.MODEL} cannot be a native FMU: {core.NOT_NATIVE}")
     t0, t1, h0 = core.DEFAULT_EXPERIMENT
     h = float(h0 if h is None else h)
     start = float(t0 if start is None else start)
@@ -720,7 +722,7 @@ def build_all_native(dest: Path | None = None, only: Iterable[str] | None = None
     from concurrent.futures import ProcessPoolExecutor
 
     dest = Path(dest) if dest else native_dir()
-    cores = select_cores(only)
+    cores = [c for c in select_cores(only) if only or not c.NOT_NATIVE]  # named: refused by make_export
     compile_runtimes()
     n = max(1, min(len(cores), jobs or os.cpu_count() or 1))
     if n == 1 or "fork" not in multiprocessing.get_all_start_methods():
