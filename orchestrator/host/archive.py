@@ -116,7 +116,8 @@ atexit.register(shutil.rmtree, _TMP, True)
 
 
 def load(path: Path) -> Archive:
-    """Extract a co-simulation FMU (FMI 2.0 or 3.0) once per process, keyed by content hash."""
+    """Extract a co-simulation or model exchange FMU (FMI 2.0 or 3.0) once per process, keyed
+    by content hash."""
     digest = file_sha256(path)
     if digest not in _EXTRACTED:
         data = path.read_bytes()
@@ -128,8 +129,8 @@ def load(path: Path) -> Archive:
             md = model_description(snap)
         except MdofError as exc:
             raise MdofError(str(exc).replace(str(snap), str(path))) from None
-        if md.coSimulation is None:
-            raise MdofError(f"{path}: not a co-simulation FMU")
+        if md.coSimulation is None and md.modelExchange is None:
+            raise MdofError(f"{path}: neither a co-simulation nor a model exchange FMU")
         if md.fmiVersion not in ("2.0", "3.0"):
             raise MdofError(f"{path}: FMI {md.fmiVersion} is not supported by this master "
                             "(FMI 2.0 and 3.0 only)")
@@ -145,9 +146,12 @@ def _check_binary(path: Path, d: str, md: Any) -> None:
     import fmpy
 
     plat = fmpy.platform_tuple if md.fmiVersion == "3.0" else fmpy.platform
-    lib = Path(d) / "binaries" / plat / (md.coSimulation.modelIdentifier
-                                         + fmpy.sharedLibraryExtension)
-    if not lib.is_file():
+    for iface in (md.coSimulation, md.modelExchange):
+        if iface is None:
+            continue
+        lib = Path(d) / "binaries" / plat / (iface.modelIdentifier + fmpy.sharedLibraryExtension)
+        if lib.is_file():
+            continue
         has = sorted(p.name for p in (Path(d) / "binaries").glob("*") if p.is_dir())
         raise MdofError(f"{path}: no binary for this platform ({plat}: "
                         f"{lib.relative_to(d)} is missing); it has "

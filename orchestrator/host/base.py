@@ -233,6 +233,8 @@ class Instance:
 
     #: the FMI functions behind get_real, set_real and do_step (for messages)
     CALLS: ClassVar[dict[str, str]] = {}
+    #: the interface the instance runs: the modelDescription element (fmpy's attribute name)
+    INTERFACE: ClassVar[str] = "coSimulation"
 
     name: str
     path: Path
@@ -260,7 +262,7 @@ class Instance:
     def _claim(self) -> None:
         """Refuse, before instantiating, a second live instance in this process of an FMU with
         ``canBeInstantiatedOnlyOncePerProcess``."""
-        cs = getattr(self.md, "coSimulation", None)
+        cs = getattr(self.md, self.INTERFACE, None)
         if cs is None or not getattr(cs, "canBeInstantiatedOnlyOncePerProcess", False):
             return
         key = f"{cs.modelIdentifier}:{self.md.guid}"

@@ -89,6 +89,7 @@ class Instance2(Instance):
     """One FMI 2.0 FMU instance."""
 
     CALLS = {"get": "fmi2GetReal", "set": "fmi2SetReal", "step": "fmi2DoStep"}
+    FMPY: type = FMU2Slave  # fmpy's class for the interface
 
     def __init__(self, name: str, archive: Archive) -> None:
         super().__init__(name, archive)
@@ -101,8 +102,8 @@ class Instance2(Instance):
             self.vars[v.name] = Var(name, v.name, v.valueReference, v.type, v.causality,
                                     _start(v), deps.get(v.name), unit, _items(v),
                                     init.get(v.name, []), bases.get(unit) if unit else None)
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.dir,
-                             modelIdentifier=md.coSimulation.modelIdentifier,
+        self.fmu = self.FMPY(guid=md.guid, unzipDirectory=self.dir,
+                             modelIdentifier=getattr(md, self.INTERFACE).modelIdentifier,
                              instanceName=name)
         self._env = next(_next_env)
         _BY_ENV[self._env] = weakref.ref(self)
@@ -127,6 +128,10 @@ class Instance2(Instance):
             raise MdofError(f"fmpy {fmpy.__version__} is too old for this master (its FMU2Slave "
                             "has no _functions table): pip install 'fmpy>=0.3.32'")
         self.c = self.fmu.component
+        self._bind(f)
+
+    def _bind(self, f: dict[str, Any]) -> None:
+        """The hot-path calls from fmpy's table of the library's functions."""
         self.get_real, self.set_real = f["fmi2GetReal"], f["fmi2SetReal"]
         step = f["fmi2DoStep"]
         self.do_step = lambda c, t, h, _s=step: _s(c, t, h, 1)

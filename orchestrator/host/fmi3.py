@@ -74,6 +74,7 @@ class Instance3(Instance):
     """One FMI 3.0 FMU instance."""
 
     CALLS = {"get": "fmi3GetFloat64", "set": "fmi3SetFloat64", "step": "fmi3DoStep"}
+    FMPY: type = FMU3Slave  # fmpy's class for the interface
 
     def __init__(self, name: str, archive: Archive) -> None:
         super().__init__(name, archive)
@@ -139,21 +140,28 @@ class Instance3(Instance):
                                  for s in self._starts])
         self._plans: dict[int, _Io] = {}
         self._pythonfmu3 = "pythonfmu3" in (md.generationTool or "").lower()
-        raw = FMU3Slave(guid=md.guid, unzipDirectory=self.dir,
-                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        raw = self.FMPY(guid=md.guid, unzipDirectory=self.dir,
+                        modelIdentifier=getattr(md, self.INTERFACE).modelIdentifier,
+                        instanceName=name)
         self.fmu = raw
-        # Co-simulation without event mode and without early return (docs/fmi3.md)
         try:
-            self.call("fmi3InstantiateCoSimulation", lambda: raw.instantiate(
-                loggingOn=True, eventModeUsed=False, earlyReturnAllowed=False,
-                logMessage=lambda env, st, cat, msg: self._log(st, msg)))
+            self._instantiate(raw)
         except BaseException:
             self._release()
             raise
         self.instantiated = True
         self._unpath()
-        f = raw._functions
         self.c = raw.component
+        self._bind(raw._functions)
+
+    def _instantiate(self, raw: Any) -> None:
+        """Co-simulation without event mode and without early return (docs/fmi3.md)."""
+        self.call("fmi3InstantiateCoSimulation", lambda: raw.instantiate(
+            loggingOn=True, eventModeUsed=False, earlyReturnAllowed=False,
+            logMessage=lambda env, st, cat, msg: self._log(st, msg)))
+
+    def _bind(self, f: dict[str, Any]) -> None:
+        """The hot-path calls from fmpy's table of the library's functions."""
         self._get, self._set, self._step = f["fmi3GetFloat64"], f["fmi3SetFloat64"], f["fmi3DoStep"]
         self._flags = [fmi3Boolean(False) for _ in range(3)]
         self._last = fmi3Float64(0.0)

@@ -33,12 +33,16 @@ class Spec:
     model_identifier: str
     defines: tuple[str, ...] = ()
     once: bool = False
+    me: str | None = None  # a Model Exchange FMU: its model in models.ME_MODELS
 
 
 MODELS: dict[str, Spec] = {
     "Types2": Spec(2, "types2.c", "Types2"),
     "Once2": Spec(2, "types2.c", "Once2", ("ONCE_ONLY",), once=True),
     "Types3": Spec(3, "types3.c", "Types3"),
+    **{f"{m}{v}": Spec(v, f"me{v}.c", f"{m}{v}", (f"MODEL_{d}",), me=m)
+       for m, d in (("LinearOde", "LINEAR_ODE"), ("Ball", "BALL"), ("Stair", "STAIR"),
+                    ("Feedthrough", "FEEDTHROUGH")) for v in (2, 3)},
 }
 
 #: content hash -> a built .fmu (any folder); lives for the process (one test session)
@@ -75,6 +79,9 @@ def platform_dir(spec: Spec) -> str:
 
 def model_description(name: str, guid: str) -> str:
     spec = MODELS[name]
+    if spec.me:
+        md = models.me2_md if spec.fmi == 2 else models.me3_md
+        return md(spec.me, spec.model_identifier, guid)
     if spec.fmi == 2:
         return models.types2_md(name, spec.model_identifier, guid, spec.once)
     return models.types3_md(name, spec.model_identifier, guid)

@@ -306,3 +306,225 @@ def types3_md(model_name: str, model_identifier: str, token: str) -> str:
     lines.append("  </ModelStructure>")
     lines.append("</fmiModelDescription>")
     return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------------------
+# Model Exchange: LinearOde, Ball, Stair, Feedthrough (FMI 2 and FMI 3, me_models.h)
+# --------------------------------------------------------------------------------------
+
+DER, LOCAL = "derivative", "local"
+
+
+@dataclass(frozen=True)
+class MeModel:
+    """One Model Exchange test model: its variables (the Real ones by the value references of
+    me_models.h; ``causality`` "derivative" marks der(x), a local variable), the pairs (state,
+    derivative), its event indicator variables and whether it needs
+    fmi2CompletedIntegratorStep."""
+
+    description: str
+    variables: tuple[Var, ...]
+    states: tuple[tuple[str, str], ...]
+    indicators: tuple[str, ...] = ()
+    completed_step_needed: bool = False
+    stop: float = 1.0
+
+
+def _logfile() -> Var:
+    return Var("logfile", 100, "String", PAR, FIX, EXACT, "",
+               description="if not empty: every FMI call is appended to this file")
+
+
+def _count(name: str, what: str) -> Var:
+    return Var(name, 50, "Integer", OUT, DISC, CALC, description=what)
+
+
+ME_MODELS: dict[str, MeModel] = {
+    "LinearOde": MeModel(
+        "ME test FMU: x'' + 2 zeta omega x' + omega^2 x = 0 (x = x0, x' = v0 at the start)",
+        (Var("omega", 1, "Real", PAR, FIX, EXACT, "6.283185307179586", unit="rad/s"),
+         Var("zeta", 2, "Real", PAR, FIX, EXACT, "0.05", description="damping ratio"),
+         Var("x0", 3, "Real", PAR, FIX, EXACT, "1"),
+         Var("v0", 4, "Real", PAR, FIX, EXACT, "0"),
+         Var("nan_at", 5, "Real", PAR, FIX, EXACT, "-1", unit="s",
+             description="from this time on der(v) is NaN (-1: never)"),
+         Var("x", 6, "Real", OUT, CONT, CALC, init_deps=("x0",), extra={"nominal": "1"}),
+         Var("v", 7, "Real", OUT, CONT, CALC, init_deps=("v0",), extra={"nominal": "1"}),
+         Var("der(x)", 8, "Real", DER, CONT, CALC, init_deps=("v0",)),
+         Var("der(v)", 9, "Real", DER, CONT, CALC,
+             init_deps=("omega", "zeta", "x0", "v0", "nan_at"))),
+        (("x", "der(x)"), ("v", "der(v)")), stop=2.0),
+    "Ball": MeModel(
+        "ME test FMU: a bouncing ball; at h = 0 with v < 0, v := -e v; terminates when the "
+        "rebound speed is below v_min",
+        (Var("g", 1, "Real", PAR, FIX, EXACT, "9.81", unit="m/s2"),
+         Var("e", 2, "Real", PAR, FIX, EXACT, "0.7", description="coefficient of restitution"),
+         Var("h0", 3, "Real", PAR, FIX, EXACT, "1", unit="m"),
+         Var("v0", 4, "Real", PAR, FIX, EXACT, "0", unit="m/s"),
+         Var("v_min", 5, "Real", PAR, FIX, EXACT, "0.5", unit="m/s",
+             description="a rebound slower than this ends the simulation (at rest)"),
+         Var("h", 6, "Real", OUT, CONT, CALC, unit="m", init_deps=("h0",), extra={"nominal": "1"}),
+         Var("v", 7, "Real", OUT, CONT, CALC, unit="m/s", init_deps=("v0",),
+             extra={"nominal": "1"}),
+         Var("der(h)", 8, "Real", DER, CONT, CALC, unit="m/s", init_deps=("v0",)),
+         Var("der(v)", 9, "Real", DER, CONT, CALC, unit="m/s2", init_deps=("g",)),
+         Var("t_impact", 10, "Real", OUT, DISC, CALC, unit="s", init_deps=(),
+             description="time of the last impact (-1 before the first)"),
+         Var("z", 11, "Real", LOCAL, CONT, CALC, unit="m", description="event indicator: h"),
+         _count("bounces", "number of impacts so far")),
+        (("h", "der(h)"), ("v", "der(v)")), indicators=("z",), completed_step_needed=True,
+        stop=3.0),
+    "Stair": MeModel(
+        "ME test FMU: y rises by height at t_first + i period (time events), in substeps "
+        "event iterations each; area' = y",
+        (Var("period", 1, "Real", PAR, FIX, EXACT, "0.3", unit="s"),
+         Var("height", 2, "Real", PAR, FIX, EXACT, "1"),
+         Var("t_first", 3, "Real", PAR, FIX, EXACT, "0.1", unit="s"),
+         Var("substeps", 4, "Real", PAR, FIX, EXACT, "2",
+             description="event iterations each rise takes (newDiscreteStatesNeeded)"),
+         Var("y", 5, "Real", OUT, DISC, CALC, init_deps=()),
+         Var("t_step", 6, "Real", OUT, DISC, CALC, unit="s", init_deps=(),
+             description="time of the last rise (-1 before the first)"),
+         Var("area", 7, "Real", OUT, CONT, CALC, init_deps=(), extra={"nominal": "1"}),
+         Var("der(area)", 8, "Real", DER, CONT, CALC, init_deps=()),
+         _count("steps", "number of rises so far")),
+        (("area", "der(area)"),), completed_step_needed=True, stop=1.0),
+    "Feedthrough": MeModel(
+        "ME test FMU: x' = -a x + b u, y = k u + x + offset (u continuous, offset discrete)",
+        (Var("a", 1, "Real", PAR, FIX, EXACT, "2"),
+         Var("b", 2, "Real", PAR, FIX, EXACT, "1"),
+         Var("k", 3, "Real", PAR, FIX, EXACT, "0.5"),
+         Var("x0", 4, "Real", PAR, FIX, EXACT, "0"),
+         Var("u", 5, "Real", IN, CONT, start="0"),
+         Var("offset", 6, "Real", IN, DISC, start="0",
+             description="a discrete input: set in Event Mode only"),
+         Var("x", 7, "Real", OUT, CONT, CALC, init_deps=("x0",), extra={"nominal": "0.001"}),
+         Var("der(x)", 8, "Real", DER, CONT, CALC, init_deps=("a", "b", "x0", "u")),
+         Var("y", 9, "Real", OUT, CONT, CALC, deps=("u", "offset", "x"),
+             init_deps=("k", "x0", "u", "offset"))),
+        (("x", "der(x)"),), stop=1.0),
+}
+
+
+def _me_vars(model: MeModel) -> list[Var]:
+    return [*model.variables, _logfile()]
+
+
+def _me_causality(v: Var) -> str:
+    return LOCAL if v.causality in (DER, LOCAL) else v.causality
+
+
+def me2_md(name: str, model_identifier: str, guid: str) -> str:
+    """FMI 2.0 Model Exchange modelDescription of ``ME_MODELS[name]``."""
+    model = ME_MODELS[name]
+    v = _me_vars(model)
+    index = _index_of(v)
+    der_of = {d: s for s, d in model.states}
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f"<fmiModelDescription{_attrs(fmiVersion='2.0', modelName=model_identifier, guid=guid)}"
+        f"{_attrs(description=model.description)}"
+        ' generationTool="tests/cfmus/build.py" variableNamingConvention="structured"'
+        f' numberOfEventIndicators="{len(model.indicators)}">',
+        f"  <ModelExchange{_attrs(modelIdentifier=model_identifier)}"
+        ' canGetAndSetFMUstate="false" canSerializeFMUstate="false"'
+        ' canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"'
+        f' completedIntegratorStepNotNeeded="{"false" if model.completed_step_needed else "true"}"/>',
+        UNITS_ME.rstrip("\n"),
+        "  <LogCategories>",
+        '    <Category name="logStatusError"/>',
+        '    <Category name="logAll"/>',
+        "  </LogCategories>",
+        f'  <DefaultExperiment startTime="0" stopTime="{model.stop}" tolerance="1e-10"/>',
+        "  <ModelVariables>",
+    ]
+    for i, var in enumerate(v, 1):
+        lines.append(f"    <!-- {i} -->")
+        lines.append(
+            f"    <ScalarVariable{_attrs(name=var.name, valueReference=var.vr)}"
+            f"{_attrs(description=var.description or None)}"
+            f"{_attrs(causality=_me_causality(var), variability=var.variability, initial=var.initial)}>")
+        attrs = _attrs(unit=var.unit, start=var.start, nominal=var.extra.get("nominal"),
+                       derivative=index[der_of[var.name]] if var.name in der_of else None)
+        lines.append(f"      <{var.type}{attrs}/>")
+        lines.append("    </ScalarVariable>")
+    lines += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
+    for var in v:
+        if var.causality == OUT:
+            lines.append(f'      <Unknown index="{index[var.name]}" '
+                         f'dependencies="{_dep_attr(var.deps, index)}"/>')
+    lines += ["    </Outputs>", "    <Derivatives>"]
+    for _, d in model.states:
+        lines.append(f'      <Unknown index="{index[d]}"/>')
+    lines += ["    </Derivatives>", "    <InitialUnknowns>"]
+    for var in v:
+        if var.initial == CALC and var.causality in (OUT, DER):
+            lines.append(f'      <Unknown index="{index[var.name]}" '
+                         f'dependencies="{_dep_attr(var.init_deps, index)}"/>')
+    lines += ["    </InitialUnknowns>", "  </ModelStructure>", "</fmiModelDescription>"]
+    return "\n".join(lines) + "\n"
+
+
+def me3_md(name: str, model_identifier: str, token: str) -> str:
+    """FMI 3.0 Model Exchange modelDescription of ``ME_MODELS[name]``."""
+    model = ME_MODELS[name]
+    v = _me_vars(model)
+    vr = {var.name: var.vr for var in v}
+    der_of = {d: s for s, d in model.states}
+    typ = {"Real": "Float64", "Integer": "Int32", "String": "String"}
+    lines = [
+        '<?xml version="1.0" encoding="UTF-8"?>',
+        f"<fmiModelDescription{_attrs(fmiVersion='3.0', modelName=model_identifier, instantiationToken=token)}"
+        f"{_attrs(description=model.description)}"
+        ' generationTool="tests/cfmus/build.py" variableNamingConvention="structured">',
+        f"  <ModelExchange{_attrs(modelIdentifier=model_identifier)}"
+        ' canGetAndSetFMUState="false" canSerializeFMUState="false"'
+        ' providesDirectionalDerivatives="false"'
+        f' needsCompletedIntegratorStep="{"true" if model.completed_step_needed else "false"}"/>',
+        UNITS_ME.rstrip("\n"),
+        "  <LogCategories>",
+        '    <Category name="logStatusError"/>',
+        '    <Category name="logEvents"/>',
+        "  </LogCategories>",
+        f'  <DefaultExperiment startTime="0" stopTime="{model.stop}" tolerance="1e-10"/>',
+        "  <ModelVariables>",
+        '    <Float64 name="time" valueReference="0" causality="independent" '
+        'variability="continuous" unit="s"/>',
+    ]
+    for var in v:
+        inline = var.start if var.type != "String" else None
+        attrs = (f"{_attrs(name=var.name, valueReference=var.vr)}"
+                 f"{_attrs(description=var.description or None)}"
+                 f"{_attrs(causality=_me_causality(var), variability=var.variability)}"
+                 f"{_attrs(initial=var.initial, unit=var.unit, start=inline)}"
+                 f"{_attrs(nominal=var.extra.get('nominal'))}"
+                 f"{_attrs(derivative=vr[der_of[var.name]] if var.name in der_of else None)}")
+        if var.type == "String":
+            lines.append(f"    <String{attrs}><Start{_attrs(value=var.start)}/></String>")
+        else:
+            lines.append(f"    <{typ[var.type]}{attrs}/>")
+    lines += ["  </ModelVariables>", "  <ModelStructure>"]
+    for var in v:
+        if var.causality == OUT:
+            deps = " ".join(str(vr[d]) for d in var.deps)
+            lines.append(f'    <Output valueReference="{var.vr}" dependencies="{deps}"/>')
+    for _, d in model.states:
+        lines.append(f'    <ContinuousStateDerivative valueReference="{vr[d]}"/>')
+    for var in v:
+        if var.initial == CALC and var.causality in (OUT, DER):
+            deps = " ".join(str(vr[d]) for d in var.init_deps)
+            lines.append(f'    <InitialUnknown valueReference="{var.vr}" dependencies="{deps}"/>')
+    for z in model.indicators:
+        lines.append(f'    <EventIndicator valueReference="{vr[z]}"/>')
+    lines += ["  </ModelStructure>", "</fmiModelDescription>"]
+    return "\n".join(lines) + "\n"
+
+
+UNITS_ME = """  <UnitDefinitions>
+    <Unit name="m"><BaseUnit m="1"/></Unit>
+    <Unit name="m/s"><BaseUnit m="1" s="-1"/></Unit>
+    <Unit name="m/s2"><BaseUnit m="1" s="-2"/></Unit>
+    <Unit name="s"><BaseUnit s="1"/></Unit>
+    <Unit name="rad/s"><BaseUnit rad="1" s="-1"/></Unit>
+  </UnitDefinitions>
+"""
