@@ -58,10 +58,30 @@ class Plan:
 
 
 def new_instance(comp: sc.Component, base: Path | None) -> Instance:
-    """An FMI 2 or FMI 3 instance of a scenario component."""
+    """An FMI 2 or FMI 3 instance of a scenario component: co-simulation, or model exchange
+    integrated by the master (:mod:`orchestrator.host.me`) when the FMU offers only that or
+    the component says ``interface = "me"``."""
     archive = load(resolve_fmu(comp.fmu, base))
-    cls = Instance3 if archive.md.fmiVersion == "3.0" else Instance2
+    md = archive.md
+    if comp.interface == "me" or md.coSimulation is None:
+        from orchestrator.host import me
+
+        me.interface(md, comp.interface, f"components.{comp.name}")
+        inst = me.new_me_instance(comp.name, archive)
+        _configure(inst, comp)
+        return inst
+    if comp.interface is None and comp.solver():
+        raise MdofError(f"components.{comp.name}: rtol, atol and max_step tune a model "
+                        f"exchange component; {archive.path.name} runs as co-simulation (set "
+                        "interface = \"me\" to integrate its model exchange interface)")
+    cls = Instance3 if md.fmiVersion == "3.0" else Instance2
     return cls(comp.name, archive)
+
+
+def _configure(inst: Instance, comp: sc.Component) -> None:
+    """A model exchange instance takes the component's solver settings."""
+    if inst.INTERFACE == "modelExchange":
+        inst.configure(comp.rtol, comp.atol, comp.max_step)
 
 
 def build_plan(s: sc.Scenario) -> Plan:
@@ -96,8 +116,14 @@ def reset_plan(s: sc.Scenario, plan: Plan) -> Plan:
         if fmu_set(s) != have:
             raise MdofError(f"{s.name}: cannot reuse the instances of another FMU set "
                             f"({', '.join(f'{n}={h[:8]}' for n, h in have)})")
-        for inst in insts.values():
+        for name, inst in insts.items():
+            comp = s.components[name]
+            if (inst.INTERFACE == "modelExchange") != (comp.interface == "me" or getattr(
+                    inst.md, "coSimulation", None) is None):
+                raise MdofError(f"{s.name}: cannot reuse the instance of {name}: its "
+                                "interface (co-simulation or model exchange) changed")
             inst.reset()
+            _configure(inst, comp)
         return _plan(s, insts)
     except BaseException:
         for i in insts.values():
@@ -355,7 +381,10 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
                     hook_k = -1
     except _StepError as exc:
         reached = exc.terminated_at()
-        if reached is None:
+        if getattr(exc.inst, "divergence", None):  # an ME component's derivative guard
+            error = exc.inst.divergence
+            status = "diverged"
+        elif reached is None:
             error = str(exc)
             status = "error"
         else:
@@ -381,7 +410,9 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
                   stats=rec.stats(), rows=rec.rows,
                   t_last=t0 + (rec.k0 - 1) * h if rec.k0 else None,
                   notes=list(sch.notes),
-                  realtime=pacer.summary() if pacer is not None else None)
+                  realtime=pacer.summary() if pacer is not None else None,
+                  model_exchange={n: i.solver_summary() for n, i in plan.instances.items()
+                                  if i.INTERFACE == "modelExchange"})
 
 
 def _status(inst: Instance, what: str, status: int, t: float) -> None:

@@ -64,6 +64,8 @@ class Result:
     stats: dict[str, dict[str, Any]] | None = None
     rows: int | None = None  # rows written to results.csv (streamed runs: more than kept)
     t_last: float | None = None  # the last time reached (recorded)
+    #: per model exchange component: solver settings, its counters, events per kind
+    model_exchange: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.columns:
@@ -145,7 +147,8 @@ class Result:
                 "error": self.error, "message": self.message, "warnings": self.warnings,
                 "notes": self.notes, "steps": self.steps, "wall_time_s": self.wall_time_s,
                 "realtime_factor": simulated / self.wall_time_s if self.wall_time_s else None,
-                **({"realtime": self.realtime} if self.realtime is not None else {})}
+                **({"realtime": self.realtime} if self.realtime is not None else {}),
+                **({"model_exchange": self.model_exchange} if self.model_exchange else {})}
 
     def run_info(self) -> dict[str, Any]:
         """run.json: the resolved scenario, each FMU's GUID and hash, package versions."""

@@ -20,6 +20,8 @@ from orchestrator.cosim import parameter_sets, schema
 from orchestrator.errors import MdofError
 from structure_fmu.structure import damping_conflict
 
+#: a component's keys that choose and tune the Model Exchange integration
+SOLVER_KEYS = ("interface", "rtol", "atol", "max_step")
 RESERVED = {"experiment", "delay", "guard", "record", "step_multiple"}
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 _RUN_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+\-]*$")
@@ -33,6 +35,16 @@ class Component:
     fmu: str
     parameters: dict[str, Any] = field(default_factory=dict)
     step_multiple: int = 1
+    #: "cs", "me" or None (co-simulation if the FMU offers it); docs/master.md
+    interface: str | None = None
+    #: Model Exchange solver settings (None: the defaults of orchestrator.host.me)
+    rtol: float | None = None
+    atol: float | None = None
+    max_step: float | None = None
+
+    def solver(self) -> dict[str, Any]:
+        """The keys of a Model Exchange component that are set (for run.json)."""
+        return {k: getattr(self, k) for k in SOLVER_KEYS if getattr(self, k) is not None}
 
 
 @dataclass
@@ -75,7 +87,7 @@ class Scenario:
             "experiment": {"start": self.start, "stop": self.stop, "step": self.step,
                            "output_interval": self.output_interval or self.step},
             "components": {c.name: {"fmu": c.fmu, "step_multiple": c.step_multiple,
-                                    "parameters": c.parameters}
+                                    **c.solver(), "parameters": c.parameters}
                            for c in self.components.values()},
             "connections": [{"from": f"{c.src}.{c.src_var}", "to": f"{c.dst}.{c.dst_var}",
                              "delay": c.delay} for c in self.connections],
@@ -184,7 +196,7 @@ def apply_override(data: dict[str, Any], assignment: str) -> None:
         data["parameter_sets"][head].setdefault("values", {})[rest] = value
     elif head in data.get("components", {}):
         comp = data["components"][head]
-        if rest in ("fmu", "step_multiple", "period"):
+        if rest in ("fmu", "step_multiple", "period", *SOLVER_KEYS):
             comp[rest] = value
         else:
             comp.setdefault("parameters", {})[rest] = value
@@ -208,6 +220,27 @@ def multiple_of(value: float, step: float) -> int | None:
     """``value / step`` if it is an integer to 1e-9 relative, else None."""
     n = round(value / step)
     return n if abs(n * step - value) <= 1e-9 * max(abs(value), step) else None
+
+
+def _solver(c: dict[str, Any], where: str) -> tuple[Any, ...]:
+    """A component's interface, rtol, atol and max_step, checked (None where not given)."""
+    iface = c.get("interface")
+    if iface is not None and iface not in ("cs", "me"):
+        raise MdofError(f"{where}.interface: expected \"cs\" or \"me\", got {iface!r}")
+    out: list[Any] = [iface]
+    for key in SOLVER_KEYS[1:]:
+        if c.get(key) is None:
+            out.append(None)
+            continue
+        v = _number(c, key, where)
+        if not v > 0 or (key == "rtol" and v >= 1):
+            raise MdofError(f"{where}.{key} must be " + ("in (0, 1)" if key == "rtol"
+                                                          else "> 0") + f", got {v!r}")
+        out.append(v)
+    if iface == "cs" and any(x is not None for x in out[1:]):
+        raise MdofError(f"{where}: rtol, atol and max_step tune a model exchange component; "
+                        "this one has interface = \"cs\"")
+    return tuple(out)
 
 
 def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -> Scenario:
@@ -261,7 +294,8 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
         if not isinstance(m, int) or isinstance(m, bool) or m < 1:
             raise MdofError(f"{where}: components.{cname}.step_multiple must be an integer "
                             f">= 1 (the step must divide the component's period), got {m!r}")
-        comps[cname] = Component(cname, str(c["fmu"]), {}, m)
+        comps[cname] = Component(cname, str(c["fmu"]), {}, m, *_solver(c, f"{where}: "
+                                                                       f"components.{cname}"))
     # parameter sets first, then each component's own parameters (which win)
     for sname, s in data.get("parameter_sets", {}).items():
         if sname in comps or sname in RESERVED:

@@ -474,7 +474,8 @@ def me3_md(name: str, model_identifier: str, token: str) -> str:
     typ = {"Real": "Float64", "Integer": "Int32", "String": "String"}
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
-        f"<fmiModelDescription{_attrs(fmiVersion='3.0', modelName=model_identifier, instantiationToken=token)}"
+        f"<fmiModelDescription{_attrs(fmiVersion='3.0', modelName=model_identifier)}"
+        f"{_attrs(instantiationToken=token)}"
         f"{_attrs(description=model.description)}"
         ' generationTool="tests/cfmus/build.py" variableNamingConvention="structured">',
         f"  <ModelExchange{_attrs(modelIdentifier=model_identifier)}"
