@@ -141,6 +141,10 @@ def test_builds_and_validates(cfmu, name):
     fmu = cfmu(name)
     assert validate_fmu(str(fmu)) == []
     md = fmpy.read_model_description(str(fmu))
+    if MODELS[name].me:  # a Model Exchange FMU (tests/test_me.py): that interface only
+        assert md.coSimulation is None
+        assert md.modelExchange.modelIdentifier == name
+        return
     assert md.coSimulation.modelIdentifier == name
     assert md.coSimulation.canBeInstantiatedOnlyOncePerProcess == (name == "Once2")
 

@@ -19,6 +19,7 @@ FULL = {
     "parameter_sets": {"s": {"file": "calibrated-frame", "apply_to": ["frame"],
                              "values": {"x0[1]": 0.0}}},
     "components": {"ground": {"fmu": "GroundMotion", "step_multiple": 1, "period": 0.001,
+                              "interface": "cs", "rtol": 1e-6, "atol": 1e-9, "max_step": 1e-3,
                               "parameters": {"scale": 0.25}}},
     "connections": [{"from": "ground.ag", "to": "frame.ag", "delay": 0.0, "remove": False}],
     "record": {"variables": ["frame.x[1]"]},

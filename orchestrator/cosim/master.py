@@ -70,10 +70,10 @@ def new_instance(comp: sc.Component, base: Path | None) -> Instance:
         inst = me.new_me_instance(comp.name, archive)
         _configure(inst, comp)
         return inst
-    if comp.interface is None and comp.solver():
-        raise MdofError(f"components.{comp.name}: rtol, atol and max_step tune a model "
-                        f"exchange component; {archive.path.name} runs as co-simulation (set "
-                        "interface = \"me\" to integrate its model exchange interface)")
+    if set(comp.solver()) - {"interface"}:
+        log.warning("components.%s: rtol, atol and max_step tune a model exchange component; "
+                    "%s runs as co-simulation, so they are ignored", comp.name,
+                    archive.path.name)
     cls = Instance3 if md.fmiVersion == "3.0" else Instance2
     return cls(comp.name, archive)
 

@@ -237,9 +237,6 @@ def _solver(c: dict[str, Any], where: str) -> tuple[Any, ...]:
             raise MdofError(f"{where}.{key} must be " + ("in (0, 1)" if key == "rtol"
                                                           else "> 0") + f", got {v!r}")
         out.append(v)
-    if iface == "cs" and any(x is not None for x in out[1:]):
-        raise MdofError(f"{where}: rtol, atol and max_step tune a model exchange component; "
-                        "this one has interface = \"cs\"")
     return tuple(out)
 
 

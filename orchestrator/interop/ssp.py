@@ -63,6 +63,9 @@ class SspComponent:
     md: Any
     parameters: dict[str, Any] = field(default_factory=dict)
     step_multiple: int = 1
+    #: the SSD's ``implementation``: "ModelExchange" for a component the master integrates
+    #: (the FMU offers only that, or the scenario says interface = "me"), else None
+    implementation: str | None = None
 
 
 @dataclass
@@ -129,15 +132,19 @@ def plan_export(s: sc.Scenario, native: bool = False
         else:
             path = resolve_fmu(ref, s.base_dir)
         md = model_description(path)
-        if md.fmiVersion != "2.0" or md.coSimulation is None:
+        comp_def = s.components.get(name)
+        me = md.modelExchange is not None and (
+            md.coSimulation is None or (comp_def is not None and comp_def.interface == "me"))
+        if md.fmiVersion != "2.0" or (md.coSimulation is None and not me):
             raise MdofError(f"{s.name}: components.{name}: {path.name} is FMI {md.fmiVersion}; "
-                            "the SSP export takes FMI 2.0 co-simulation FMUs (fmpy's SSP runner "
-                            "and libcosim run FMI 2.0)")
+                            "the SSP export takes FMI 2.0 co-simulation or model exchange FMUs "
+                            "(fmpy's SSP runner and libcosim run FMI 2.0)")
         member = f"resources/{path.name}"
         if member in sources and sources[member].resolve() != path.resolve():
             member = f"resources/{name}_{path.name}"
         sources[member] = path
-        comp = SspComponent(name, path, member, md, {}, multiple)
+        comp = SspComponent(name, path, member, md, {}, multiple,
+                            "ModelExchange" if me else None)
         variables = _variables(comp)
         for pname, value in params.items():
             v = variables.get(pname)
@@ -217,8 +224,9 @@ def _ssd(s: sc.Scenario, comps: list[SspComponent],
     used_units: set[str] = set()
     enums: dict[str, tuple[tuple[str, int], ...]] = {}  # SSD enumeration name -> items
     for comp in comps:
-        el = SubElement(elements, _q("ssd:Component"), {"name": comp.name, "type": FMU_MIME,
-                                                         "source": comp.source})
+        el = SubElement(elements, _q("ssd:Component"), {
+            "name": comp.name, "type": FMU_MIME, "source": comp.source,
+            **({"implementation": comp.implementation} if comp.implementation else {})})
         connectors = SubElement(el, _q("ssd:Connectors"))
         for v in comp.md.modelVariables:
             kind = v.causality
