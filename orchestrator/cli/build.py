@@ -122,9 +122,11 @@ def _info(p: argparse.ArgumentParser):
 
         path = resolve_fmu(a.fmu)
         md = model_description(path)
-        cs = md.coSimulation
-        print(f"Model      {md.modelName} ({path})\nFMI        {md.fmiVersion} co-simulation, "
-              f"identifier {cs.modelIdentifier if cs else '-'}\nGUID       {md.guid}\n"
+        iface = md.coSimulation or md.modelExchange
+        kinds = " and ".join(k for k, i in (("co-simulation", md.coSimulation),
+                                            ("model exchange", md.modelExchange)) if i)
+        print(f"Model      {md.modelName} ({path})\nFMI        {md.fmiVersion} {kinds}, "
+              f"identifier {iface.modelIdentifier if iface else '-'}\nGUID       {md.guid}\n"
               f"Description {md.description or ''}")
         de = md.defaultExperiment
         if de:

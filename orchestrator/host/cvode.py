@@ -101,6 +101,12 @@ class Cvode:
                  rtol: float, atol: np.ndarray, max_step: float = np.inf,
                  max_steps: int = 100000) -> None:
         self.dummy = nx == 0
+        addr: dict[int, int] = {}  # N_Vector -> its data: CVode's vectors keep their arrays
+
+        def _addr(v: int) -> int:
+            addr[v] = _data(v)
+            return addr[v]
+
         self.nx, self.nz = max(nx, 1), nz
         self.error: str | None = None
         ctx = c_void_p()
@@ -119,8 +125,9 @@ class Cvode:
         if self.dummy:
             self._rhs = _RHS(lambda t, y, yd, u: (ctypes.memset(_data(yd), 0, 8), 0)[1])
         else:
-            self._rhs = _RHS(lambda t, y, yd, u: rhs(t, _data(y), _data(yd)))
-        self._root = _ROOT(lambda t, y, g, u: roots(t, _data(y), g))
+            self._rhs = _RHS(lambda t, y, yd, u: rhs(t, addr.get(y) or _addr(y),
+                                                     addr.get(yd) or _addr(yd)))
+        self._root = _ROOT(lambda t, y, g, u: roots(t, addr.get(y) or _addr(y), g))
         self._eh = SUNErrHandlerFn(self._on_error)
         self.xv[:] = 1.0 if self.dummy else x0
         self._check(_init(self.mem, self._rhs, t0, self.x), "CVodeInit")

@@ -100,14 +100,12 @@ class MeStepper:
         n = max(self.nx, 1)
         self._x = (c_double * n)()
         self._xv = np.ctypeslib.as_array(self._x)
-        self._dx = (c_double * n)()
-        self._dxv = np.ctypeslib.as_array(self._dx)
+        self._views: dict[int, Any] = {}  # CVode's derivative arrays by address
         self._nom = (c_double * n)()
         self._z = (c_double * max(self.nz, 1))()
         self._zv = np.ctypeslib.as_array(self._z)
         self._z_prev = np.zeros(max(self.nz, 1))
-        self._xa, self._dxa, self._nxb = (ctypes.addressof(self._x), ctypes.addressof(self._dx),
-                                          8 * self.nx)
+        self._xa = ctypes.addressof(self._x)
         self._za = ctypes.addressof(self._z)
         discrete = {v.name for v in md.modelVariables
                     if v.causality == "input" and v.variability == "discrete"}
@@ -144,15 +142,17 @@ class MeStepper:
 
     def _rhs(self, t: float, xa: int, da: int) -> int:
         if self._set_time(self.c, t) > 1 or self._set_x(self.c, xa, self.nx) > 1 \
-                or self._get_dx(self.c, self._dxa, self.nx) > 1:
+                or self._get_dx(self.c, da, self.nx) > 1:
             return -1
-        if not math.isfinite(self._dxv.sum()):
-            bad = int(np.flatnonzero(~np.isfinite(self._dxv))[0])
-            what = "a NaN" if math.isnan(self._dxv[bad]) else "an infinite value"
+        dx = self._views.get(da)
+        if dx is None:
+            dx = self._views[da] = (c_double * self.nx).from_address(da)
+        if not math.isfinite(sum(dx)):  # a NaN, an inf (or an overflowing sum: as bad)
+            bad = next(i for i, d in enumerate(dx) if not math.isfinite(d))
+            what = "a NaN" if math.isnan(dx[bad]) else "an infinite value"
             self.divergence = (f"{what} in component {self.name}'s derivative "
                                f"{self.der_names[bad]} at t = {t:.6g} s")
             return -1
-        ctypes.memmove(da, self._dxa, self._nxb)
         return 0
 
     def _roots(self, t: float, xa: int, za: int) -> int:
@@ -237,8 +237,13 @@ class MeStepper:
             raise MdofError(f"{self.name} ({self.path.name}): the FMU {why}") from None
         self.mode = "ct"
         self.iterations = 0
+        self.new_solver()
+
+    def new_solver(self) -> None:
+        """A new CVode at the current time and states (after initialization)."""
         if self.solver is not None:
             self.solver.free()
+        self._views.clear()
         self.solver = Cvode(self.nx, self.nz, self._rhs, self._roots, self._t,
                             self._read_x().copy(), self.rtol, self._atol(), self.max_step)
         self._z_prev[:] = self._indicators()
@@ -310,8 +315,8 @@ class MeStepper:
                     kinds.append("step")
             if kinds:
                 self._event(tr, tuple(kinds))
-            if flag != CV_ROOT_RETURN and t_stop == t_end:
-                break
+            if (flag != CV_ROOT_RETURN and t_stop == t_end) or tr >= t_end - eps:
+                break  # at the communication point (a root within eps of it included)
         self._t = t_end
         if self.nz:
             self._z_prev[:] = self._indicators()
