@@ -145,6 +145,30 @@ def test_stair_steps_at_their_times(cfmu, tmp_path, v, t_first):
         assert np.array_equal([last[round(t, 9)] for t in r.time], r["s.y"])
 
 
+@pytest.mark.parametrize("v", V)
+def test_step_event_and_terminate_from_completed_integrator_step(cfmu, tmp_path, v):
+    """The Stair asks for an event at its first completed integrator step at or after
+    0.2505 s (the communication point 0.251: CVode stops at every point) and to terminate
+    at the first at or after 0.8 s."""
+    log = tmp_path / "calls.log"
+    fmu = cfmu(f"Stair{v}")
+    r = run(scenario({"s": {"fmu": str(fmu), "parameters": {
+        "logfile": str(log), "step_event_at": 0.2505, "stop_at": 0.8}}}, 1.0, 1e-3,
+        ["s.t_step_event", "s.y"]))
+    assert r.terminated.startswith("terminated by s at t = 0.8 s")
+    assert r.time[-1] == pytest.approx(0.799, abs=1e-12)
+    assert sorted(set(r["s.t_step_event"])) == pytest.approx([-1.0, 0.251], abs=1e-12)
+    assert r["s.t_step_event"][250] == -1.0 and r["s.t_step_event"][251] == pytest.approx(0.251)
+    assert r.model_exchange["s"]["events"]["step"] == 1
+    text = no_forbidden(log)
+    assert f"fmi{v}CompletedIntegratorStep OK t=0.80" in text
+    ref = fmpy.simulate_fmu(str(fmu), fmi_type="ModelExchange", stop_time=1.0,
+                            output_interval=1e-3, output=["t_step_event"],
+                            start_values={"step_event_at": 0.2505, "stop_at": 0.8})
+    assert ref["time"][-1] == pytest.approx(r.time[-1], abs=1e-12)
+    assert ref["t_step_event"][-1] == pytest.approx(0.251, abs=1e-12)
+
+
 # ------------------------------------------------------------------ direct feedthrough
 @pytest.mark.parametrize("v", V)
 def test_feedthrough_held_inputs_and_discrete_input(cfmu, tmp_path, v):

@@ -460,9 +460,15 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component comp, fmi2Boolean noSetFMUS
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!enterEventMode || !terminateSimulation)
         return finish(c, "fmi2CompletedIntegratorStep", fmi2Error, "NULL argument");
-    *enterEventMode = fmi2False;
-    *terminateSimulation = fmi2False;
-    return finish(c, "fmi2CompletedIntegratorStep", fmi2OK, NULL);
+    {
+        int enter, terminate;
+        char extra[96];
+        model_completed(&c->m, &enter, &terminate);
+        *enterEventMode = enter ? fmi2True : fmi2False;
+        *terminateSimulation = terminate ? fmi2True : fmi2False;
+        snprintf(extra, sizeof(extra), "t=%.17g enter=%d terminate=%d", c->m.time, enter, terminate);
+        return finish(c, "fmi2CompletedIntegratorStep", fmi2OK, extra);
+    }
 }
 
 fmi2Status fmi2SetTime(fmi2Component comp, fmi2Real time) {

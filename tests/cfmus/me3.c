@@ -633,9 +633,15 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetF
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!enterEventMode || !terminateSimulation)
         return finish(c, "fmi3CompletedIntegratorStep", fmi3Error, "NULL argument");
-    *enterEventMode = fmi3False;
-    *terminateSimulation = fmi3False;
-    return finish(c, "fmi3CompletedIntegratorStep", fmi3OK, NULL);
+    {
+        int enter, terminate;
+        char extra[96];
+        model_completed(&c->m, &enter, &terminate);
+        *enterEventMode = enter ? fmi3True : fmi3False;
+        *terminateSimulation = terminate ? fmi3True : fmi3False;
+        snprintf(extra, sizeof(extra), "t=%.17g enter=%d terminate=%d", c->m.time, enter, terminate);
+        return finish(c, "fmi3CompletedIntegratorStep", fmi3OK, extra);
+    }
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {

@@ -4,7 +4,9 @@
  *   MODEL_LINEAR_ODE   x' = v, v' = -2 zeta omega v - omega^2 x (a damped oscillator)
  *   MODEL_BALL         a bouncing ball: state event h = 0, v := -e v, terminate at rest
  *   MODEL_STAIR        a stair rising by `height` at t_first + i period (time events), each
- *                      rise taken in `substeps` event iterations; area' = y
+ *                      rise taken in `substeps` event iterations; area' = y; a step event
+ *                      (CompletedIntegratorStep) at the first completed step at or after
+ *                      step_event_at, a terminate request there at or after stop_at
  *   MODEL_FEEDTHROUGH  x' = -a x + b u, y = k u + x + offset (u continuous, offset discrete)
  *
  * Every model has Real variables with value references 1 .. NR-1 (r[vr]), one Integer output
@@ -52,15 +54,15 @@ static const Kind KIND[NR] = {K_NONE, K_PARAMETER, K_PARAMETER, K_PARAMETER, K_P
 static const double START[NR] = {0, 9.81, 0.7, 1.0, 0.0, 0.5, 1.0, 0.0, 0, 0, -1.0, 0};
 #elif defined(MODEL_STAIR)
 enum { VR_PERIOD = 1, VR_HEIGHT, VR_T_FIRST, VR_SUBSTEPS, VR_Y, VR_T_STEP, VR_AREA, VR_DER_AREA,
-       NR };
+       VR_STEP_EVENT_AT, VR_T_STEP_EVENT, VR_STOP_AT, NR };
 #define NX 1
 #define NZ 0
 static const unsigned STATE_VR[NX] = {VR_AREA};
 static const unsigned DERIVATIVE_VR[NX] = {VR_DER_AREA};
 static const double NOMINAL[NX] = {1.0};
 static const Kind KIND[NR] = {K_NONE, K_PARAMETER, K_PARAMETER, K_PARAMETER, K_PARAMETER,
-                              K_CALC, K_CALC, K_STATE, K_CALC};
-static const double START[NR] = {0, 0.3, 1.0, 0.1, 2.0, 0.0, -1.0, 0.0, 0};
+                              K_CALC, K_CALC, K_STATE, K_CALC, K_PARAMETER, K_CALC, K_PARAMETER};
+static const double START[NR] = {0, 0.3, 1.0, 0.1, 2.0, 0.0, -1.0, 0.0, 0, -1.0, -1.0, -1.0};
 #elif defined(MODEL_FEEDTHROUGH)
 enum { VR_A = 1, VR_B, VR_K, VR_X0, VR_U, VR_OFFSET, VR_X, VR_DER_X, VR_Y, NR };
 #define NX 1
@@ -82,6 +84,7 @@ typedef struct {
     double next_event;  /* the next time event (stair), valid if next_event_defined */
     int next_event_defined;
     int pending;        /* stair: event iterations still to take at this instant */
+    int step_event;     /* stair: 0 none yet, 1 asked for (CompletedIntegratorStep), 2 taken */
 } Model;
 
 /* What one event update (fmi2NewDiscreteStates / fmi3UpdateDiscreteStates) reports. */
@@ -101,6 +104,7 @@ static void model_defaults(Model *m) {
     m->next_event = 0.0;
     m->next_event_defined = 0;
     m->pending = 0;
+    m->step_event = 0;
 }
 
 /* Everything calculated from time, states, inputs and parameters. */
@@ -139,6 +143,8 @@ static void model_initial(Model *m) {
     r[VR_AREA] = 0.0;
     m->count = 0;
     m->pending = 0;
+    m->step_event = 0;
+    r[VR_T_STEP_EVENT] = -1.0;
     m->next_event = r[VR_T_FIRST];
     m->next_event_defined = 1;
 #elif defined(MODEL_FEEDTHROUGH)
@@ -170,6 +176,10 @@ static void model_event(Model *m, EventResult *ev) {
         if (r[VR_V] < r[VR_V_MIN]) ev->terminate = 1; /* at rest */
     }
 #elif defined(MODEL_STAIR)
+    if (m->step_event == 1) { /* the event CompletedIntegratorStep asked for */
+        m->step_event = 2;
+        r[VR_T_STEP_EVENT] = m->time;
+    }
     /* a rise is due at next_event (to a relative 1e-12, time events are met exactly) */
     if (!m->pending && m->time >= m->next_event - 1e-12 * (1.0 + fabs(m->next_event))) {
         m->pending = r[VR_SUBSTEPS] >= 1.0 ? (int)r[VR_SUBSTEPS] : 1;
@@ -188,6 +198,20 @@ static void model_event(Model *m, EventResult *ev) {
     (void)r;
 #endif
     model_update(m);
+}
+
+/* After a completed integrator step: (enter Event Mode, terminate) requests. */
+static void model_completed(Model *m, int *enter, int *terminate) {
+    *enter = *terminate = 0;
+#if defined(MODEL_STAIR)
+    if (m->r[VR_STEP_EVENT_AT] >= 0.0 && m->step_event == 0 && m->time >= m->r[VR_STEP_EVENT_AT]) {
+        m->step_event = 1;
+        *enter = 1;
+    }
+    if (m->r[VR_STOP_AT] >= 0.0 && m->time >= m->r[VR_STOP_AT]) *terminate = 1;
+#else
+    (void)m;
+#endif
 }
 
 #endif

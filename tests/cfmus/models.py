@@ -387,6 +387,14 @@ ME_MODELS: dict[str, MeModel] = {
              description="time of the last rise (-1 before the first)"),
          Var("area", 7, "Real", OUT, CONT, CALC, init_deps=(), extra={"nominal": "1"}),
          Var("der(area)", 8, "Real", DER, CONT, CALC, init_deps=()),
+         Var("step_event_at", 9, "Real", PAR, FIX, EXACT, "-1", unit="s",
+             description="the first completed integrator step at or after it asks for an "
+                         "event (-1: never)"),
+         Var("t_step_event", 10, "Real", OUT, DISC, CALC, unit="s", init_deps=(),
+             description="time of that step event (-1 before)"),
+         Var("stop_at", 11, "Real", PAR, FIX, EXACT, "-1", unit="s",
+             description="a completed integrator step at or after it asks to terminate "
+                         "(-1: never)"),
          _count("steps", "number of rises so far")),
         (("area", "der(area)"),), completed_step_needed=True, stop=1.0),
     "Feedthrough": MeModel(
