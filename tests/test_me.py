@@ -221,25 +221,39 @@ def test_summary_json_counts_events(cfmu, tmp_path):
     assert run_json["scenario"]["components"]["b"]["rtol"] == 1e-8
 
 
-def test_reset_reuse(cfmu):
-    """fmi2Reset reuse (sweeps): a second run on the same instances, other parameters."""
-    fmu = str(cfmu("LinearOde2"))
-    s1 = sc.load(scenario({"ode": {"fmu": fmu, "rtol": RTOL}}, 1.0, 1e-3, ["ode.x"]))
-    s2 = sc.load(scenario({"ode": {"fmu": fmu, "rtol": 1e-9,
-                                   "parameters": {"x0": 2.0, "zeta": 0.1}}}, 1.0, 1e-3,
-                          ["ode.x"]))
+@pytest.mark.parametrize("v", V)
+def test_reset_reuse(cfmu, v):
+    """fmi2Reset / fmi3Reset reuse (sweeps): other parameters and solver settings on the same
+    instances, then back: each run equals a fresh one bit for bit (events counted anew)."""
+    fmu = str(cfmu(f"Ball{v}"))
+    s1 = sc.load(scenario({"b": {"fmu": fmu, "rtol": RTOL}}, 3.0, 1e-3, ["b.h", "b.v"]))
+    s2 = sc.load(scenario({"b": {"fmu": fmu, "rtol": 1e-8, "parameters": {"e": 0.5}}}, 3.0,
+                          1e-3, ["b.h", "b.v"]))
     plan = build_plan(s1)
     try:
         r1 = execute(s1, plan)
         plan = reset_plan(s2, plan)
         r2 = execute(s2, plan)
+        plan = reset_plan(s1, plan)
+        r1b = execute(s1, plan)
     finally:
         for i in plan.instances.values():
             i.free()
-    assert np.abs(r1["ode.x"] - lin_exact(r1.time)).max() < 100 * RTOL
-    exact2 = lin_exact(r2.time, zeta=0.1, x0=2.0)
-    assert np.abs(r2["ode.x"] - exact2).max() < 100 * 1e-9 * 2.0
-    assert r2.model_exchange["ode"]["rtol"] == 1e-9
+    fresh2 = run(s2)
+    assert np.array_equal(r2.data, fresh2.data) and r2.terminated == fresh2.terminated
+    assert np.array_equal(r1b.data, r1.data)
+    assert r1b.model_exchange == r1.model_exchange
+    assert r2.model_exchange["b"]["rtol"] == 1e-8
+    assert r2.model_exchange["b"]["events"]["state"] == ball_impacts(e=0.5)[1]
+
+
+def test_analyze_refuses_a_foreign_me_fmu(cfmu, tmp_path, capsys):
+    p = tmp_path / "s.toml"
+    p.write_text(f'name = "s"\nexperiment = {{ stop = 1.0, step = 0.001 }}\n'
+                 f'[components.ode]\nfmu = "{cfmu("LinearOde2")}"\n')
+    assert main(["analyze", str(p)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "a foreign FMU" in err[0]
 
 
 @pytest.mark.parametrize("fmu, iface, msg", [
