@@ -196,6 +196,38 @@ def test_feedthrough_held_inputs_and_discrete_input(cfmu, tmp_path, v):
     assert f"fmi{v}EnterEventMode" in text
 
 
+def test_me_in_a_loop_with_our_cs_frame(fmu_dir, cfmu):
+    """A mixed loop: the CS Frame (pythonfmu, exact ZOH) in free vibration, its x[1] into the
+    ME Feedthrough2 (a first-order lag with feedthrough) whose y is the force F[1]. Reference:
+    the same loop stepped by hand, the frame by its ZOH matrices (Structure.discrete), the lag
+    by its exact discretization for the held input."""
+    from structure_fmu.structure import Structure
+
+    h, a, b, k = 1e-3, 30.0, -3e5, -2e4
+    r = run(scenario({"frame": {"fmu": "Frame", "parameters": {"x0[1]": 0.01}},
+                      "f": {"fmu": str(cfmu("Feedthrough2")), "rtol": RTOL, "atol": 1e-14,
+                            "parameters": {"a": a, "b": b, "k": k}}}, 2.0, h,
+                     ["frame.x[1]", "frame.x[3]", "f.y"],
+                     [("frame.x[1]", "f.u"), ("f.y", "frame.F[1]")]))
+    assert r.status == "finished"
+    ad, bd = Structure().discrete(h)
+    z, xf = np.zeros(6), 0.0
+    z[0] = 0.01
+    ea = math.exp(-a * h)
+    ref = []
+    for _ in r.time:
+        u = z[0]
+        y = k * u + xf
+        ref.append((z[0], z[2], y))
+        z = ad @ z + bd @ np.array([0.0, y, 0.0, 0.0])
+        xf = ea * xf + (1 - ea) * b * u / a
+    ref = np.array(ref)
+    for j, name in enumerate(["frame.x[1]", "frame.x[3]", "f.y"]):
+        peak = np.abs(ref[:, j]).max()
+        assert np.abs(r[name] - ref[:, j]).max() < 100 * RTOL * peak, name
+    assert np.abs(ref[-1, 0]) < 0.5 * np.abs(ref[:, 0]).max()  # the loop does act
+
+
 # ------------------------------------------------------------------ the guard, reuse, CLI
 def test_nan_derivative_is_a_divergence(cfmu, tmp_path):
     p = tmp_path / "nan.toml"
