@@ -692,3 +692,38 @@ def lift(pieces: list[StateSpace]) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
         b[:, i * nw:(i + 1) * nw] += p.B
         a = p.A @ a
     return a, b, c, d
+
+
+@dataclass(eq=False)
+class Continuous:
+    """A core's continuous linear system before its ZOH: x' = A x + B u, y = C x + D u.
+
+    What a Model Exchange export executes (``docs/native.md``, "Model Exchange"): the host's
+    solver integrates it. ``states`` names the states, ``x0`` is their value when described,
+    ``nominal`` their typical magnitude (the solver's absolute tolerance scales with it).
+    """
+
+    model: str
+    inputs: list[str]
+    outputs: list[str]
+    states: list[str]
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    x0: np.ndarray
+    nominal: np.ndarray
+    units: dict[str, str] = field(default_factory=dict)  # state -> unit
+
+    def __post_init__(self) -> None:
+        nx, nu, ny = len(self.states), len(self.inputs), len(self.outputs)
+        for name, m, shape in (("A", self.A, (nx, nx)), ("B", self.B, (nx, nu)),
+                               ("C", self.C, (ny, nx)), ("D", self.D, (ny, nu))):
+            if np.shape(m) != shape:
+                raise ValueError(f"{self.model}: {name} is {np.shape(m)}, expected {shape}")
+
+    def zoh(self, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """(Ad, Bd) of the step h with the inputs held (the exact discretization)."""
+        from .lti import zoh
+
+        return zoh(self.A, self.B, h)

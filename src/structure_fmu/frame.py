@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from fmu_kit.description import Description, Lti
+from fmu_kit.description import Continuous, Description, Lti
 from fmu_kit.ports import Core, Port, vector_from, vector_ports
 
 from .structure import N_FLOORS, Structure, damping_ports, drift_matrix, structure_ports
@@ -84,6 +84,18 @@ class FrameCore(Core):
         lti = Lti("frame", self.input_names, self.output_names, ad, bd, self._cd[:, :ad.shape[0]],
                   self._cd[:, ad.shape[0]:], self.z)
         return Description(self.MODEL, h, self.t, self.input_names, self.output_names, [lti])
+
+    def continuous(self) -> Continuous:
+        """The frame before its ZOH (eq. 2-1): z' = A z + [w B] [ag; F], y as in describe;
+        states x[i], v[i] (nominal 1 mm, 10 mm/s: the laboratory's amplitudes)."""
+        a, b, w = self.structure.state_space
+        n = self.structure.n
+        nx = 2 * n
+        states = [f"x[{i}]" for i in range(1, n + 1)] + [f"v[{i}]" for i in range(1, n + 1)]
+        return Continuous(self.MODEL, self.input_names, self.output_names, states, a,
+                          np.column_stack([w, b]), self._cd[:, :nx], self._cd[:, nx:],
+                          self.z.copy(), np.array([1e-3] * n + [1e-2] * n),
+                          {s: "m" if s.startswith("x") else "m/s" for s in states})
 
     def calculated(self) -> dict[str, Any]:
         m = self.structure.modal
