@@ -58,14 +58,32 @@ def _build(p: argparse.ArgumentParser):
                                       "resolved parameters and step, into fmus/native/<name>/")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    help="with --scenario: overrides, as for mdof run")
+    p.add_argument("--me", action="store_true",
+                   help="with --native: the continuous plant (Frame, ActiveTendon, Sensors, "
+                        "Butterworth, Butterworth6) as Model Exchange FMUs into "
+                        "fmus/native/me/ and fmus/native/me/fmi3/")
     plain = _builder(p, "fmus/", _build_fmi2, "FMUs", _shim)
 
     def run(a):
         if not a.native:
-            if a.scenario or a.sets:
-                raise MdofError("--scenario and --set need --native")
+            if a.scenario or a.sets or a.me:
+                raise MdofError("--scenario, --set and --me need --native")
             return plain(a)
         t0 = time.perf_counter()
+        if a.me:
+            if a.scenario:
+                raise MdofError("--me builds the models at their defaults: no --scenario")
+            from orchestrator.export.native_me import build_all_me
+
+            try:
+                out = build_all_me(a.dest, a.models or None)
+            except KeyError as exc:
+                raise MdofError(str(exc.args[0])) from None
+            for f in out:
+                print(f"built {f}")
+            print(f"{len(out)} native Model Exchange FMUs in {time.perf_counter() - t0:.1f} s "
+                  "(docs/native.md, Model Exchange)")
+            return 0
         if a.scenario:
             out = _build_native_scenario(a.scenario, a.sets, a.dest)
         else:

@@ -139,7 +139,9 @@ def md2(core: type[Core], k: Continuous, guid: str) -> bytes:
     index_x = list(range(1, nx + 1))
     index_u = list(range(2 * nx + 1, 2 * nx + nu + 1))
     ms = SubElement(root, "ModelStructure")
-    outs, ders, init = (SubElement(ms, t) for t in ("Outputs", "Derivatives", "InitialUnknowns"))
+    outs = SubElement(ms, "Outputs")
+    ders = SubElement(ms, "Derivatives") if nx else None  # the schema: not empty
+    init = SubElement(ms, "InitialUnknowns")
     rows = []
     for i in range(len(k.outputs)):
         dep = " ".join(x for x in (_deps(k.C[i], index_x), _deps(k.D[i], index_u)) if x)

@@ -12,7 +12,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.signal as sig
 
-from fmu_kit.description import Description, Lti
+from fmu_kit.description import Continuous, Description, Lti
 from fmu_kit.lti import zoh
 from fmu_kit.ports import Core, Port, vector_ports
 
@@ -80,6 +80,17 @@ class _ButterworthCore(Core):
                   np.kron(eye, bd), np.kron(eye, self.c), np.kron(eye, self.d),
                   self.x.T.ravel())
         return Description(self.MODEL, h, self.t, self.input_names, self.output_names, [lti])
+
+
+    def continuous(self) -> Continuous:
+        """The analog filter per channel (block diagonal, state channel by channel), before
+        the ZOH; states x_<channel>[i], nominal 1 (the signal's own scale)."""
+        eye = np.eye(self.CHANNELS)
+        no = self.a.shape[0]
+        states = [f"x_{ch}[{i}]" for ch in range(1, self.CHANNELS + 1) for i in range(1, no + 1)]
+        return Continuous(self.MODEL, self.input_names, self.output_names, states,
+                          np.kron(eye, self.a), np.kron(eye, self.b), np.kron(eye, self.c),
+                          np.kron(eye, self.d), self.x.T.ravel().copy(), np.ones(len(states)))
 
 
 class ButterworthCore(_ButterworthCore):

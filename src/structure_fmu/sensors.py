@@ -15,7 +15,7 @@ import copy
 
 import numpy as np
 
-from fmu_kit.description import Description, Lti, NotDescribable, Sequence
+from fmu_kit.description import Continuous, Description, Lti, NotDescribable, Sequence
 from fmu_kit.lti import lag_coefficient
 from fmu_kit.ports import Core, Port, vector_ports
 
@@ -109,6 +109,28 @@ class SensorsCore(Core):
         return Description(self.MODEL, h, self.t, self.input_names, self.output_names, blocks,
                            {"noise_drift, noise_velocity, noise_acceleration": "noise.scale",
                             "measured[i]": "measure.D (rows)"})
+
+    def continuous(self) -> Continuous:
+        """Without noise: the differentiator's lag zv' = w_d (E v - zv) (no state when ideal)
+        and y = mask (S [x, v, a] + zv), before the ZOH. Noise is refused (a sampled
+        sequence: it stays in co-simulation)."""
+        if self.sigma.any():
+            raise ValueError("sensor noise (one sample per step) has no Model Exchange form: "
+                             "with noise the sensors stay in co-simulation")
+        n, e = self.n, self.e
+        d = self._s * self.mask[:, None]
+        if self.bandwidth == 0:
+            return Continuous(self.MODEL, self.input_names, self.output_names, [],
+                              np.zeros((0, 0)), np.zeros((0, 3 * n)), np.zeros((3 * n, 0)), d,
+                              np.zeros(0), np.zeros(0))
+        w = 2.0 * np.pi * self.bandwidth
+        zero = np.zeros((n, n))
+        b = np.hstack([zero, w * e, zero])
+        c = np.vstack([zero, np.eye(n), zero]) * self.mask[:, None]
+        states = [f"zv[{i}]" for i in range(1, n + 1)]
+        return Continuous(self.MODEL, self.input_names, self.output_names, states,
+                          -w * np.eye(n), b, c, d, self.zv.copy(), np.full(n, 1e-2),
+                          dict.fromkeys(states, "m/s"))
 
     def _draw(self) -> np.ndarray:
         if not self.sigma.any():

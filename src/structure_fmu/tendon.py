@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fmu_kit.description import Clamp, Description, Lti, Trip
+from fmu_kit.description import Clamp, Continuous, Description, Lti, Trip
 from fmu_kit.lti import lag_coefficient
 from fmu_kit.ports import Core, Port
 from fmu_kit.terminate import Terminate
@@ -80,6 +80,22 @@ class ActiveTendonCore(Core):
                    "force_limit": "force_limit (lo, hi)", "kc": "gain.D", "alpha": "gain.D"}
         return Description(self.MODEL, h, self.t, self.input_names, self.output_names, blocks,
                            tunable)
+
+    def continuous(self) -> Continuous:
+        """The servo lag s' = 2 pi f (cmd - s) (no state when ideal) and the gain, before the
+        ZOH. A stroke or force limit or the trip is refused: saturations stay in CS."""
+        if np.isfinite(self.stroke_limit) or np.isfinite(self.force_limit) or self.trip:
+            raise ValueError("a stroke limit, a force limit or trip_on_limit has no Model "
+                             "Exchange form: saturations stay in co-simulation")
+        g = self.gain
+        if self.bandwidth == 0:
+            return Continuous(self.MODEL, self.input_names, self.output_names, [],
+                              np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((2, 0)),
+                              np.array([[g], [1.0]]), np.zeros(0), np.zeros(0))
+        w = 2.0 * np.pi * self.bandwidth
+        return Continuous(self.MODEL, self.input_names, self.output_names, ["s"],
+                          np.array([[-w]]), np.array([[w]]), np.array([[g], [1.0]]),
+                          np.zeros((2, 1)), np.array([self.s]), np.array([1e-3]), {"s": "m"})
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
         s = _clip(float(u[0]) if self.bandwidth == 0 else self.s, self.stroke_limit)

@@ -57,10 +57,11 @@ static void me_defaults(me_model *m) {
 /* 1: a state (settable before initialization), 2: an input (settable but after
  * termination), 3: calculated; 0: no such value reference */
 static int me_kind(unsigned vr) {
-    if (vr < ME_NX) return 1;
-    if (vr < 2 * ME_NX) return 3;
-    if (vr < 2 * ME_NX + ME_NU) return 2;
-    return vr < ME_NR ? 3 : 0;
+    long v = (long)vr; /* signed: ME_NX may be 0 */
+    if (v < ME_NX) return 1;
+    if (v < 2 * ME_NX) return 3;
+    if (v < 2 * ME_NX + ME_NU) return 2;
+    return v < ME_NR ? 3 : 0;
 }
 
 #endif
