@@ -8,6 +8,9 @@ The only module of the co-simulation layer that reaches :mod:`orchestrator.expor
 * ``native:Frame`` / ``native3:Frame``: the native FMI 2.0 / 3.0 build at the default
   parameters and step in fmus/native (``mdof build --native``, :mod:`orchestrator.export.native`);
   :func:`as_native` specializes every component of a scenario instead;
+* ``me:Frame`` / ``me3:Frame``: the Model Exchange FMI 2.0 / 3.0 build of the continuous
+  system at the default parameters in fmus/native/me (``mdof build --native --me``,
+  :mod:`orchestrator.export.native_me`), rebuilt when stale; the master integrates it;
 * anything else: a path to a ``.fmu`` file, relative to the scenario's folder.
 """
 
@@ -26,6 +29,7 @@ from orchestrator.host.archive import md_attribute
 FMI3_PREFIX = "fmi3:"
 NATIVE_PREFIX = "native:"
 NATIVE3_PREFIX = "native3:"
+ME_PREFIX, ME3_PREFIX = "me:", "me3:"
 _FRESH: set[tuple[str, str]] = set()  # (standard, model) checked against the source already
 
 
@@ -68,6 +72,9 @@ def resolve_fmu(ref: str, base: Path | None = None) -> Path:
     for prefix, three in ((NATIVE_PREFIX, False), (NATIVE3_PREFIX, True)):
         if ref.startswith(prefix):
             return _native_default(ref[len(prefix):], three)
+    for prefix, three in ((ME_PREFIX, False), (ME3_PREFIX, True)):
+        if ref.startswith(prefix):
+            return _me_default(ref[len(prefix):], three)
     if ref.startswith(FMI3_PREFIX):
         model = ref[len(FMI3_PREFIX):]
         built = _built(model, True)
@@ -105,6 +112,28 @@ def as_fmi3(s: Scenario) -> Scenario:
     return out
 
 
+def _me_default(model: str, fmi3_build: bool) -> Path:
+    """The default ME build of ``model`` (fmus/native/me), rebuilt when its token differs."""
+    from orchestrator.export import native_me
+
+    core = {c.MODEL: c for c in all_cores()}.get(model)
+    if core is None or not native_me.has_me(core):
+        known = [c.MODEL for c in all_cores() if native_me.has_me(c)]
+        raise MdofError(f"{ME3_PREFIX if fmi3_build else ME_PREFIX}{model}: no Model Exchange "
+                        f"build of {model!r}; the models with one: {', '.join(known)}")
+    dest = native_me.me_dir()
+    built = dest / "fmi3" / f"{model}.fmu" if fmi3_build else dest / f"{model}.fmu"
+    key = ("me3" if fmi3_build else "me", model)
+    if key not in _FRESH:
+        k = native_me.continuous_of(core)
+        attr = "instantiationToken" if fmi3_build else "guid"
+        want = native_me.me_token(core, k, 3 if fmi3_build else 2)
+        if not built.is_file() or md_attribute(built, attr) != want:
+            native_me.build_me(core, None, dest)
+        _FRESH.add(key)
+    return built
+
+
 def core_of(ref: str, base: Path | None = None):
     """The core class a scenario's ``fmu`` entry is built from, or None for a foreign FMU.
 
@@ -132,7 +161,7 @@ def core_of(ref: str, base: Path | None = None):
 
 def model_of(ref: str) -> str | None:
     models = {c.MODEL for c in all_cores()}
-    for prefix in (FMI3_PREFIX, NATIVE_PREFIX, NATIVE3_PREFIX, ""):
+    for prefix in (FMI3_PREFIX, NATIVE_PREFIX, NATIVE3_PREFIX, ME_PREFIX, ME3_PREFIX, ""):
         if ref.startswith(prefix) and ref[len(prefix):] in models:
             return ref[len(prefix):]
     return None
@@ -173,7 +202,7 @@ def as_native(s: Scenario, fmi3_build: bool = False, dest: Path | None = None) -
     out = copy.deepcopy(s)
     for name, comp in out.components.items():
         model = model_of(comp.fmu)
-        if model is None:
+        if model is None or comp.fmu.startswith((ME_PREFIX, ME3_PREFIX)):
             continue
         comp.fmu = str(native_fmu(s, name, model, comp.parameters, comp.step_multiple,
                                   fmi3_build, dest))

@@ -208,8 +208,8 @@ def md3(core: type[Core], k: Continuous, token: str) -> bytes:
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8") + b"\n"
 
 
-def me_contents(core: type[Core], k: Continuous, version: int) -> dict[str, bytes]:
-    """The archive members of the FMI ``version`` ME FMU of ``core``."""
+def _sources(core: type[Core], k: Continuous, version: int) -> tuple[dict[str, bytes], str]:
+    """(the C sources but the data, the GUID / instantiation token)."""
     ports = {p.name: p for p in core.ports()}
     u0 = np.array([float(ports[n].start or 0.0) for n in k.inputs])
     main = f"me_fmi{version}.c"
@@ -217,7 +217,21 @@ def me_contents(core: type[Core], k: Continuous, version: int) -> dict[str, byte
     src = {n: (SOURCES / n).read_bytes() for n in ("me_lti.h", main)}
     placeholder = {f"sources/{n}": v for n, v in src.items()}
     placeholder["sources/me_data.h"] = me_data(k, core.MODEL, "{token}", u0).encode()
-    token = content_guid(md(core, k, "{token}"), placeholder)
+    return src, content_guid(md(core, k, "{token}"), placeholder)
+
+
+def me_token(core: type[Core], k: Continuous, version: int) -> str:
+    """The GUID (FMI 2) / instantiation token (FMI 3) the current source gives the ME FMU."""
+    return _sources(core, k, version)[1]
+
+
+def me_contents(core: type[Core], k: Continuous, version: int) -> dict[str, bytes]:
+    """The archive members of the FMI ``version`` ME FMU of ``core``."""
+    ports = {p.name: p for p in core.ports()}
+    u0 = np.array([float(ports[n].start or 0.0) for n in k.inputs])
+    main = f"me_fmi{version}.c"
+    md = md2 if version == 2 else md3
+    src, token = _sources(core, k, version)
     src["me_data.h"] = me_data(k, core.MODEL, token, u0).encode()
     files = {f"sources/{n}": v for n, v in src.items()}
     plat = {"linux64": "x86_64-linux", "win64": "x86_64-windows"}
