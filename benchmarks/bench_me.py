@@ -5,7 +5,9 @@
 * ``free``: LinearOde2 alone (no inputs: CVode keeps its steps across communication points);
 * ``held``: Feedthrough2 fed by Types2's ramp, a held input that jumps at every point (CVode
   restarts every step, as the frame under a ground record would);
-* the same with a CS source only (Types2 alone), to subtract the master's own cost.
+* the same with a CS source only (Types2 alone), to subtract the master's own cost;
+* uncontrolled El Centro with the ME Frame (``me:Frame``, native ME, rtol 1e-10) against the CS
+  run: cost and agreement (issue 21: within 1e-6 of each peak, at most 60 s).
 
 For each: wall time, cost per step, CVode's internal steps and right-hand side evaluations per
 communication step, and the breakdown of one ME step: time inside the right-hand side
@@ -79,6 +81,35 @@ def case(label: str, s: dict) -> None:
     print(line, flush=True)
 
 
+def frame_case() -> None:
+    """Uncontrolled El Centro (31.18 s) with the ME Frame (me:Frame, rtol 1e-10) against the CS
+    run: wall time, per-step cost, CVode's work, the largest difference relative to each
+    output's peak."""
+    import numpy as np
+
+    import orchestrator
+
+    runs = {}
+    for label, sets in (("CS frame", []), ("ME frame", ["frame.fmu=me:Frame",
+                                                        "frame.rtol=1e-10"])):
+        orchestrator.run("uncontrolled", [*sets, "experiment.stop=0.1"])  # warm: build, load
+        runs[label] = r = orchestrator.run("uncontrolled", sets)
+        assert r.ok, r.message
+        line = (f"uncontrolled El Centro, {label:<9}      {r.wall_time_s:7.2f} s  "
+                f"{1e6 * r.wall_time_s / r.steps:7.1f} us/step")
+        me = r.model_exchange.get("frame")
+        if me:
+            line += (f"  CVode {me['steps'] / r.steps:5.2f} steps, "
+                     f"{me['rhs_evaluations'] / r.steps:5.1f} rhs per step, "
+                     f"{me['error_test_failures'] / r.steps:4.2f} error test fails per step")
+        print(line, flush=True)
+    cs, me = runs["CS frame"], runs["ME frame"]
+    worst = max(float(np.abs(me[n] - cs[n]).max() / cs.peak(n)) for n in cs.names
+                if n.startswith("frame.") and cs.peak(n) > 0)
+    print(f"ME vs CS: largest difference {worst:.2e} of the output's peak (target 1e-6); "
+          f"ME / CS wall time {me.wall_time_s / cs.wall_time_s:.1f}x")
+
+
 def main() -> None:
     from tests.cfmus import build_test_fmu
 
@@ -92,6 +123,7 @@ def main() -> None:
                    [("src.y", "f.u")]))
     case("held: same, rtol 1e-6",
          _scenario({"src": {"fmu": src}, "f": {"fmu": ft, "rtol": 1e-6}}, [("src.y", "f.u")]))
+    frame_case()
 
 
 if __name__ == "__main__":

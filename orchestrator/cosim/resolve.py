@@ -153,10 +153,20 @@ def core_of(ref: str, base: Path | None = None):
         tag = md_attribute(path, attr)
         if tag is not None:
             try:
-                return core if contents(core)[0] == tag else None
+                return core if tag in (contents(core)[0], _me_tag(core, attr)) else None
             except MdofError:
                 return None
     return None
+
+
+def _me_tag(core, attr: str) -> str | None:
+    """The GUID / token of the core's default ME build (None: the core has none)."""
+    from orchestrator.export import native_me
+
+    if not native_me.has_me(core):
+        return None
+    k = native_me.continuous_of(core)
+    return native_me.me_token(core, k, 3 if attr == "instantiationToken" else 2)
 
 
 def model_of(ref: str) -> str | None:
