@@ -109,8 +109,8 @@ class MeStepper:
         self._za = ctypes.addressof(self._z)
         discrete = {v.name for v in md.modelVariables
                     if v.causality == "input" and v.variability == "discrete"}
-        self._discrete_in = {var.vr for n, var in self.vars.items()
-                             if n.split("[")[0] in discrete}
+        self._discrete_in = {var.vr for n, var in self.vars.items()  # FMI 3: array elements
+                             if n in discrete or n.split("[")[0] in discrete}
         self._set_plans: dict[int, tuple[np.ndarray, np.ndarray, bool]] = {}
         self.solver: Cvode | None = None
         self._zero_stats()
