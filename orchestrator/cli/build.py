@@ -84,12 +84,16 @@ def _build(p: argparse.ArgumentParser):
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    type=Assignment(), help="with --scenario: overrides, as for mdof run (the "
                    "models' own FMUs are built at their defaults: --set needs --scenario)")
+    p.add_argument("--me", action="store_true",
+                   help="with --native: the continuous plant (Frame, ActiveTendon, Sensors, "
+                        "Butterworth, Butterworth6) as Model Exchange FMUs into "
+                        "fmus/native/me/ and fmus/native/me/fmi3/")
     plain = _builder(p, "fmus/", _build_fmi2, "FMUs", _shim)
 
     def run(a):
         if not a.native:
-            if a.scenario or a.sets:
-                raise MdofError("--scenario and --set need --native")
+            if a.scenario or a.sets or a.me:
+                raise MdofError("--scenario, --set and --me need --native")
             return plain(a)
         if a.sets and not a.scenario:
             raise MdofError(f"--set {a.sets[0]}: needs --scenario: mdof build --native builds "
@@ -100,6 +104,20 @@ def _build(p: argparse.ArgumentParser):
                             f"give it or models ({' '.join(a.models)}), not both")
         _check_dest(a.dest)
         t0 = time.perf_counter()
+        if a.me:
+            if a.scenario:
+                raise MdofError("--me builds the models at their defaults: no --scenario")
+            from orchestrator.export.native_me import build_all_me
+
+            try:
+                out = build_all_me(a.dest, a.models or None)
+            except KeyError as exc:
+                raise MdofError(str(exc.args[0])) from None
+            for f in out:
+                print(f"built {f}")
+            print(f"{len(out)} native Model Exchange FMUs in {time.perf_counter() - t0:.1f} s "
+                  "(docs/native.md, Model Exchange)")
+            return 0
         if a.scenario:
             out = _build_native_scenario(a.scenario, a.sets, a.dest)
         else:
@@ -156,9 +174,11 @@ def _info(p: argparse.ArgumentParser):
 
         path = resolve_fmu(a.fmu)
         md = model_description(path)
-        cs = md.coSimulation
-        print(f"Model      {md.modelName} ({path})\nFMI        {md.fmiVersion} co-simulation, "
-              f"identifier {cs.modelIdentifier if cs else '-'}\nGUID       {md.guid}\n"
+        iface = md.coSimulation or md.modelExchange
+        kinds = " and ".join(k for k, i in (("co-simulation", md.coSimulation),
+                                            ("model exchange", md.modelExchange)) if i)
+        print(f"Model      {md.modelName} ({path})\nFMI        {md.fmiVersion} {kinds}, "
+              f"identifier {iface.modelIdentifier if iface else '-'}\nGUID       {md.guid}\n"
               f"Description {md.description or ''}")
         de = md.defaultExperiment
         if de:
