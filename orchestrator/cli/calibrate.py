@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from orchestrator.cli.fmus import add_fmus, chosen
 from orchestrator.cli.arguments import (
     MAX_WORKERS,
     Address,
@@ -16,6 +15,7 @@ from orchestrator.cli.arguments import (
     Scenario,
     Targets,
 )
+from orchestrator.cli.fmus import add_fmus, chosen
 from orchestrator.cli.registry import command
 
 

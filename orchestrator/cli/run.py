@@ -8,8 +8,8 @@ import sys
 import warnings
 from pathlib import Path
 
-from orchestrator.cli.fmus import add_fmus, chosen
 from orchestrator.cli.arguments import Assignment, Folder, Number, Scenario
+from orchestrator.cli.fmus import add_fmus, chosen
 from orchestrator.cli.registry import command
 from orchestrator.cosim.realtime import FACTOR_MAX, FACTOR_MIN
 from orchestrator.errors import MdofError

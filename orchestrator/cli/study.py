@@ -9,7 +9,6 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from orchestrator.cli.fmus import add_fmus, chosen
 from orchestrator.cli.arguments import (
     MAX_WORKERS,
     Address,
@@ -19,6 +18,7 @@ from orchestrator.cli.arguments import (
     Number,
     Numbers,
 )
+from orchestrator.cli.fmus import add_fmus, chosen
 from orchestrator.cli.registry import command
 from orchestrator.cosim.results import default_out
 from orchestrator.errors import MdofError
@@ -84,8 +84,8 @@ def _beyond_yield(a: argparse.Namespace) -> int:
     from orchestrator.study.beyond_yield import SCALES, YIELD_SWEEP, markdown, study
 
     out = Path(a.out) if a.out else default_out("study-beyond-yield")
-    scales = tuple(_floats(a.scales)) if a.scales else SCALES
-    drifts = tuple(_floats(a.yield_drifts)) if a.yield_drifts else YIELD_SWEEP
+    scales = tuple(a.scales) if a.scales else SCALES
+    drifts = tuple(a.yield_drifts) if a.yield_drifts else YIELD_SWEEP
     result = study(out, scales, a.stop, drifts, list(a.sets))
     print(markdown(result))
     print(f"\nbeyond yield in {out / 'beyond_yield.md'}, {out / 'beyond_yield.json'} and "
@@ -117,10 +117,11 @@ def _study(p: argparse.ArgumentParser):
                    help="local worker processes (default: 2)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", type=Address(),
                    help="run the points on an existing Dask cluster (see mdof sweep)")
-    p.add_argument("--scales", help="beyond-yield: El Centro scales, comma-separated "
-                                    "(default: 0.25,0.5,1)")
-    p.add_argument("--yield-drifts", help="beyond-yield: yield drifts of the sweep (m), "
-                                          "comma-separated (default: 0.006,0.008,0.01,0.012)")
+    p.add_argument("--scales", type=Numbers(0.0, 100.0, above=True),
+                   help="beyond-yield: El Centro scales, comma-separated (default: 0.25,0.5,1)")
+    p.add_argument("--yield-drifts", type=Numbers(0.0, 10.0, above=True),
+                   help="beyond-yield: yield drifts of the sweep (m), comma-separated "
+                        "(default: 0.006,0.008,0.01,0.012)")
     p.add_argument("--table", action="store_true",
                    help="instead: the Table 5-III comparison of the three ioc-*-35ms scenarios")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from orchestrator.cli.fmus import add_fmus, chosen
 from orchestrator.cli.arguments import MAX_WORKERS, Address, Assignment, Folder, Number, SweepFile
+from orchestrator.cli.fmus import add_fmus, chosen
 from orchestrator.cli.registry import command
 
 

@@ -568,17 +568,18 @@ def calibrate(scenario: str | dict[str, Any], targets: Sequence[Target] | str | 
                         "of Target")
     if out is None:
         return _calibrate(scenario, targets, fits, sets, workers, progress, max_evaluations,
-                          scheduler)
+                          scheduler, fmus)
     with claim(out):  # checked before the first run, held until the files are written
         cal = _calibrate(scenario, targets, fits, sets, workers, progress, max_evaluations,
-                         scheduler)
+                         scheduler, fmus)
         write(cal, out)
     return cal
 
 
 def _calibrate(scenario: str | dict[str, Any], targets: Sequence[Target] | str | Path,
                fits: Sequence[FitParam | str], sets: Sequence[str], workers: int,
-               progress: bool, max_evaluations: int, scheduler: str | None) -> Calibration:
+               progress: bool, max_evaluations: int, scheduler: str | None,
+               fmus: str = "pythonfmu") -> Calibration:
     from scipy.optimize import least_squares
 
     from orchestrator.sweep.batch import Batch

@@ -467,8 +467,10 @@ def build_report(out: Path, workers: int = 2, progress: bool = True,
                  stop: float | None = None, fmus: str = "pythonfmu") -> dict[str, Any]:
     """Run the experiment set and write report.md, report.html, report.json and PNGs
     (:func:`_build_report`); the runs and the study share one pool of ``workers``."""
-    with sw.shared_pool(workers):
-        return _build_report(out, workers, progress, stop, fmus)
+    from orchestrator.cosim.output import claim
+
+    with claim(out), sw.shared_pool(workers):  # out checked before the first run, held to the end
+        return _build_report(Path(out), workers, progress, stop, fmus)
 
 
 def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
@@ -484,15 +486,6 @@ def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
     ``stop`` shortens every run (and the study) to that many seconds: a quick check of the
     machinery, not the report's numbers.
     """
-
-    from orchestrator.cosim.output import claim
-
-    with claim(out):  # checked before the first run, held until the report is written
-        return _build_report(Path(out), workers, progress, stop, native)
-
-
-def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
-                  native: bool) -> dict[str, Any]:
     t0 = time.perf_counter()
 
     def say(msg: str) -> None:
