@@ -158,6 +158,8 @@ class ActiveTendonCore(Core):
         tunable = {"stroke_limit": "cmd_limit, stroke_limit (lo, hi), interlock.threshold",
                    "force_limit": "force_limit (lo, hi)", "kc": "gain.D, tension.D",
                    "alpha": "gain.D, tension.D"}
+        if self.actuator == "hydraulic":  # kc and alpha also enter the actuator's matrices
+            del tunable["kc"], tunable["alpha"]
         return Description(self.MODEL, h, self.t, self.input_names, self.output_names, blocks,
                            tunable)
 
