@@ -375,3 +375,19 @@ def test_post_yield_tangent_stability_is_what_a_run_at_that_stiffness_shows():
     assert not ok or late > 20 * early  # grows (exp(7.7 * 2) is far beyond the guard)
     ok, early, late = peaks["010"]
     assert ok and late < 10 * early
+
+
+def test_nothing_of_opensees_reaches_the_output(tmp_path):
+    """``mdof run`` in a subprocess: OpenSees' banner and its "Process 0 Terminating" (written
+    to fd 2 at the child's exit) stay in the child's log; run.json records openseespy."""
+    import json
+    import subprocess
+
+    out = subprocess.run([sys.executable, "-m", "orchestrator", "run", "uncontrolled-nonlinear-100",
+                          "--set", "experiment.stop=0.05", "--out", str(tmp_path / "r"),
+                          "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    text = out.stdout + out.stderr
+    assert "OpenSees" not in text and "Terminating" not in text, text
+    run = json.loads((tmp_path / "r" / "run.json").read_text())
+    assert "openseespy 3." in json.dumps(run).replace('": "', " ")
