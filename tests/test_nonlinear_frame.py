@@ -391,3 +391,29 @@ def test_nothing_of_opensees_reaches_the_output(tmp_path):
     assert "OpenSees" not in text and "Terminating" not in text, text
     run = json.loads((tmp_path / "r" / "run.json").read_text())
     assert "openseespy 3." in json.dumps(run).replace('": "', " ")
+
+
+def test_p_delta_softens_by_the_weights_over_the_heights():
+    """P-Delta on: the linear part gains -P_i / h_i on story i's drift, P_i the weight of the
+    floors above (written out here per story), and OpenSees carries it: under a held floor-3
+    force the frame settles at (K + K_G)^-1 F (heavy stiffness-proportional damping here)."""
+    h = 0.8  # m, every story (the report gives none)
+    damping = {f"C[{i},{j}]": 0.02 * ST.K[i - 1, j - 1] for i in (1, 2, 3) for j in (1, 2, 3)}
+    core = NonlinearFrameCore({"p_delta": True, **damping,
+                               **{f"story_height[{i}]": h for i in (1, 2, 3)}})
+    plain = NonlinearFrameCore()
+    try:
+        m = np.diag(ST.M)
+        w = 9.80665 * np.array([m[0] + m[1] + m[2], m[1] + m[2], m[2]]) / h
+        kg = np.array([[-w[0] - w[1], w[1], 0.0], [w[1], -w[1] - w[2], w[2]], [0.0, w[2], -w[2]]])
+        np.testing.assert_allclose(core.d - plain.d, kg, rtol=1e-12)
+        f = np.array([0.0, 0.0, 500.0])
+        u = np.concatenate([[0.0], f])
+        for k in range(3000):  # 3 s at 1 ms
+            core.step(k * 1e-3, 1e-3, u)
+        static = np.linalg.solve(ST.K + kg, f)
+        np.testing.assert_allclose(core.x, static, rtol=5e-3)
+        assert static[2] > 1.02 * np.linalg.solve(ST.K, f)[2]  # P-Delta is felt: > 2 % softer
+    finally:
+        core.close()
+        plain.close()
