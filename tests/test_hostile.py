@@ -110,6 +110,11 @@ def bad_values(kind: object) -> list[str]:
         return ["x", "frame.K[1,1]=2e6:1e6", "frame.K[1,1=1:2", "frame.K[1,1]]=1:2",
                 "frame.K[1,1]=nan:1e7", "frame.K[1,1]=1e6:inf", ",=1:2", "frame.K[1,1]=-1:1",
                 "frame.nope=1:2", "experiment.stop=1:2"]
+    if isinstance(kind, k.Variation):
+        return ["novalue", "frame.K=bogus:1", "frame.K=uniform:2:1", "frame.nope=normal:0.1",
+                "ground.scale=uniform:0.5:1", "frame.K=normal:nan", "frame.K=normal:inf",
+                "frame.modal_damping[1]=uniform:0.002:0.02",
+                "delay.tendon.stroke_cmd=grid:0.0305:0.040"]
     if isinstance(kind, k.Address):
         return ["localhost", "tcp://", "tcp://host:99999", "http://host:8786"]
     raise AssertionError(f"no bad values for the kind {kind!r}: add them here")

@@ -1,38 +1,15 @@
 """The files of ``mdof robust --out DIR``: ``robust.json`` (every sample, the summary, the
-worst case; strict JSON, no NaN), ``samples.parquet`` and ``p_unstable.png``."""
+worst case; strict JSON through orchestrator.files), ``samples.parquet`` and ``p_unstable.png``."""
 
 from __future__ import annotations
 
-import json
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from orchestrator.analysis.robust import COLUMNS
-
-
-def plain(v: Any) -> Any:
-    """``v`` with numpy scalars and arrays as Python values and non-finite floats as None."""
-    if isinstance(v, dict):
-        return {str(k): plain(x) for k, x in v.items()}
-    if isinstance(v, list | tuple):
-        return [plain(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return [plain(x) for x in v.tolist()]
-    if isinstance(v, np.bool_):
-        return bool(v)
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, float | np.floating):
-        return float(v) if math.isfinite(v) else None
-    return v
-
-
-def dumps(obj: Any, indent: int | None = None) -> str:
-    """Strict JSON (``allow_nan=False`` after :func:`plain`)."""
-    return json.dumps(plain(obj), indent=indent, allow_nan=False)
+from orchestrator.files import write_json
 
 
 def samples_frame(out: dict[str, Any]) -> Any:
@@ -57,7 +34,7 @@ def samples_frame(out: dict[str, Any]) -> Any:
 
 def sample_records(df: Any) -> list[dict[str, Any]]:
     """The samples as plain records for ``robust.json``."""
-    return plain(df.to_dict(orient="records"))
+    return df.to_dict(orient="records")  # numpy values and NaN: files.json_text cleans them
 
 
 def plot_levels(result: dict[str, Any], path: Path) -> Path:
@@ -99,6 +76,6 @@ def write_outputs(out: dict[str, Any], folder: str | Path) -> Path:
     df = samples_frame(out)
     df.to_parquet(folder / "samples.parquet", index=False)
     doc = {**out["result"], "samples": sample_records(df)}
-    (folder / "robust.json").write_text(dumps(doc, indent=1))
+    write_json(folder / "robust.json", doc, indent=1)
     plot_levels(out["result"], folder / "p_unstable.png")
     return folder

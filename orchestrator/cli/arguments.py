@@ -145,6 +145,13 @@ class Assignment(Kind):
     example = "experiment.stop=0.01"
 
 
+class Variation(Kind):
+    """``TARGET=DIST`` (``mdof robust --vary``), checked by ``analysis.uncertainty``."""
+
+    label = "variation"
+    example = "frame.K=scale:uniform:0.9:1.1"
+
+
 class Fit(Kind):
     """``PARAM=LO:HI[:START]`` (``--fit``), checked by ``study.calibration.parse_fit``."""
 

@@ -7,19 +7,17 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
+from orchestrator.cli.arguments import (
+    MAX_WORKERS,
+    Assignment,
+    Folder,
+    Number,
+    Numbers,
+    Scenario,
+    Variation,
+)
 from orchestrator.cli.registry import command
-
-
-def _levels(text: str) -> list[float]:
-    from orchestrator.errors import MdofError
-
-    try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise MdofError(f"--levels {text!r}: expected numbers separated by commas "
-                        "(e.g. 0.25,0.5,1)") from None
 
 
 def _print(r: dict) -> None:
@@ -103,40 +101,47 @@ def _print(r: dict) -> None:
 @command("robust", "the probability of instability under model errors of the plant, the "
                    "worst case and the stability radius")
 def _robust(p: argparse.ArgumentParser):
-    p.add_argument("scenario", help="shipped scenario name or TOML path")
-    p.add_argument("--vary", action="append", default=[], metavar="TARGET=DIST",
+    p.add_argument("scenario", type=Scenario(), help="shipped scenario name or TOML path")
+    p.add_argument("--vary", action="append", default=[], metavar="TARGET=DIST", type=Variation(),
                    help="a model error, e.g. frame.K=normal:0.05, frame.K=scale:uniform:0.9:1.1, "
                         "delay.tendon.stroke_cmd=grid:0.030:0.040 (docs/robust.md)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="override of the nominal scenario, as for mdof run")
-    p.add_argument("--samples", type=int, default=200, help="samples per level (200)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (0)")
-    p.add_argument("--design", default="random", help="random, sobol or lhs (random)")
-    p.add_argument("--levels", type=str, default="1", help="spread multipliers, e.g. "
+                   type=Assignment(), help="override of the nominal scenario, as for mdof run")
+    p.add_argument("--samples", type=Number(1, 10_000_000, integer=True), default=200,
+                   help="samples per level (200)")
+    p.add_argument("--seed", type=Number(0, 2**32 - 1, integer=True), default=0, help="random seed (0)")
+    p.add_argument("--design", choices=("random", "sobol", "lhs"), default="random",
+                   help="random, sobol or lhs (random)")
+    p.add_argument("--levels", type=Numbers(0.0, 1e6, above=True), default=[1.0],
+                   help="spread multipliers, e.g. "
                    "0.25,0.5,1 (1)")
-    p.add_argument("--margins", type=int, default=10, help="delay margins of the K worst "
+    p.add_argument("--margins", type=Number(0, 100_000, integer=True), default=10,
+                   help="delay margins of the K worst "
                    "samples (10; 0.5 s each)")
-    p.add_argument("--starts", type=int, default=4, help="starts of the worst-case search "
+    p.add_argument("--starts", type=Number(0, 10_000, integer=True), default=4,
+                   help="starts of the worst-case search "
                    "(4; 0 skips it)")
-    p.add_argument("--maxiter", type=int, default=20, help="L-BFGS-B iterations per start (20)")
-    p.add_argument("--simulate", type=int, default=0, metavar="M",
+    p.add_argument("--maxiter", type=Number(1, 100_000, integer=True), default=20,
+                   help="L-BFGS-B iterations per start (20)")
+    p.add_argument("--simulate", type=Number(0, 10_000_000, integer=True), default=0, metavar="M",
                    help="run M samples of the largest level as co-simulations (sweep engine)")
-    p.add_argument("--exceed", action="append", default=[], metavar="VAR=THRESHOLD",
+    p.add_argument("--exceed", action="append", default=[], metavar="VAR=THRESHOLD", type=Assignment(),
                    help="with --simulate: P(peak |VAR| > THRESHOLD), e.g. frame.drift[1]=0.005")
-    p.add_argument("--workers", type=int, default=None, help="Dask worker processes (default: "
+    p.add_argument("--workers", type=Number(0, MAX_WORKERS, integer=True), default=None,
+                   help="Dask worker processes (default: "
                    "this process below 2000 evaluations, else one per core; 0: this process)")
-    p.add_argument("--out", help="folder for robust.json, samples.parquet, p_unstable.png")
+    p.add_argument("--out", type=Folder(), help="folder for robust.json, samples.parquet, p_unstable.png")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
 
     def run(a):
         from orchestrator.analysis import robust_run, robust_sim
-        from orchestrator.analysis.robust_files import dumps, write_outputs
+        from orchestrator.cosim.output import claim
 
         def note(msg: str) -> None:
             print(msg, file=sys.stderr, flush=True)
 
         cfg = robust_run.Config(a.scenario, a.vary, a.sets, a.samples, a.seed, a.design,
-                                _levels(a.levels), a.margins, a.starts, a.maxiter, a.workers)
+                                list(a.levels), a.margins, a.starts, a.maxiter, a.workers)
         exceed = robust_sim.parse_exceed(a.exceed)
         if a.simulate < 0:
             from orchestrator.errors import MdofError
@@ -146,14 +151,20 @@ def _robust(p: argparse.ArgumentParser):
             from orchestrator.errors import MdofError
 
             raise MdofError("--exceed needs --simulate M (peaks come from co-simulations)")
-        if a.out and Path(a.out).exists() and not Path(a.out).is_dir():
-            from orchestrator.errors import MdofError
-
-            raise MdofError(f"--out {a.out}: exists and is not a folder")
         if exceed:
             cfg.check()
             robust_sim.check_exceed(robust_run.evaluator(robust_run.scenario_ref(a.scenario),
                                                          tuple(a.sets), tuple(a.vary)), exceed)
+        if a.out:
+            with claim(a.out):  # checked and held before the first sample
+                return _finish(a, cfg, exceed, note)
+        return _finish(a, cfg, exceed, note)
+
+    def _finish(a, cfg, exceed, note) -> int:
+        from orchestrator.analysis import robust_run, robust_sim
+        from orchestrator.analysis.robust_files import write_outputs
+        from orchestrator.files import json_text
+
         out = robust_run.run(cfg, note)
         if a.simulate:
             out["result"]["simulate"] = robust_sim.simulate(out, a.simulate, exceed, a.workers,
@@ -162,7 +173,7 @@ def _robust(p: argparse.ArgumentParser):
             write_outputs(out, a.out)
             note(f"robust: files in {a.out}")
         if a.json:
-            print(dumps(out["result"]))
+            print(json_text(out["result"]))
         else:
             _print(out["result"])
         return 1 if out["result"]["unstable_samples"] else 0
