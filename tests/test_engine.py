@@ -139,14 +139,13 @@ def test_sigint_through_the_test_hook_stops_at_the_same_step(tmp_path):
 
 def test_without_a_compiler_the_python_loop_runs_and_says_so(tmp_path):
     """The compiler hidden from PATH (and CC), a fresh cache: one line, the Python loop."""
-    bindir = tmp_path / "bin"
+    bindir = tmp_path / "bin"  # an empty PATH: no gcc, no cc
     bindir.mkdir()
-    os.symlink(sys.executable, bindir / "python")
     env = {k: v for k, v in os.environ.items() if k != "CC"}
     env |= {"PATH": str(bindir), "MDOF_CACHE_DIR": str(tmp_path / "cache")}
     assert shutil.which("gcc", path=env["PATH"]) is None
     out = tmp_path / "out"
-    r = subprocess.run([str(bindir / "python"), "-m", "orchestrator", "run", "uncontrolled",
+    r = subprocess.run([sys.executable, "-m", "orchestrator", "run", "uncontrolled",
                         "--set", "experiment.stop=0.5", "--out", str(out), "--no-progress"],
                        capture_output=True, text=True, env=env, timeout=300)
     assert r.returncode == 0, r.stderr
