@@ -78,7 +78,8 @@ _LIB: list[Any] = []  # [library or None], once per process
 
 def library() -> ctypes.CDLL | None:
     """The compiled engine (compiled at first use, cached); None without a C compiler (or
-    with ``MDOF_ENGINE_CC=none``), with one log line saying the Python loop runs."""
+    with ``MDOF_ENGINE_CC=none``) or when compiling fails, with one log line saying the
+    Python loop runs."""
     if _LIB:
         return _LIB[0]
     cc = None if os.environ.get("MDOF_ENGINE_CC") == "none" else c_compiler()
@@ -87,9 +88,15 @@ def library() -> ctypes.CDLL | None:
                     "Python loop (--engine python), about 10x slower with native FMUs")
         _LIB.append(None)
         return None
-    path = shared_library({"engine.c": SOURCE.read_bytes()}, "engine.c", cc, FLAGS, "engine",
-                          libs=["-lm"])
-    lib = ctypes.CDLL(str(path))
+    try:
+        path = shared_library({"engine.c": SOURCE.read_bytes()}, "engine.c", cc, FLAGS,
+                              "engine", libs=["-lm"])
+        lib = ctypes.CDLL(str(path))
+    except (MdofError, OSError) as exc:
+        log.warning("mdof: the compiled engine is not available (%s): the master runs its "
+                    "Python loop (--engine python)", str(exc).splitlines()[0][:300])
+        _LIB.append(None)
+        return None
     for name, size in (("mdof_engine_size", EngineData), ("mdof_op_size", Op),
                        ("mdof_stepper_size", Stepper)):
         getattr(lib, name).restype = ctypes.c_size_t
