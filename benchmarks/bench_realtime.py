@@ -63,6 +63,13 @@ def paced(toml: Path, out: Path, seconds: float, factor: float, native: bool, en
             "engine": s["engine"], "stderr": r.stderr.strip()}
 
 
+def steal() -> float:
+    """CPU time stolen from this machine by its hypervisor so far (s, every CPU)."""
+    with open("/proc/stat") as f:
+        fields = f.readline().split()
+    return int(fields[8]) / os.sysconf("SC_CLK_TCK") if len(fields) > 8 else 0.0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=30.0, help="simulated seconds")
@@ -84,12 +91,13 @@ def main() -> None:
                                       "tests/test_master.py", "tests/test_sweep.py"], cwd=ROOT,
                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         for build in a.builds.split(","):
-            load0 = os.getloadavg()
+            load0, steal0 = os.getloadavg(), steal()
             rt = paced(toml, Path(tmp) / build, a.seconds, a.factor, build == "native",
                        a.engine, a.priority)
-            load1 = os.getloadavg()
+            load1, stolen = os.getloadavg(), steal() - steal0
             miss = 100.0 * rt["missed_deadlines"] / max(rt["points"], 1)
             print(json.dumps({"build": build, **rt, "load_before": load0, "load_after": load1,
+                              "stolen_s": stolen,
                               "cpus": os.cpu_count(), "beside_tests": a.beside_tests}))
             target = ""
             if build == "native" and a.factor == 1.0 and not a.beside_tests:
@@ -101,8 +109,9 @@ def main() -> None:
                   f"{rt['lateness_mean_ms']:.4f} ms, p99 {rt['lateness_p99_ms']:.4f} ms, max "
                   f"{rt['lateness_max_ms']:.3f} ms; {rt['missed_deadlines']} of {rt['points']} "
                   f"missed ({miss:.3f} %); achieved factor {rt['achieved_factor']:.4f}; "
-                  f"{rt['rows']} rows written; load average {load1[0]:.2f} "
-                  f"({os.cpu_count()} CPUs){target}")
+                  f"{rt['rows']} rows written; waited {rt.get('writer_waits', 0)} times for "
+                  f"the writer; load average {load1[0]:.2f} ({os.cpu_count()} CPUs), "
+                  f"{stolen:.2f} s stolen by the hypervisor{target}")
     if tests is not None:
         tests.kill()
         tests.wait()

@@ -424,9 +424,19 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
                   stats=rec.stats(), rows=rec.rows,
                   t_last=t0 + (rec.k0 - 1) * h if rec.k0 else None,
                   notes=list(sch.notes),
-                  realtime=pacer.summary() if pacer is not None else None,
+                  realtime=_realtime_summary(pacer, ceng),
                   engine="c" if ceng is not None else "python",
                   profile=ceng.profile(wall) if ceng is not None and profile else None)
+
+
+def _realtime_summary(pacer: Pacer | None, eng: Engine | None) -> dict | None:
+    """The pacer's statistics; with the C engine also how often it waited for the writer."""
+    if pacer is None:
+        return None
+    rt = pacer.summary()
+    if eng is not None:
+        rt["writer_waits"] = int(eng.e.writer_waits)
+    return rt
 
 
 def _c_engine(engine: str | None, s: sc.Scenario, plan: Plan, stores: dict[str, np.ndarray],
