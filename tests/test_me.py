@@ -319,3 +319,26 @@ def test_ssp_names_the_me_interface(cfmu, tmp_path):
     impl = {c.get("name"): c.get("implementation")
             for c in ssd.iter("{http://ssp-standard.org/SSP1/SystemStructureDescription}Component")}
     assert impl["ode"] == "ModelExchange" and impl["src"] in (None, "CoSimulation")
+
+
+@pytest.mark.parametrize("v", V)
+def test_both_engines_step_me_components_alike(cfmu, v):
+    """The compiled engine steps an ME component through thunks into its Python methods
+    (host/me.py, MeStepper.c_step): the same rows, events and stop as the Python loop, for the
+    ball (state events, terminate) and the feedthrough (held and discrete inputs)."""
+    cases = [
+        (scenario({"b": {"fmu": str(cfmu(f"Ball{v}")), "rtol": 1e-8}}, 3.0, 1e-3,
+                  ["b.h", "b.t_impact", "b.bounces"]), "b"),
+        (scenario({"src": {"fmu": str(cfmu("Types2"))},
+                   "f": {"fmu": str(cfmu(f"Feedthrough{v}")), "rtol": 1e-8}}, 2.0, 0.125,
+                  ["f.x", "f.y", "src.y", "src.counter"],
+                  [("src.y", "f.u"), ("src.counter", "f.offset")]), "f"),
+    ]
+    for data, me in cases:
+        r = {e: run(data, engine=e) for e in ("c", "python")}
+        assert (r["c"].engine, r["python"].engine) == ("c", "python")  # no silent fallback
+        assert r["c"].status == r["python"].status and r["c"].terminated == r["python"].terminated
+        assert np.array_equal(r["c"].time, r["python"].time)
+        for name in data["record"]:
+            assert np.array_equal(r["c"][name], r["python"][name]), name
+        assert r["c"].model_exchange[me]["events"] == r["python"].model_exchange[me]["events"]

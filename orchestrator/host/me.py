@@ -90,6 +90,17 @@ class MeStepper:
     c: Any
     vars: dict
 
+    # In the compiled engine an ME component is stepped through thunks into its Python
+    # methods (host.base.Instance), never through the FMU's raw CS functions, which it lacks.
+    def c_io(self, kind: str, names: list[str], store: str, py: tuple, shared: dict) -> Any:
+        return Instance.c_io(self, kind, names, store, py, shared)  # type: ignore[arg-type]
+
+    def c_step(self, shared: dict) -> Any:
+        return Instance.c_step(self, shared)  # type: ignore[arg-type]
+
+    def step_outcome(self, status: int, flagged: bool) -> int:
+        return status  # do_step already maps FMI 3's terminate request
+
     def _me_setup(self) -> None:
         md = self.md
         self.nx, self.nz = int(md.numberOfContinuousStates), int(md.numberOfEventIndicators)
