@@ -319,3 +319,25 @@ def test_ssp_names_the_me_interface(cfmu, tmp_path):
     impl = {c.get("name"): c.get("implementation")
             for c in ssd.iter("{http://ssp-standard.org/SSP1/SystemStructureDescription}Component")}
     assert impl["ode"] == "ModelExchange" and impl["src"] in (None, "CoSimulation")
+
+
+def test_sweep_over_an_me_component(cfmu, tmp_path):
+    """mdof sweep (in process, instances reused by reset): the ball's restitution and rtol as
+    axes; each point ends at its analytic time of rest."""
+    from orchestrator.sweep import engine as sw
+
+    scen = tmp_path / "ball.toml"
+    scen.write_text(f'name = "ball"\nexperiment = {{ stop = 3.0, step = 0.01 }}\n'
+                    f'record = ["b.h", "b.bounces"]\n[components.b]\nfmu = "{cfmu("Ball2")}"\n')
+    f = tmp_path / "s.toml"
+    f.write_text(f'scenario = "{scen}"\n[axes]\n"b.e" = [0.5, 0.7, 0.8]\n'
+                 '"b.rtol" = [1e-8]\n')
+    res = sw.run(f, out=tmp_path / "out", workers=0, progress=False)
+    t = res.table
+    assert list(t["status"]) == ["ok"] * 3 and t["reused"].iloc[1:].all()
+    for e, msg in zip(t["b.e"], t["error"], strict=True):
+        impacts, _ = ball_impacts(e=e)
+        if impacts[-1] < 3.0:  # the ball comes to rest (terminate) within the run
+            assert msg == f"terminated by b at t = {impacts[-1]:.6g} s"
+        else:
+            assert not isinstance(msg, str)
