@@ -43,10 +43,14 @@ def _build_fmi3(dest, models):
     return build_all3(dest, models)
 
 
-def _shim() -> str:
+def _shim_describe(fmi: int) -> str:
     from orchestrator.export.shim import describe
 
-    return describe()
+    return describe(fmi)
+
+
+def _shim() -> str:
+    return _shim_describe(2)
 
 
 @command("build", "build every FMU into fmus/ (--native: C FMUs into fmus/native/)")
@@ -123,11 +127,8 @@ def _build_native_scenario(scenario: str, sets: list[str], dest: str | None) -> 
 
 @command("build3", "build every FMU as FMI 3.0 into fmus/fmi3/")
 def _build3(p: argparse.ArgumentParser):
-    v = sys.version_info
-    return _builder(p, "fmus/fmi3/", _build_fmi3, "FMI 3.0 FMUs", lambda: (
-        f"they run in a host process that has loaded libpython {v.major}.{v.minor} (a Python "
-        "host, or a C host with libpython preloaded) with numpy and scipy; in a scenario name "
-        "them fmi3:MODEL"))
+    return _builder(p, "fmus/fmi3/", _build_fmi3, "FMI 3.0 FMUs",
+                    lambda: f"{_shim_describe(3)}; in a scenario name them fmi3:MODEL")
 
 
 @command("info", "list an FMU's variables (like fmpy info)")

@@ -3,7 +3,8 @@
 The same cores and port declarations as the FMI 2 build (:mod:`orchestrator.export.fmi2`); the
 ports are grouped into FMI 3 arrays by :mod:`fmu_kit.fmi3_vars` (``x`` of shape (3,),
 ``K`` of shape (3, 3)). The FMU layout is pythonfmu3's: its C++ binary under
-``binaries/x86_64-linux`` and ``binaries/x86_64-windows``, ``resources/slavemodule.txt``, the
+``binaries/x86_64-linux`` (behind the FMI 3 C shim there, which loads Python in hosts without
+it: :mod:`orchestrator.export.shim`) and ``binaries/x86_64-windows``, ``resources/slavemodule.txt``, the
 slave script, pythonfmu3's Python files and copies of our core packages. As for FMI 2 the
 modelDescription is written here, with units, descriptions, dependencies and a content-derived
 instantiation token, and the archive is deterministic.
@@ -26,6 +27,7 @@ import pythonfmu3
 from fmu_kit.fmi3_vars import FMI3_TYPE, Var3, fmi3_variables
 from fmu_kit.ports import Core
 from orchestrator import paths
+from orchestrator.export import shim as cshim
 from orchestrator.export.fmi2 import carried, eager_imports
 from orchestrator.export.model_description import common_elements, content_guid, variability
 from orchestrator.export.models import select_cores
@@ -134,10 +136,17 @@ def model_description3(core: type[Core], token: str) -> bytes:
 
 
 def _binaries3(model: str) -> Iterable[tuple[str, Path]]:
+    """pythonfmu3's binaries; on x86_64-linux behind the FMI 3 C shim of
+    :mod:`orchestrator.export.shim` (when it compiles), as for the FMI 2 build."""
     src = Path(pythonfmu3.__file__).parent / "resources" / "binaries"
+    shim, _ = cshim.shim_library(3)
     for platform, ext in PLATFORMS:
         for f in sorted((src / platform).glob(f"*{ext}")):
-            yield f"binaries/{platform}/{model}{ext}", f
+            if platform == "x86_64-linux" and shim is not None:
+                yield f"binaries/{platform}/{cshim.PYTHONFMU3_LIB}", f
+                yield f"binaries/{platform}/{model}{ext}", shim
+            else:
+                yield f"binaries/{platform}/{model}{ext}", f
 
 
 def fmu3_contents(core: type[Core]) -> tuple[str, dict[str, bytes]]:
@@ -148,6 +157,10 @@ def fmu3_contents(core: type[Core]) -> tuple[str, dict[str, bytes]]:
     files[f"resources/{module}.py"] = slave_script3(core, prefix, files).encode()
     for arc, f in _binaries3(core.MODEL):
         files[arc] = f.read_bytes()
+    if f"binaries/x86_64-linux/{cshim.PYTHONFMU3_LIB}" in files:
+        needs = cshim.python_needs()
+        assert needs is not None  # the shim compiles only for a Python with a shared libpython
+        files[cshim.CONFIG] = needs.text().encode()
     token = content_guid(model_description3(core, "{token}"), files)
     files["modelDescription.xml"] = model_description3(core, token)
     return token, files

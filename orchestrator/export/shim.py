@@ -1,10 +1,12 @@
-"""The linux64 FMU binary for hosts without Python: a C shim in front of pythonfmu's library.
+"""The linux FMU binary for hosts without Python: a C shim in front of pythonfmu's library.
 
-``mdof build`` compiles ``c/fmi2_shim.c`` once (cached by the hash of its source, flags and
+``mdof build`` compiles ``c/fmi2_shim.c`` once (cached by the hash of its sources, flags and
 headers) and installs it as ``binaries/linux64/<model>.so``; pythonfmu's own library goes next to
 it as ``binaries/linux64/libpythonfmu-export.so``, and ``resources/mdof_python.txt`` names the
-Python the FMU needs (version, libpython, the build environment's python). How the shim works and
-why: ``docs/hosts.md``.
+Python the FMU needs (version, libpython, the build environment's python). ``mdof build3`` does
+the same with ``c/fmi3_shim.c`` and pythonfmu3: ``binaries/x86_64-linux/<model>.so`` and
+``binaries/x86_64-linux/libpythonfmu3-export.so``. Both shims share ``c/python_embed.h``. How
+the shims work and why: ``docs/hosts.md``, ``docs/fmi3.md``.
 
 Without a C compiler, Python headers or a shared libpython, the build falls back to pythonfmu's
 binary alone (the FMU then runs in Python hosts only) and says so.
@@ -25,10 +27,17 @@ import fmpy
 from orchestrator import ccompile
 from orchestrator.errors import MdofError
 
-SOURCE = Path(__file__).resolve().parent / "c" / "fmi2_shim.c"
+C_DIR = Path(__file__).resolve().parent / "c"
+#: the shim's source per FMI major version
+SOURCES = {2: C_DIR / "fmi2_shim.c", 3: C_DIR / "fmi3_shim.c"}
+SOURCE = SOURCES[2]
+COMMON = C_DIR / "python_embed.h"
+#: pythonfmu's (FMI 2) and pythonfmu3's (FMI 3) library, next to the shim in the FMU
 PYTHONFMU_LIB = "libpythonfmu-export.so"
+PYTHONFMU3_LIB = "libpythonfmu3-export.so"
 CONFIG = "resources/mdof_python.txt"
-FLAGS = ("-O2", "-std=gnu11", "-Wall", "-fPIC", "-shared", "-fvisibility=hidden", "-s")
+FLAGS = ("-O2", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-fPIC", "-shared",
+         "-fvisibility=hidden", "-s")
 LIBS = ("-ldl", "-lpthread")
 PACKAGES = ("numpy", "scipy")
 
@@ -80,9 +89,10 @@ def _includes() -> tuple[str, str]:
     return sysconfig.get_paths()["include"], str(Path(fmpy.__file__).parent / "c-code")
 
 
-@functools.lru_cache(maxsize=1)
-def shim_library() -> tuple[Path | None, str]:
-    """(compiled shim, "") or (None, why not); compiled once per source hash, then cached."""
+@functools.lru_cache(maxsize=2)
+def shim_library(fmi: int = 2) -> tuple[Path | None, str]:
+    """(compiled shim, "") or (None, why not) for FMI ``fmi`` (2 or 3); compiled once per hash
+    of its sources, then cached."""
     if sys.platform != "linux" or platform.machine() != "x86_64":
         return None, f"no shim for {sys.platform}/{platform.machine()} (linux64 only)"
     if python_needs() is None:
@@ -95,22 +105,24 @@ def shim_library() -> tuple[Path | None, str]:
         return None, f"no Python.h in {py_inc}"
     extra = [f.read_bytes() for f in (Path(py_inc) / "patchlevel.h",
                                       Path(py_inc) / "cpython" / "initconfig.h",
-                                      *sorted(Path(fmi_inc).glob("fmi2*.h")))]
-    # compiled from a fixed relative name in a temporary folder: no paths in the binary
+                                      *sorted(Path(fmi_inc).glob(f"fmi{fmi}*.h")))]
+    source = SOURCES[fmi]
+    sources = {source.name: source.read_bytes(), COMMON.name: COMMON.read_bytes()}
+    # compiled from fixed relative names in a temporary folder: no paths in the binary
     try:
-        out = ccompile.shared_library({SOURCE.name: SOURCE.read_bytes()}, SOURCE.name, cc, FLAGS,
-                                      "", includes=[py_inc, fmi_inc], libs=LIBS,
-                                      key_extra=extra)
+        out = ccompile.shared_library(sources, source.name, cc, FLAGS, "",
+                                      includes=[py_inc, fmi_inc], libs=LIBS, key_extra=extra)
     except MdofError as exc:
         return None, str(exc)[:500]
     return out, ""
 
 
-def describe() -> str:
-    """One line for ``mdof build``: which hosts the FMUs run in, and on which Python."""
+def describe(fmi: int = 2) -> str:
+    """One line for ``mdof build`` (``mdof build3``: ``fmi=3``): which hosts the FMUs run in,
+    and on which Python."""
     needs = python_needs()
     py = f"Python {sys.version_info.major}.{sys.version_info.minor} hosts with numpy and scipy"
-    lib, why = shim_library()
+    lib, why = shim_library(fmi)
     if lib is None or needs is None:
         return f"they run in {py} only ({why})"
     return (f"they run in {py}, and in hosts without Python on {needs.libpython} started as "

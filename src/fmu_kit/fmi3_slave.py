@@ -46,10 +46,17 @@ def _finalize_early(resources: str | None, model: str) -> None:
     numpy and scipy are loaded, finalizes while they are intact (it does nothing while an
     instance is still alive, or when the host started Python). The library is opened once more
     with ctypes so that it can never be unloaded before that handler runs.
+
+    Nothing is done when mdof's FMI 3 C shim is the FMU's binary (``mdof build3`` with a C
+    compiler): the shim starts Python itself, so pythonfmu3 never does, and its exit handler
+    calls ``finalizePythonInterpreter()`` before pythonfmu3's static destructors.
     """
     if sys.platform != "linux" or not resources:
         return
-    lib = Path(resources).parent / "binaries" / "x86_64-linux" / f"{model}.so"
+    binaries = Path(resources).parent / "binaries" / "x86_64-linux"
+    if (binaries / "libpythonfmu3-export.so").is_file():
+        return  # mdof's C shim is in front: it starts Python and finalizes pythonfmu3 itself
+    lib = binaries / f"{model}.so"
     if str(lib) in _REGISTERED:
         return
     try:

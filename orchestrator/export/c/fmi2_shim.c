@@ -27,23 +27,11 @@
  *    several FMUs share it, FMI allows calls from any thread, numpy cannot be re-initialized after
  *    Py_Finalize, and the operating system reclaims it at exit (docs/hosts.md).
  */
-#define _GNU_SOURCE 1
-#define PY_SSIZE_T_CLEAN
-#include <Python.h> /* types and PyConfig layout only: every Python function is found by dlsym */
-
-#include <ctype.h>
-#include <dlfcn.h>
-#include <limits.h>
-#include <pthread.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
-#include <unistd.h>
+#include "python_embed.h"
 
 #include "fmi2Functions.h"
 
 #define PYTHONFMU_LIB "libpythonfmu-export.so"
-#define CONFIG_FILE "mdof_python.txt"
 
 /* The fmi2 functions that pythonfmu 0.7 exports and that are forwarded as they are. */
 #define FORWARDED(X)                                                                           \
@@ -108,231 +96,14 @@ static struct {
 #undef FIELD
     fmi2InstantiateTYPE *fmi2Instantiate;
     fmi2FreeInstanceTYPE *fmi2FreeInstance;
-    void (*finalizePythonInterpreter)(void);
 } P;
 
-/* the Python C API functions the shim calls */
-static struct {
-    __typeof__(&Py_IsInitialized) IsInitialized;
-    __typeof__(&Py_GetVersion) GetVersion;
-    __typeof__(&PyConfig_InitIsolatedConfig) ConfigInitIsolated;
-    __typeof__(&PyConfig_SetBytesString) ConfigSetBytesString;
-    __typeof__(&PyConfig_Clear) ConfigClear;
-    __typeof__(&Py_InitializeFromConfig) InitializeFromConfig;
-    __typeof__(&PyStatus_Exception) StatusException;
-    __typeof__(&PyEval_SaveThread) SaveThread;
-    __typeof__(&PyEval_RestoreThread) RestoreThread;
-    __typeof__(&PyGILState_Ensure) GILStateEnsure;
-    __typeof__(&PyThreadState_Clear) ThreadStateClear;
-    __typeof__(&PyThreadState_DeleteCurrent) ThreadStateDeleteCurrent;
-} Py;
-
-static pthread_mutex_t load_lock = PTHREAD_MUTEX_INITIALIZER;
-static void *pythonfmu;   /* pythonfmu's library */
-static int loaded;        /* pythonfmu's library is loaded and P is complete */
-static int owned;         /* this shim initialized the interpreter */
-static pthread_key_t thread_key;
-
-typedef struct {
-    PyThreadState *ts;
-} ThreadSlot;
-static ThreadSlot init_thread_slot; /* marks the thread that initialized Python (keeps its own) */
-
-/* ---------------------------------------------------------------------------------------- */
-/* One Python thread state per host thread, while the shim owns the interpreter.             */
-
-static void thread_exit(void *p) {
-    ThreadSlot *s = p;
-    if (s == &init_thread_slot) return;
-    /* Not PyGILState_Release: glibc may already have cleared Python's own thread-specific key
-     * (it clears every key of an exiting thread in one pass), and Release would then abort. */
-    Py.RestoreThread(s->ts);
-    Py.ThreadStateClear(s->ts);
-    Py.ThreadStateDeleteCurrent(); /* also releases the GIL */
-    free(s);
-}
-
-static void ensure_thread(void) {
-    if (!owned || pthread_getspecific(thread_key)) return;
-    ThreadSlot *s = malloc(sizeof *s);
-    if (!s) return; /* pythonfmu's own PyGILState_Ensure still works, just slower */
-    Py.GILStateEnsure(); /* a new thread state, bound to this thread (its counter stays at 1) */
-    s->ts = Py.SaveThread();
-    pthread_setspecific(thread_key, s);
-}
-
-static void at_exit(void) { /* at exit(), or when the host dlcloses this shim */
-    if (P.finalizePythonInterpreter) P.finalizePythonInterpreter();
-    if (pythonfmu && !owned) {
-        dlclose(pythonfmu);
-        pythonfmu = NULL;
-        memset(&P, 0, sizeof P);
-        loaded = 0;
-    }
-}
-
-/* This shim's own file name (dladdr on a static function: no interposition). */
-static const char *own_path(void) {
-    Dl_info info;
-    return dladdr((void *)&own_path, &info) ? info.dli_fname : NULL;
-}
-
-/* ---------------------------------------------------------------------------------------- */
-/* Loading                                                                                   */
-
-typedef struct {
-    char python[64], libpython[PATH_MAX], executable[PATH_MAX];
-} Config;
-
-/* "file:///a/b%20c/resources/" -> "/a/b c/resources" */
-static int uri_to_path(const char *uri, char *out, size_t n) {
-    if (!uri) return -1;
-    if (strncmp(uri, "file://localhost/", 17) == 0) uri += 16;
-    else if (strncmp(uri, "file://", 7) == 0) uri += 7;
-    else if (strncmp(uri, "file:", 5) == 0) uri += 5;
-    size_t j = 0;
-    for (const char *p = uri; *p && j + 1 < n; p++) {
-        if (p[0] == '%' && isxdigit((unsigned char)p[1]) && isxdigit((unsigned char)p[2])) {
-            char hex[3] = {p[1], p[2], 0};
-            out[j++] = (char)strtol(hex, NULL, 16);
-            p += 2;
-        } else {
-            out[j++] = *p;
-        }
-    }
-    while (j > 1 && out[j - 1] == '/') j--;
-    out[j] = 0;
-    return j ? 0 : -1;
-}
-
-static void trim(char *s) {
-    size_t n = strlen(s);
-    while (n && isspace((unsigned char)s[n - 1])) s[--n] = 0;
-    size_t i = 0;
-    while (s[i] && isspace((unsigned char)s[i])) i++;
-    memmove(s, s + i, n - i + 1);
-}
-
-static int read_config(const char *resources, Config *cfg, char *err, size_t en) {
-    char path[PATH_MAX + 32], line[PATH_MAX + 64];
-    snprintf(path, sizeof path, "%s/%s", resources, CONFIG_FILE);
-    FILE *f = fopen(path, "r");
-    if (!f) {
-        snprintf(err, en, "cannot read %s", path);
-        return -1;
-    }
-    memset(cfg, 0, sizeof *cfg);
-    while (fgets(line, sizeof line, f)) {
-        char *eq = strchr(line, '=');
-        if (line[0] == '#' || !eq) continue;
-        *eq = 0;
-        char *key = line, *val = eq + 1;
-        trim(key);
-        trim(val);
-        if (strcmp(key, "python") == 0) snprintf(cfg->python, sizeof cfg->python, "%s", val);
-        else if (strcmp(key, "libpython") == 0) snprintf(cfg->libpython, sizeof cfg->libpython, "%s", val);
-        else if (strcmp(key, "executable") == 0) snprintf(cfg->executable, sizeof cfg->executable, "%s", val);
-    }
-    fclose(f);
-    if (!cfg->python[0] || !cfg->libpython[0] || !cfg->executable[0]) {
-        snprintf(err, en, "%s: needs the keys python, libpython and executable", path);
-        return -1;
-    }
-    return 0;
-}
-
-/* "3.11.7" and "3.11.2 (main, ...)" agree on 3.11 */
-static int same_minor(const char *want, const char *have) {
-    int a = -1, b = -1, c = -2, d = -2;
-    return sscanf(want, "%d.%d", &a, &b) == 2 && sscanf(have, "%d.%d", &c, &d) == 2 && a == c &&
-           b == d;
-}
-
-static int resolve_python(void *lib, char *err, size_t en) {
-#define RESOLVE(field, name)                                                                  \
-    if (!(*(void **)&Py.field = dlsym(lib, #name))) {                                          \
-        snprintf(err, en, "Python C API function %s not found", #name);                        \
-        return -1;                                                                             \
-    }
-    RESOLVE(IsInitialized, Py_IsInitialized)
-    RESOLVE(GetVersion, Py_GetVersion)
-    RESOLVE(ConfigInitIsolated, PyConfig_InitIsolatedConfig)
-    RESOLVE(ConfigSetBytesString, PyConfig_SetBytesString)
-    RESOLVE(ConfigClear, PyConfig_Clear)
-    RESOLVE(InitializeFromConfig, Py_InitializeFromConfig)
-    RESOLVE(StatusException, PyStatus_Exception)
-    RESOLVE(SaveThread, PyEval_SaveThread)
-    RESOLVE(RestoreThread, PyEval_RestoreThread)
-    RESOLVE(GILStateEnsure, PyGILState_Ensure)
-    RESOLVE(ThreadStateClear, PyThreadState_Clear)
-    RESOLVE(ThreadStateDeleteCurrent, PyThreadState_DeleteCurrent)
-#undef RESOLVE
-    return 0;
-}
-
-#define REPOINT "; if that environment moved, set libpython and executable in the FMU's " \
-    "resources/mdof_python.txt to its new place, or rebuild the FMU (docs/hosts.md)"
-
-static int start_python(const Config *cfg, char *err, size_t en) {
-    void *lib = RTLD_DEFAULT;
-    if (!dlsym(RTLD_DEFAULT, "Py_IsInitialized")) { /* a host without Python */
-        lib = dlopen(cfg->libpython, RTLD_NOW | RTLD_GLOBAL);
-        if (!lib) {
-            snprintf(err, en, "this FMU needs Python %s: %s" REPOINT, cfg->python, dlerror());
-            return -1;
-        }
-        if (access(cfg->executable, X_OK) != 0) { /* the build environment is gone */
-            snprintf(err, en, "this FMU needs the Python environment of its build: %s not found"
-                     REPOINT, cfg->executable);
-            return -1;
-        }
-    }
-    if (resolve_python(lib, err, en)) return -1;
-    if (!same_minor(cfg->python, Py.GetVersion())) {
-        snprintf(err, en, "this FMU needs Python %s, the process has Python %s", cfg->python,
-                 Py.GetVersion());
-        return -1;
-    }
-    if (Py.IsInitialized()) return 0;
-
-    PyConfig config;
-    Py.ConfigInitIsolated(&config);
-    PyStatus st = Py.ConfigSetBytesString(&config, &config.program_name, cfg->executable);
-    if (!Py.StatusException(st)) st = Py.InitializeFromConfig(&config);
-    Py.ConfigClear(&config);
-    if (Py.StatusException(st)) {
-        snprintf(err, en, "Python %s (%s) failed to start: %s", cfg->python, cfg->executable,
-                 st.err_msg ? st.err_msg : "unknown error");
-        return -1;
-    }
-    pthread_key_create(&thread_key, thread_exit);
-    pthread_setspecific(thread_key, &init_thread_slot);
-    Py.SaveThread(); /* the init thread keeps its thread state; the GIL is free */
-    owned = 1;
-    const char *self = own_path(); /* pin: thread_exit must outlive any dlclose of the host */
-    if (!self || !dlopen(self, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE)) {
-        snprintf(err, en, "cannot pin the FMU binary: %s", dlerror());
-        return -1;
-    }
-    return 0;
-}
+static void forget_functions(void) { memset(&P, 0, sizeof P); }
 
 static int load_pythonfmu(char *err, size_t en) {
     char path[PATH_MAX];
-    const char *self = own_path();
-    if (!self) {
-        snprintf(err, en, "dladdr cannot locate the FMU binary");
-        return -1;
-    }
-    snprintf(path, sizeof path, "%s", self);
-    char *slash = strrchr(path, '/');
-    snprintf(slash ? slash + 1 : path, sizeof path - (size_t)(slash ? slash + 1 - path : 0), "%s",
-             PYTHONFMU_LIB);
-    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL | (owned ? RTLD_NODELETE : 0));
-    if (!lib) {
-        snprintf(err, en, "cannot load pythonfmu's library: %s", dlerror());
-        return -1;
-    }
+    void *lib = open_pythonfmu(PYTHONFMU_LIB, path, sizeof path, err, en);
+    if (!lib) return -1;
 #define LOAD(name, params, args)                                                              \
     if (!(*(void **)&P.name = dlsym(lib, #name))) {                                            \
         snprintf(err, en, "%s: missing %s", path, #name);                                      \
@@ -343,21 +114,14 @@ static int load_pythonfmu(char *err, size_t en) {
     LOAD(fmi2Instantiate, , )
     LOAD(fmi2FreeInstance, , )
 #undef LOAD
-    *(void **)&P.finalizePythonInterpreter = dlsym(lib, "finalizePythonInterpreter");
+    *(void **)&finalize_python_interpreter = dlsym(lib, "finalizePythonInterpreter");
     pythonfmu = lib;
     atexit(at_exit); /* runs before lib's static destructors (loading succeeds once per shim) */
     return 0;
 }
 
 static int load(fmi2String resource_uri, char *err, size_t en) {
-    char resources[PATH_MAX];
-    Config cfg;
-    if (uri_to_path(resource_uri, resources, sizeof resources)) {
-        snprintf(err, en, "unusable fmuResourceLocation '%s'", resource_uri ? resource_uri : "(null)");
-        return -1;
-    }
-    if (read_config(resources, &cfg, err, en) || start_python(&cfg, err, en)) return -1;
-    return load_pythonfmu(err, en);
+    return find_python(resource_uri, 1, err, en) || load_pythonfmu(err, en);
 }
 
 /* ---------------------------------------------------------------------------------------- */
