@@ -6,10 +6,12 @@ build run by the same master (bit-identical results), and the port declarations.
 
 from __future__ import annotations
 
+import ctypes
 import os
+import platform
+import re
 import subprocess
 import sys
-import sysconfig
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -17,6 +19,7 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
+import pythonfmu3
 from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
@@ -25,8 +28,11 @@ from orchestrator.cosim import scenario as sc
 from orchestrator.cosim.master import run
 from orchestrator.cosim.resolve import as_fmi3
 from orchestrator.errors import MdofError
+from orchestrator.export import shim as cshim
 from orchestrator.export.fmi3 import build_fmu3, slave_module3
 from orchestrator.export.models import all_cores
+from orchestrator.host.archive import load as load_archive
+from orchestrator.host.fmi3 import Instance3
 from structure_fmu.structure import K_SI
 
 CORES = all_cores()
@@ -129,42 +135,121 @@ def c_host3(tmp_path_factory) -> Path:
     return exe
 
 
-def _python_env() -> dict[str, str]:
-    """A clean environment in which libpython is loaded before the FMU (see docs/fmi3.md)."""
-    libdir = sysconfig.get_config_var("LIBDIR")
-    lib = Path(libdir) / sysconfig.get_config_var("INSTSONAME")
-    return {"PATH": "/usr/bin:/bin", "LD_PRELOAD": str(lib), "PYTHONHOME": sys.base_prefix,
-            "PYTHONPATH": sysconfig.get_paths()["purelib"]}
+#: a host without Python: no LD_PRELOAD, no PYTHON* variables (the FMI 3 shim loads libpython)
+CLEAN_ENV = {"PATH": "/usr/bin:/bin"}
+
+
+def _master_run(path: Path, in_names: list[str], amps: list[float], out_names: list[str]
+                ) -> dict[str, np.ndarray]:
+    """The same FMU, the same input sequences, two instances stepped by our master's FMI 3
+    instance class (orchestrator.host.fmi3.Instance3, its hot-path calls), in this process."""
+    arch = load_archive(path)
+    insts = {n: Instance3(f"master_{n}", arch) for n in ("a", "b")}
+    out = {}
+    try:
+        for inst in insts.values():
+            inst.enter_initialization(0.0)
+            inst.exit_initialization()
+        for n, inst in insts.items():
+            scale = 1.0 if n == "a" else -0.5
+            ivr = (ctypes.c_uint32 * max(len(in_names), 1))(*[inst.vars[x].vr for x in in_names])
+            ovr = (ctypes.c_uint32 * len(out_names))(*[inst.vars[x].vr for x in out_names])
+            u, y = (ctypes.c_double * max(len(in_names), 1))(), (ctypes.c_double * len(out_names))()
+            i = np.arange(1, len(in_names) + 1)
+            for k in range(STEPS):
+                if in_names:
+                    u[:len(in_names)] = list(scale * np.array(amps) * np.sin(0.05 * (k + 1) * i))
+                    assert inst.set_real(inst.c, ivr, len(in_names), u) == 0
+                assert inst.do_step(inst.c, k * H, H) == 0
+                assert inst.get_real(inst.c, ovr, len(out_names), y) == 0
+            out[n] = np.array(y[:])
+    finally:
+        for inst in insts.values():
+            inst.free()
+    return out
 
 
 @pytest.mark.parametrize("model", MODELS)
-def test_c_fmi3_host_runs_two_instances_and_restores_state(fmu3_dir, c_host3, tmp_path, model):
+def test_c_fmi3_host_without_python_runs_two_instances_and_restores_state(
+        fmu3_dir, c_host3, tmp_path, model):
+    """The gcc-built FMI 3 host, under env -i PATH=/usr/bin:/bin (no libpython preloaded: the
+    FMU's C shim loads and starts Python), runs every FMI 3 FMU: its outputs equal our master's
+    run of the same FMU bit for bit, and the core stepped directly in Python."""
     core = next(c for c in CORES if c.MODEL == model)
     path = fmu3_dir / f"{model}.fmu"
     md = read_model_description(str(path))
     unzip = extract(str(path), unzipdir=str(tmp_path / "fmu"))
     ports = {p.name: p for p in core.ports()}
-    in_vrs, amps, out_vrs, n_out = [], [], [], 0
+    in_vrs, amps, out_vrs, in_names, out_names = [], [], [], [], []
     for v in fmi3_variables(core.ports()):
+        names = element_names(v.name, v.shape)
         if v.first.causality == "input" and v.first.type == "Real":
             in_vrs += [v.vr] * v.size
-            amps += [_amplitude(ports[n].unit) for n in element_names(v.name, v.shape)]
+            in_names += names
+            amps += [_amplitude(ports[n].unit) for n in names]
         elif v.first.causality == "output" and v.first.type == "Real":
             out_vrs.append(v.vr)
-            n_out += v.size
+            out_names += names
     lst = lambda xs: ",".join(map(str, xs)) or "-"  # noqa: E731
     proc = subprocess.run(
         [str(c_host3), str(Path(unzip, "binaries", "x86_64-linux", f"{model}.so")),
          str(Path(unzip, "resources")), md.guid, str(STEPS), repr(H), lst(in_vrs), lst(amps),
-         lst(out_vrs), str(n_out)],
-        env=_python_env(), capture_output=True, text=True, timeout=120)
+         lst(out_vrs), str(len(out_names))],
+        env=CLEAN_ENV, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
     lines = dict(line.split(" ", 1) for line in proc.stdout.strip().splitlines())
+    master = _master_run(path, in_names, amps, out_names)
     for inst, scale in (("a", 1.0), ("b", -0.5)):
         got = np.array(lines[inst].split(), dtype=float)
+        assert np.array_equal(got, master[inst]), (inst, got, master[inst])
         ref = _reference(core, np.array(amps), scale)
         assert got.shape == ref.shape
         assert np.allclose(got, ref, rtol=1e-12, atol=1e-300), (inst, got, ref)
+    if model in ("Frame", "GroundMotion"):
+        assert np.abs(master["a"]).max() > 0  # the comparison is not vacuous
+
+
+def test_fmi3_shim_names_a_moved_python(fmu3_dir, c_host3, tmp_path):
+    """A wrong libpython in resources/mdof_python.txt: fmi3InstantiateCoSimulation returns
+    NULL, and the message, logged through the host's callback, names the path."""
+    path = fmu3_dir / "Frame.fmu"
+    md = read_model_description(str(path))
+    unzip = Path(extract(str(path), unzipdir=str(tmp_path / "fmu")))
+    cfg = unzip / cshim.CONFIG
+    cfg.write_text(re.sub(r"(?m)^libpython = .*$", "libpython = /nonexistent/libpython.so",
+                          cfg.read_text()))
+    proc = subprocess.run(
+        [str(c_host3), str(unzip / "binaries" / "x86_64-linux" / "Frame.so"),
+         str(unzip / "resources"), md.guid, "1", repr(H), "-", "-", "8", "3"],
+        env=CLEAN_ENV, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 5, (proc.returncode, proc.stderr)
+    assert "logStatusFatal" in proc.stderr and "/nonexistent/libpython.so" in proc.stderr
+    assert f"needs Python {platform.python_version()}" in proc.stderr
+
+
+def test_fmi3_shim_links_no_python_and_compiles_warning_free(tmp_path, fmu3_dir):
+    """Both shims compile with -Werror under the build's flags (C99, -Wall -Wextra
+    -pedantic); the FMI 3 one links no Python, exports every fmi3 function pythonfmu3 does, and
+    is the binary of every FMI 3 FMU, with pythonfmu3's library and the Python it needs."""
+    inc = [a for i in cshim._includes() for a in ("-I", i)]
+    for src in cshim.SOURCES.values():
+        subprocess.run(["gcc", *cshim.FLAGS, "-Werror", *inc, "-o", str(tmp_path / "s.so"),
+                        str(src), *cshim.LIBS], check=True, capture_output=True)
+    lib, why = cshim.shim_library(3)
+    assert lib is not None, why
+    nm = lambda f, *o: subprocess.run(["nm", "-D", *o, str(f)], capture_output=True,  # noqa: E731
+                                      text=True, check=True).stdout
+    undefined = nm(lib, "--undefined-only")
+    assert "fmi3" not in undefined and not re.search(r"\bPy", undefined), undefined
+    theirs = Path(pythonfmu3.__file__).parent / "resources" / "binaries" / "x86_64-linux"
+    want = set(re.findall(r"\b(fmi3\w+)", nm(next(theirs.glob("*.so")), "--defined-only")))
+    assert len(want) > 70 and want == set(re.findall(r"\b(fmi3\w+)", nm(lib, "--defined-only")))
+    with zipfile.ZipFile(fmu3_dir / "Frame.fmu") as z:
+        assert z.read("binaries/x86_64-linux/Frame.so") == lib.read_bytes()
+        assert z.read(f"binaries/x86_64-linux/{cshim.PYTHONFMU3_LIB}") == \
+            next(theirs.glob("*.so")).read_bytes()
+        text = z.read(cshim.CONFIG).decode()
+    assert f"python = {platform.python_version()}" in text
 
 
 def test_fmi3_fmus_free_and_exit_cleanly_in_python(fmu3_dir):
