@@ -28,8 +28,11 @@ def test_wheel_in_a_fresh_venv_builds_and_runs(tmp_path):
     work = tmp_path / "work"  # no source tree around: FMUs go to ./fmus
     work.mkdir()
     mdof = str(venv / "bin" / "mdof")
-    _run([mdof, "build"], work)
+    built = _run([mdof, "build"], work).stdout
     assert len(list((work / "fmus").glob("*.fmu"))) == 12
+    # the C shims compiled from the wheel's sources (c/*.c and c/python_embed.h)
+    assert "hosts without Python on" in built, built[-500:]
+    assert "hosts without Python on" in _run([mdof, "build3", "Frame"], work).stdout
     _run([mdof, "run", "uncontrolled", "--set", "experiment.stop=0.5", "--out", "r"], work)
     rows = (work / "r" / "results.csv").read_text().splitlines()
     assert len(rows) == 1 + 501
