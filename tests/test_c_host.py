@@ -143,8 +143,11 @@ def test_shim_links_no_python_and_compiles_deterministically(tmp_path, monkeypat
         assert lib is not None, why
         assert str(lib).startswith(str(tmp_path / sub))
         libs.append(lib.read_bytes())
+        lib3, why = cshim.shim_library(3)  # the FMI 3 shim too (tests/test_fmi3.py runs it)
+        assert lib3 is not None, why
+        libs.append(lib3.read_bytes())
     cshim.shim_library.cache_clear()
-    assert libs[0] == libs[1]
+    assert libs[0] == libs[2] and libs[1] == libs[3] and libs[0] != libs[1]
     nm = subprocess.run(["nm", "-D", "--undefined-only", str(lib)], capture_output=True,
                         text=True, check=True).stdout
     assert "fmi2" not in nm and not re.search(r"\bPy", nm), nm
