@@ -180,3 +180,29 @@ def as_native(s: Scenario, fmi3_build: bool = False, dest: Path | None = None) -
         comp.fmu = str(native_fmu(s, name, model, comp.parameters, comp.step_multiple,
                                   fmi3_build, dest))
     return out
+
+
+def check_core_parameters(s: Scenario) -> None:
+    """Each component built from this tree's cores, made with its parameters: a value its core
+    refuses (the frame's rules of M, C, K, a record that does not read) is an MdofError naming
+    the component, for commands that do not run the FMUs (``mdof export-ssp``) as for those
+    that do."""
+    from orchestrator.cosim.scenario import file_parameter
+
+    for name, comp in s.components.items():
+        cls = core_of(comp.fmu, s.base_dir)
+        if cls is None:
+            continue
+        types = {p.name: p.type for p in cls.ports()}
+        params = {}
+        for k, v in comp.parameters.items():
+            if types.get(k) == "Real" and isinstance(v, int | float) and not isinstance(v, bool):
+                v = float(v)
+            elif types.get(k) == "String":
+                f = file_parameter(v, s.base_dir)
+                v = str(f) if f is not None else v
+            params[k] = v
+        try:
+            cls(params, start_time=s.start)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise MdofError(f"{s.name}: components.{name}: {exc}") from None

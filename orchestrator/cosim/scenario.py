@@ -307,6 +307,10 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
         why = damping_conflict(comp.parameters)
         if why:
             raise MdofError(f"{where}: components.{cname}: {why}")
+        for k, v in comp.parameters.items():  # the hosts' rule, for analyze and export-ssp too
+            if isinstance(v, float) and not math.isfinite(v):
+                raise MdofError(f"{where}: components.{cname}.parameters: {cname}.{k} = {v}: a "
+                                "parameter must be a finite number")
     n_steps = multiple_of(stop - start, step)
     if n_steps is None or n_steps < 1:
         raise MdofError(f"{where}: experiment: stop - start = {stop - start:g} s must be a whole "

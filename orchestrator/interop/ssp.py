@@ -29,7 +29,7 @@ from xml.etree.ElementTree import Element, SubElement, indent, register_namespac
 
 from fmu_kit.units import UNITS
 from orchestrator.cosim import scenario as sc
-from orchestrator.cosim.resolve import model_of, native_fmu, resolve_fmu
+from orchestrator.cosim.resolve import check_core_parameters, model_of, native_fmu, resolve_fmu
 from orchestrator.errors import MdofError
 from orchestrator.host.archive import model_description, write_archive
 from orchestrator.host.base import fmt
@@ -328,6 +328,7 @@ def export_ssp(scenario: str | Path | sc.Scenario, out: str | Path,
         raise MdofError(f"{scenario.name}: a resolved Scenario takes no overrides: give the "
                         "scenario's name, path or data with them")
     s = scenario if isinstance(scenario, sc.Scenario) else sc.load(scenario, overrides)
+    check_core_parameters(s)  # what the FMUs would refuse at instantiation, refused now
     comps, conns, delays, feedthrough, warnings = plan_export(s, native)
     if libcosim:
         _check_libcosim(s, comps, conns)
