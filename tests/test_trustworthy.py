@@ -390,7 +390,7 @@ def test_time_grids_no_run_can_take_are_refused(capsys, value, fragment):
     (["run", "--realtime", "2"], "--realtime needs a scenario"),
     (["study", "ioc", "--table", "--qr", "5e4"], "--qr is for the Fig. 5-11 study, not --table"),
     (["sweep", "--out", "x"], "--out needs a sweep"),
-    (["study", "ioc", "--set", "frame.nope=1"], "ioc-open-35ms: components.frame.parameters: frame (Frame.fmu) has no variable"),
+    (["study", "ioc", "--set", "frame.nope=1"], "frame (Frame.fmu) has no variable 'nope'"),
 ])
 def test_options_a_mode_would_ignore_are_refused(capsys, tmp_path, monkeypatch, fmu_dir, argv,
                                                  fragment):
