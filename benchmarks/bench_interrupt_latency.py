@@ -1,7 +1,7 @@
 """How fast a signal ends a paced wait (``mdof run --realtime``), in two figures.
 
 1. The Python pacer alone: a wait of 10 s, the interrupt flag set from a timer thread after
-   0.1 s; the time from the flag to the wait's return, over N waits (ms: mean, max).
+   0.1 s (+ i x 1.7 ms); the time from the flag to the wait's return, over N waits (ms: mean, max).
 2. The command: ``mdof run uncontrolled --realtime 1e-5`` (each step waits 100 s), SIGTERM once
    it is in the wait; the time from the signal to the process's exit, which includes writing
    results.csv, summary.json, run.json and the plot (s).
@@ -25,12 +25,12 @@ from orchestrator.cosim.realtime import Pacer
 
 def pacer_latency(n: int) -> list[float]:
     out = []
-    for _ in range(n):
+    for _ in range(n):  # the flag at 100 ms + 0..n x 1.7 ms: every phase of the 20 ms nap
         flag: list[int] = []
         p = Pacer(10.0, 1.0, 2, flag)
         p.wait(0)
         at: list[float] = []
-        threading.Timer(0.1, lambda a=at, f=flag: (a.append(time.perf_counter()),
+        threading.Timer(0.1 + 0.0017 * _, lambda a=at, f=flag: (a.append(time.perf_counter()),
                                                    f.append(15))).start()
         p.wait(1)
         out.append(time.perf_counter() - at[0])
