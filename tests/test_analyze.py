@@ -45,7 +45,9 @@ PHI = ST.modal.shapes
 #: an initial displacement with equal modal amplitudes (all three modes excited)
 X0 = PHI @ np.array([1.0, 1.0, 1.0]) * 1e-3 / np.abs(PHI @ np.ones(3)).max()
 
-CONTROLLED = [n for n in sc.list_scenarios() if not n.startswith("uncontrolled")]
+#: the linear controlled loops (the *-nonlinear-100 ones yield: tests/test_nonlinear_frame.py)
+CONTROLLED = [n for n in sc.list_scenarios()
+              if not n.startswith("uncontrolled") and "nonlinear" not in n]
 WHITE_NOISE = [n for n in sc.list_scenarios() if n.endswith("whitenoise")]
 
 

@@ -297,7 +297,9 @@ def test_white_noise_settings_are_validated(capsys, override, fragment):
 def test_guard_checks_outputs_that_are_not_recorded(capsys, tmp_path):
     code, err = run_cli(capsys, "lqr-1mode-floor1-only", "--set", 'record.variables=["frame.x[1]"]',
                         "--set", "guard.bound=1e3", "--out", str(tmp_path / "o"))
-    assert code == 1 and "tendon.F = " in err and "exceeds the bound 1000" in err, err
+    # the tendon's force or tension (its load-cell output, issue 23), neither one recorded
+    assert code == 1 and ("tendon.F = " in err or "tendon.tension = " in err), err
+    assert "exceeds the bound 1000" in err, err
     assert "diverged: diverged" not in err
 
 

@@ -130,7 +130,8 @@ def test_every_core_is_described():
     for cls in all_cores():
         desc = cls().describe(H)
         assert desc.model == cls.MODEL
-        assert any(k.split()[0] == cls.MODEL for k in CASES), cls.MODEL
+        # NonlinearFrame's is its small-signal linearization, checked in test_nonlinear_frame
+        assert cls.NOT_NATIVE or any(k.split()[0] == cls.MODEL for k in CASES), cls.MODEL
 
 
 def test_a_csv_record_starting_late_is_zero_outside(tmp_path):

@@ -156,7 +156,9 @@ def test_step_event_and_terminate_from_completed_integrator_step(cfmu, tmp_path,
         "logfile": str(log), "step_event_at": 0.2505, "stop_at": 0.8}}}, 1.0, 1e-3,
         ["s.t_step_event", "s.y"]))
     assert r.terminated.startswith("terminated by s at t = 0.8 s")
-    assert r.time[-1] == pytest.approx(0.799, abs=1e-12)
+    # a stop at a communication point records that point's row (docs/master.md, the rule of
+    # CS components too); fmpy's own ME loop ends one row earlier: compared where both have rows
+    assert r.time[-1] == pytest.approx(0.8, abs=1e-12)
     assert sorted(set(r["s.t_step_event"])) == pytest.approx([-1.0, 0.251], abs=1e-12)
     assert r["s.t_step_event"][250] == -1.0 and r["s.t_step_event"][251] == pytest.approx(0.251)
     assert r.model_exchange["s"]["events"]["step"] == 1
@@ -165,7 +167,7 @@ def test_step_event_and_terminate_from_completed_integrator_step(cfmu, tmp_path,
     ref = fmpy.simulate_fmu(str(fmu), fmi_type="ModelExchange", stop_time=1.0,
                             output_interval=1e-3, output=["t_step_event"],
                             start_values={"step_event_at": 0.2505, "stop_at": 0.8})
-    assert ref["time"][-1] == pytest.approx(r.time[-1], abs=1e-12)
+    assert ref["time"][-1] == pytest.approx(r.time[-2], abs=1e-12)
     assert ref["t_step_event"][-1] == pytest.approx(0.251, abs=1e-12)
 
 

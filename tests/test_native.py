@@ -75,8 +75,8 @@ def _both(scenario, sets: list[str]) -> float:
     return _compare(py, nat, f"{getattr(s, 'name', scenario)} {sets}")
 
 
-@pytest.mark.parametrize("name", list_scenarios())
-def test_shipped_scenarios(name, built):
+@pytest.mark.parametrize("name", [n for n in list_scenarios() if "nonlinear" not in n])
+def test_shipped_scenarios(name, built):  # NonlinearFrame refuses --native (its own tests)
     print(f"{name}: {_both(name, ['experiment.stop=1.5']):.2e}")
 
 

@@ -117,7 +117,7 @@ def filter_poles(parts) -> np.ndarray:
     compete with the Frame's as references so that none is taken for a structural mode."""
     others: list[complex] = []
     for p in parts:
-        if p.model != "Frame":
+        if p.model not in STRUCTURES:
             o = p.open_loop_poles()
             others += list(o[(o.imag > 0) & np.isfinite(o)])
     return np.array(others, dtype=complex)

@@ -81,9 +81,14 @@ def _ioc(a: argparse.Namespace) -> int:
 
 
 def _beyond_yield(a: argparse.Namespace) -> int:
-    from orchestrator.study.beyond_yield import SCALES, YIELD_SWEEP, markdown, study
+    from orchestrator.cosim.output import make_folder
+    from orchestrator.cosim.probe import probe
+    from orchestrator.study.beyond_yield import CASES, SCALES, YIELD_SWEEP, markdown, study
 
+    for scn in CASES.values():  # a bad --set: refused before the study
+        probe(scn, list(a.sets))
     out = Path(a.out) if a.out else default_out("study-beyond-yield")
+    make_folder(out)
     scales = tuple(a.scales) if a.scales else SCALES
     drifts = tuple(a.yield_drifts) if a.yield_drifts else YIELD_SWEEP
     result = study(out, scales, a.stop, drifts, list(a.sets))

@@ -162,7 +162,7 @@ def fmu3_contents(core: type[Core]) -> tuple[str, dict[str, bytes]]:
     if f"binaries/x86_64-linux/{cshim.PYTHONFMU3_LIB}" in files:
         needs = cshim.python_needs()
         assert needs is not None  # the shim compiles only for a Python with a shared libpython
-        files[cshim.CONFIG] = needs.text().encode()
+        files[cshim.CONFIG] = needs.text(core.REQUIRES).encode()
     token = content_guid(model_description3(core, "{token}"), files)
     files["modelDescription.xml"] = model_description3(core, token)
     return token, files

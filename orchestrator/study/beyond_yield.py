@@ -111,8 +111,8 @@ def tangent_stability(ratio: float = POST_YIELD_RATIO) -> list[dict[str, Any]]:
             pole = max(a["other_poles"] + a["modes"], key=lambda p: p["rate_per_s"])
             rows.append({"case": case, "yielded": "".join(map(str, pattern)),
                          "stable": a["stable"], "spectral_radius": a["spectral_radius"],
-                         "fastest": a["fastest"]["origin"],
-                         "rate_per_s": a["fastest"]["rate_per_s"],
+                         "least_decaying": a["least_decaying"]["origin"],
+                         "rate_per_s": a["least_decaying"]["rate_per_s"],
                          "frequency_hz": pole.get("frequency_hz")
                          if pole.get("oscillatory", True) else None})
     return rows
@@ -209,6 +209,6 @@ def markdown(result: dict[str, Any]) -> str:
     for r in result["tangent_stability"]:
         f = r["frequency_hz"]
         lines.append(f"| {r['case']} | {r['yielded']} | {'stable' if r['stable'] else 'UNSTABLE'} "
-                     f"| {r['spectral_radius']:.6f} | {r['fastest']} | {r['rate_per_s']:+.3f} | "
+                     f"| {r['spectral_radius']:.6f} | {r['least_decaying']} | {r['rate_per_s']:+.3f} | "
                      f"{'-' if f is None else format(f, '.3f')} |")
     return "\n".join(lines)

@@ -169,15 +169,21 @@ class ActiveTendonCore(Core):
         if np.isfinite(self.stroke_limit) or np.isfinite(self.force_limit) or self.trip:
             raise ValueError("a stroke limit, a force limit or trip_on_limit has no Model "
                              "Exchange form: saturations stay in co-simulation")
-        g = self.gain
-        if self.bandwidth == 0:
+        if self.actuator == "hydraulic":
+            raise ValueError("the hydraulic actuator has no Model Exchange export (its outputs "
+                             "are means over the step, docs/models.md): use actuator = "
+                             "\"kinematic\" or co-simulation")
+        g, (k, kx) = self.gain, self._tension
+        if self.bandwidth == 0:  # stroke = command: F, stroke and tension are feedthrough
             return Continuous(self.MODEL, self.input_names, self.output_names, [],
-                              np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((2, 0)),
-                              np.array([[g], [1.0]]), np.zeros(0), np.zeros(0))
+                              np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((3, 0)),
+                              np.array([[g, 0.0], [1.0, 0.0], [k, kx]]), np.zeros(0),
+                              np.zeros(0))
         w = 2.0 * np.pi * self.bandwidth
         return Continuous(self.MODEL, self.input_names, self.output_names, ["s"],
-                          np.array([[-w]]), np.array([[w]]), np.array([[g], [1.0]]),
-                          np.zeros((2, 1)), np.array([self.s]), np.array([1e-3]), {"s": "m"})
+                          np.array([[-w]]), np.array([[w, 0.0]]), np.array([[g], [1.0], [k]]),
+                          np.array([[0.0, 0.0], [0.0, 0.0], [0.0, kx]]), np.array([self.s]),
+                          np.array([1e-3]), {"s": "m"})
 
     def outputs(self, u: np.ndarray) -> np.ndarray:
         cmd, x1 = _clip(float(u[0]), self.stroke_limit), float(u[1])
