@@ -17,11 +17,23 @@ import functools
 import hashlib
 import importlib.util
 import re
+import threading
 from collections.abc import Iterable
 from pathlib import Path
 
 #: the packages whose modules an FMU carries (third-party packages must be installed)
 OWN = ("fmu_kit", "structure_fmu", "controller_fmu")
+
+
+_AST = threading.Lock()
+
+
+def _parse(text: str, where: str) -> ast.Module:
+    """``ast.parse`` under one lock: CPython 3.11 fails with "SystemError: AST constructor
+    recursion depth mismatch" when two threads convert ASTs at once (a report's stability
+    section runs beside its runs, and both may describe FMUs)."""
+    with _AST:
+        return ast.parse(text, where)
 
 
 def _source(module: str) -> tuple[Path, bool]:
@@ -48,7 +60,7 @@ def imports_of(module: str) -> set[str]:
     path, is_pkg = _source(module)
     package = module if is_pkg else module.rpartition(".")[0]
     out: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    for node in ast.walk(_parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
             out.update(a.name for a in node.names if _own(a.name))
         elif isinstance(node, ast.ImportFrom):
@@ -83,10 +95,11 @@ def closure(roots: Iterable[str]) -> list[str]:
 
 def _package_data(module: str) -> tuple[str, ...]:
     path, _ = _source(module)
-    for node in ast.parse(path.read_text()).body:
+    for node in _parse(path.read_text(), str(path)).body:
         if isinstance(node, ast.Assign) and any(
                 isinstance(t, ast.Name) and t.id == "PACKAGE_DATA" for t in node.targets):
-            return tuple(ast.literal_eval(node.value))
+            with _AST:
+                return tuple(ast.literal_eval(node.value))
     return ()
 
 
@@ -158,7 +171,7 @@ def _edits(source: str, packages: tuple[str, ...], where: str
     def top(name: str) -> bool:
         return name.split(".")[0] in packages
 
-    for node in ast.walk(ast.parse(source, where or "<carried module>")):
+    for node in ast.walk(_parse(source, where or "<carried module>")):
         if isinstance(node, ast.ImportFrom) and not node.level and top(node.module or ""):
             i = node.lineno - 1
             m = re.compile(r"from\s+").match(lines[i], node.col_offset)
