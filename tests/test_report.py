@@ -87,7 +87,7 @@ def test_native_report_equals_the_pythonfmu_report(report, native_report):
     nat = json.loads((native_report[0] / "report.json").read_text())
     assert nat["fmus"] == "native"
     assert 0 <= nat["pythonfmu_native_max_rel_diff"] <= 1e-12
-    assert set(nat["phases_s"]) >= {"self-check", "tables and figures"}
+    assert "tables and figures" in nat["phases_s"] and len(nat["phases_s"]) == 6
     skip = {"fmus", "pythonfmu_native_max_rel_diff", "phases_s"}
     a = dict(_numbers({k: v for k, v in py.items() if k not in skip}))
     b = dict(_numbers({k: v for k, v in nat.items() if k not in skip}))

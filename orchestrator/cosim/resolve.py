@@ -199,7 +199,7 @@ def as_native(s: Scenario, fmi3_build: bool = False) -> Scenario:
         params = _resolved(s, core, comp.parameters)
         h = s.step * comp.step_multiple
         reexport = f"mdof build --native --scenario {s.name} (with your --set overrides)"
-        f2, f3 = native.step_fmus(core, h, reexport, params)
+        f2, f3 = native.step_fmus(core, h, params=params)
         fmu = f3 if fmi3_build else f2
         comp.fmu = str(fmu)
         comp.parameters[FILE_PARAMETER] = str(

@@ -730,19 +730,33 @@ def build_all_native(dest: Path | None = None, only: Iterable[str] | None = None
     return [f for pair in done for f in pair]
 
 
+_CODE: dict[str, bytes] = {}
+
+
+def _code_digest(module: str) -> bytes:
+    """The digest of a core's carried sources, the runtime and this builder; computed once
+    per process (parsing the imports is not free, nor safe beside other threads in 3.11)."""
+    from orchestrator.export.closure import carried_files
+
+    if module not in _CODE:
+        d = hashlib.sha256()
+        for rel, f in carried_files([module]):
+            d.update(rel.encode() + b"\0" + f.read_bytes())
+        for f in sorted(SOURCES.iterdir()):
+            d.update(f.name.encode() + b"\0" + f.read_bytes())
+        d.update(Path(__file__).read_bytes())
+        _CODE[module] = d.digest()
+    return _CODE[module]
+
+
 def export_key(core: type[Core], params: dict[str, Any], h: float, start: float,
                stop: float, full: bool = True) -> str:
     """What an FMU archive depends on: the core's carried sources, the runtime and this
     builder, the parameters of its own description (a file parameter by its content), the step
     and the experiment, and whether it is a full build."""
-    from orchestrator.export.closure import carried_files
 
     d = hashlib.sha256(repr((core.MODEL, h, start, stop, full)).encode())
-    for rel, f in carried_files([core.__module__]):
-        d.update(rel.encode() + b"\0" + f.read_bytes())
-    for f in sorted(SOURCES.iterdir()):
-        d.update(f.name.encode() + b"\0" + f.read_bytes())
-    d.update(Path(__file__).read_bytes())
+    d.update(_code_digest(core.__module__))
     for k in sorted(params):
         v = params[k]
         d.update(f"{k}={v!r}".encode())
@@ -783,14 +797,14 @@ def ensure_native(core: type[Core], params: dict[str, Any] | None, h: float | No
 _STEP_FMUS: dict[tuple, tuple[Path, Path]] = {}
 
 
-def step_fmus(core: type[Core], h: float, reexport: str,
+def step_fmus(core: type[Core], h: float, reexport: str = REEXPORT,
               params: dict[str, Any] | None = None) -> tuple[Path, Path]:
     """The FMI 2 and FMI 3 native FMUs of ``core`` for the step ``h``, in
     fmus/native/step/<export key>/: its own description at the defaults (at ``params`` when
     the defaults cannot be described at ``h``), this machine's binary, no twin reference run.
     Every design point of the model at this step runs on them with its own description file
     (:func:`point_file`); built once (the binary comes from the compile cache)."""
-    memo = (core.MODEL, float(h), reexport)
+    memo = (core.MODEL, float(h))
     got = _STEP_FMUS.get(memo)
     if got is not None and got[0].is_file() and got[1].is_file():
         return got

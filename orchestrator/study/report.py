@@ -408,36 +408,46 @@ def run_json(r: Run) -> dict[str, Any]:
 CHECK_SCENARIO, CHECK_STOP, CHECK_TOL = "ioc-closed-35ms", 5.0, 1e-12
 
 
-def builds_agree(scenario: str = CHECK_SCENARIO, stop: float = CHECK_STOP) -> float:
-    """The largest difference between the pythonfmu and the native run of ``scenario`` (for
-    ``stop`` s), relative to each recorded signal's peak."""
+def builds_agree(scenario: str = CHECK_SCENARIO, stop: float = CHECK_STOP) -> Any:
+    """A callable giving the largest difference between the pythonfmu and the native run of
+    ``scenario`` (for ``stop`` s), relative to each recorded signal's peak. The native FMUs
+    and description files are made now; the two runs happen when it is called (beside the
+    report's runs)."""
+    from orchestrator.cosim.master import fmu_set
     from orchestrator.cosim.master import run as run_scenario
     from orchestrator.cosim.resolve import as_native
 
     s = sc.load(scenario, [f"experiment.stop={stop!r}"])
-    a, b = run_scenario(s, progress=False).frame(), run_scenario(as_native(s),
-                                                                 progress=False).frame()
-    if list(a.columns) != list(b.columns) or len(a) != len(b):
-        return math.inf
-    worst = 0.0
-    for c in a.columns:
-        x, y = a[c].to_numpy(float), b[c].to_numpy(float)
-        peak = float(np.abs(x).max()) if len(x) else 0.0
-        d = float(np.abs(x - y).max()) if len(x) else 0.0
-        worst = max(worst, d / peak if peak > 0 else (0.0 if d == 0 else math.inf))
-    return worst
+    ns = as_native(s)
+    fmu_set(s)  # the pythonfmu FMUs resolved (built if stale) now, not in a thread
+
+    def compare() -> float:
+        a = run_scenario(s, progress=False).frame()
+        b = run_scenario(ns, progress=False).frame()
+        if list(a.columns) != list(b.columns) or len(a) != len(b):
+            return math.inf
+        worst = 0.0
+        for c in a.columns:
+            x, y = a[c].to_numpy(float), b[c].to_numpy(float)
+            peak = float(np.abs(x).max()) if len(x) else 0.0
+            d = float(np.abs(x - y).max()) if len(x) else 0.0
+            worst = max(worst, d / peak if peak > 0 else (0.0 if d == 0 else math.inf))
+        return worst
+
+    return compare
 
 
 def build_report(out: Path, workers: int = 2, progress: bool = True,
                  stop: float | None = None, fmus: str = "pythonfmu") -> dict[str, Any]:
     """Run the experiment set and write report.md, report.html, report.json and PNGs
     (:func:`_build_report`); the runs and the study share one pool of ``workers``."""
+    t0 = time.perf_counter()
     with sw.shared_pool(workers):
-        return _build_report(out, workers, progress, stop, fmus)
+        return _build_report(out, workers, progress, stop, fmus, t0)
 
 
 def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
-                  fmus: str) -> dict[str, Any]:
+                  fmus: str, t0: float) -> dict[str, Any]:
     """Run the experiment set and write report.md, report.html, report.json and PNGs.
 
     ``fmus``: the FMU build every run and the study use (``pythonfmu`` or ``native``: each
@@ -450,7 +460,6 @@ def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
     machinery, not the report's numbers.
     """
 
-    t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
 
     def say(msg: str) -> None:
@@ -462,8 +471,9 @@ def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
             + measurement.jobs())  # the shipped calibrated frame, not re-calibrated here
     short = () if stop is None else (f"experiment.stop={stop!r}",)
     jobs = [(n, (*o, *short), lbl) for n, o, lbl in jobs]
-    phases: dict[str, float] = {}
+    phases: dict[str, float] = {"worker pool start": round(time.perf_counter() - t0, 3)}
     mark = [time.perf_counter()]
+    say(f"worker pool start: {phases['worker pool start']:.1f} s")
 
     def phase(name: str) -> None:
         now = time.perf_counter()
@@ -472,22 +482,31 @@ def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
         say(f"{name}: {phases[name]:.1f} s")
 
     agree = None
-    if fmus == "native":
-        say(f"self-check: {CHECK_SCENARIO} for {CHECK_STOP:g} s on the pythonfmu and the native "
-            "FMUs")
-        agree = builds_agree()
-        say(f"pythonfmu vs native: largest difference {agree:.2e} of each peak "
-            f"(limit {CHECK_TOL:g})")
-        if not agree <= CHECK_TOL:
-            raise MdofError(f"the native FMUs differ from the pythonfmu FMUs by {agree:.3g} of a "
-                            f"peak in {CHECK_SCENARIO} (limit {CHECK_TOL:g}): report not written")
-        phase("self-check")
-    say(f"running {len(jobs)} scenarios on {workers} processes ({fmus} FMUs)")
-    with ThreadPoolExecutor(1) as pool:  # the analysis needs no run: beside the runs
+    check = builds_agree() if fmus == "native" else None
+    if fmus == "native":  # every run's native FMUs made here, before the threads start
+        from orchestrator.cosim.resolve import as_native
+
+        for n, o, _ in jobs:
+            as_native(sc.load(n, list(o)))
+        phase("native FMUs and description files")
+    say(f"running {len(jobs)} scenarios on {workers} processes ({fmus} FMUs)"
+        + (f"; beside them the self-check: {CHECK_SCENARIO} for {CHECK_STOP:g} s on the "
+           "pythonfmu and the native FMUs" if check else ""))
+    with ThreadPoolExecutor(2) as pool:  # the analysis and the check need no run: beside them
         stability = pool.submit(stability_section, out)
+        checked = pool.submit(check) if check else None
         runs = run_all(jobs, workers, out / "runs", fmus)
         phase(f"{len(jobs)} runs")
         stability_md = stability.result()
+        if checked is not None:
+            agree = checked.result()
+            say(f"pythonfmu vs native: largest difference {agree:.2e} of each peak "
+                f"(limit {CHECK_TOL:g})")
+            if not agree <= CHECK_TOL:
+                raise MdofError(f"the native FMUs differ from the pythonfmu FMUs by {agree:.3g} "
+                                f"of a peak in {CHECK_SCENARIO} (limit {CHECK_TOL:g}): report "
+                                "not written")
+        phase("stability section and self-check (beside the runs)")
     ec = runs[:len(EL_CENTRO)]
     demos = runs[len(EL_CENTRO):len(EL_CENTRO) + len(DEMOS)]
     wn = runs[len(EL_CENTRO) + len(DEMOS):len(EL_CENTRO) + len(DEMOS) + len(WHITE_NOISE)]
