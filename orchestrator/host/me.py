@@ -101,6 +101,23 @@ class MeStepper:
     def step_outcome(self, status: int, flagged: bool) -> int:
         return status  # do_step already maps FMI 3's terminate request
 
+    # the FMI version's own steps (Instance2 / Instance3, next in the MRO), then the ME part
+    def typed_io(self, kind: str, names: list[str], store: str):
+        return _discrete_set(self, kind, super().typed_io(kind, names, store))  # type: ignore[misc]
+
+    def enter_initialization(self, start: float) -> None:
+        self._enter_init_time(start)
+        super().enter_initialization(start)  # type: ignore[misc]
+
+    def exit_initialization(self) -> None:
+        super().exit_initialization()  # type: ignore[misc]
+        self._after_exit_init()
+
+    def reset(self) -> None:
+        super().reset()  # type: ignore[misc]
+        self._set_plans.clear()
+        self._zero_stats()
+
     def _me_setup(self) -> None:
         md = self.md
         self.nx, self.nz = int(md.numberOfContinuousStates), int(md.numberOfEventIndicators)
@@ -412,23 +429,6 @@ class Me2(MeStepper, Instance2):
         st = self._completed_fn(self.c, 1, byref(a), byref(b))
         return st, bool(a.value), bool(b.value)
 
-    def typed_io(self, kind: str, names: list[str], store: str):
-        out = Instance2.typed_io(self, kind, names, store)
-        return _discrete_set(self, kind, out)
-
-    def enter_initialization(self, start: float) -> None:
-        self._enter_init_time(start)
-        Instance2.enter_initialization(self, start)
-
-    def exit_initialization(self) -> None:
-        Instance2.exit_initialization(self)
-        self._after_exit_init()
-
-    def reset(self) -> None:
-        Instance2.reset(self)
-        self._set_plans.clear()
-        self._zero_stats()
-
 
 class Me3(MeStepper, Instance3):
     """An FMI 3.0 Model Exchange instance."""
@@ -491,22 +491,6 @@ class Me3(MeStepper, Instance3):
         st = self._completed_fn(self.c, True, byref(a), byref(b))
         return st, bool(a.value), bool(b.value)
 
-    def typed_io(self, kind: str, names: list[str], store: str):
-        out = Instance3.typed_io(self, kind, names, store)
-        return _discrete_set(self, kind, out)
-
-    def enter_initialization(self, start: float) -> None:
-        self._enter_init_time(start)
-        Instance3.enter_initialization(self, start)
-
-    def exit_initialization(self) -> None:
-        Instance3.exit_initialization(self)
-        self._after_exit_init()
-
-    def reset(self) -> None:
-        Instance3.reset(self)
-        self._set_plans.clear()
-        self._zero_stats()
 
 
 def _discrete_set(inst: MeStepper, kind: str, io: tuple) -> tuple:

@@ -21,6 +21,21 @@ from fmu_kit.ports import Core, Port, vector_from, vector_ports
 from .structure import N_FLOORS, Structure, damping_ports, drift_matrix, structure_ports
 
 
+def response_ports(n: int = N_FLOORS) -> list[Port]:
+    """The ports every frame model shares (Frame, NonlinearFrame): ``ag`` and ``F[i]`` in;
+    ``x``, ``v``, ``a`` (which depends on F), ``drift``, ``drift_velocity`` out, in SI."""
+    f_in = tuple(f"F[{i}]" for i in range(1, n + 1))
+    return ([Port("ag", "input", "m/s2", "Ground acceleration")]
+            + vector_ports("F", n, "input", "N", "External (control) force on floor {i}")
+            + vector_ports("x", n, "output", "m", "Displacement of floor {i} relative to the ground")
+            + vector_ports("v", n, "output", "m/s", "Velocity of floor {i} relative to the ground")
+            + vector_ports("a", n, "output", "m/s2", "Absolute acceleration of floor {i}",
+                           depends=f_in)
+            + vector_ports("drift", n, "output", "m", "Story drift of story {i}: x[i] - x[i-1]")
+            + vector_ports("drift_velocity", n, "output", "m/s",
+                           "Story drift velocity of story {i}"))
+
+
 class FrameCore(Core):
     """3-DOF shear frame driven by ground acceleration and floor forces."""
 
@@ -31,20 +46,12 @@ class FrameCore(Core):
     @classmethod
     def ports(cls) -> list[Port]:
         n = N_FLOORS
-        f_in = tuple(f"F[{i}]" for i in range(1, n + 1))
         modal = Structure().modal
         return (
             structure_ports()
             + vector_ports("x0", n, "parameter", "m", "Initial displacement of floor {i}")
             + vector_ports("v0", n, "parameter", "m/s", "Initial velocity of floor {i}")
-            + [Port("ag", "input", "m/s2", "Ground acceleration")]
-            + vector_ports("F", n, "input", "N", "External (control) force on floor {i}")
-            + vector_ports("x", n, "output", "m", "Displacement of floor {i} relative to the ground")
-            + vector_ports("v", n, "output", "m/s", "Velocity of floor {i} relative to the ground")
-            + vector_ports("a", n, "output", "m/s2", "Absolute acceleration of floor {i}",
-                           depends=f_in)
-            + vector_ports("drift", n, "output", "m", "Story drift of story {i}: x[i] - x[i-1]")
-            + vector_ports("drift_velocity", n, "output", "m/s", "Story drift velocity of story {i}")
+            + response_ports(n)
             + vector_ports("f", n, "calculatedParameter", "Hz", "Natural frequency of mode {i}",
                            modal.frequency_hz)
             + vector_ports("zeta", n, "calculatedParameter", "1", "Damping ratio of mode {i}",

@@ -37,6 +37,7 @@ from fmu_kit.ports import Core, Port, vector_from, vector_ports
 from fmu_kit.units import G0
 
 from . import opensees_child as child
+from .frame import response_ports
 from .structure import N_FLOORS, Structure, damping_ports, drift_matrix, structure_ports
 
 #: default yield drift (m) of every story: above the 25 % El Centro peaks 5.9 / 7.0 / 3.8 mm
@@ -217,7 +218,6 @@ class NonlinearFrameCore(Core):
     @classmethod
     def ports(cls) -> list[Port]:
         n = N_FLOORS
-        f_in = tuple(f"F[{i}]" for i in range(1, n + 1))
         modal = Structure().modal
         return (
             structure_ports()
@@ -240,14 +240,7 @@ class NonlinearFrameCore(Core):
                     "heights", False, type="Boolean")]
             + vector_ports("story_height", n, "parameter", "m",
                            "Height of story {i} (used with p_delta)", 0.0)
-            + [Port("ag", "input", "m/s2", "Ground acceleration")]
-            + vector_ports("F", n, "input", "N", "External (control) force on floor {i}")
-            + vector_ports("x", n, "output", "m", "Displacement of floor {i} relative to the ground")
-            + vector_ports("v", n, "output", "m/s", "Velocity of floor {i} relative to the ground")
-            + vector_ports("a", n, "output", "m/s2", "Absolute acceleration of floor {i}",
-                           depends=f_in)
-            + vector_ports("drift", n, "output", "m", "Story drift of story {i}: x[i] - x[i-1]")
-            + vector_ports("drift_velocity", n, "output", "m/s", "Story drift velocity of story {i}")
+            + response_ports(n)
             + vector_ports("R", n, "output", "N", "Restoring force on floor {i} (stiffness, "
                            "hysteresis, P-Delta; not damping)")
             + vector_ports("shear", n, "output", "N", "Story shear of story {i}: the restoring "
