@@ -17,6 +17,7 @@ import errno
 import json
 import math
 import os
+import threading
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -68,8 +69,9 @@ def read_toml(path: str | Path) -> dict[str, Any]:
 
 
 def write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (a temporary name, then rename)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    """Write ``text`` to ``path`` atomically (a temporary name of this process and thread,
+    then rename): threads writing the same file each rename a whole one."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.part")
     try:
         tmp.write_text(text)
         os.replace(tmp, path)

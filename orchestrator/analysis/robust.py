@@ -220,7 +220,8 @@ def local_worst(ev: Evaluator, start: np.ndarray, maxiter: int,
     sign = -1.0 if best_case else 1.0
 
     def rho_v(v: np.ndarray) -> float:
-        """The objective (rho, or -rho for the best case); -inf off the physical plants."""
+        """The objective (rho, or -rho for the best case); -1e3, far below any, off the physical
+        plants."""
         count[0] += 1
         r = ev.rho(lo + np.clip(v, 0.0, 1.0) * span)
         return -1e3 if r is None else sign * r

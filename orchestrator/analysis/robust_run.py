@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from orchestrator.analysis import uncertainty as unc_mod
-from orchestrator.analysis.closed_loop import CONTROLLERS, STABLE_RHO, make_parts
+from orchestrator.analysis.closed_loop import CONTROLLERS, make_parts
 from orchestrator.analysis.robust import (
     COLUMNS,
     Evaluator,
@@ -214,8 +214,7 @@ def worst_case(ev: Evaluator, x_samples: np.ndarray, rho: np.ndarray, starts: in
     rad = stability_radius(ev, pick["x"], stabilize=not nominal_stable)
     key = "stability_radius" if nominal_stable else "stabilizing_radius"
     d = pick["x"] - ev.unc.nominal
-    with np.errstate(divide="ignore", invalid="ignore"):
-        unit = ev.unc.relative(pick["x"])
+    unit = ev.unc.relative(pick["x"])
     out["direction"] = dict(zip(ev.unc.labels, [None if not np.isfinite(u) else float(u)
                                                 for u in unit], strict=True))
     out[key] = {"relative": rad["relative"], "t": rad["t"],
@@ -392,8 +391,3 @@ def _sobol(key: tuple, ev: Evaluator, cfg: Config, note: Callable[[str], None]) 
     ranking_ = sobol_ranking(f[0, keep], f[1, keep], f[2:, keep], ev.unc.labels)
     return {"level": lev, "n": n, "used": int(keep.sum()), "evaluations": int((d + 2) * n),
             "indices": ranking_}
-
-
-def stable_of(rho: float) -> bool:
-    """The verdict of a spectral radius (as ``mdof analyze``)."""
-    return rho < STABLE_RHO

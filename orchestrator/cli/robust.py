@@ -143,10 +143,6 @@ def _robust(p: argparse.ArgumentParser):
         cfg = robust_run.Config(a.scenario, a.vary, a.sets, a.samples, a.seed, a.design,
                                 list(a.levels), a.margins, a.starts, a.maxiter, a.workers)
         exceed = robust_sim.parse_exceed(a.exceed)
-        if a.simulate < 0:
-            from orchestrator.errors import MdofError
-
-            raise MdofError(f"--simulate {a.simulate}: expected 0 or more samples")
         if a.exceed and not a.simulate:
             from orchestrator.errors import MdofError
 

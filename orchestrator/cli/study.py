@@ -65,10 +65,11 @@ def _ioc(a: argparse.Namespace) -> int:
     pts = study_points(a.qr or FIG_QR, a.beta or FIG_BETA, a.algorithms, sets)
     jobs = a.jobs or min(2, os.cpu_count() or 1)
     shutil.rmtree(out / "sweep", ignore_errors=True)  # the sweep's files of an earlier study
-    df = run_study(pts, jobs, sets, scheduler=a.scheduler, out=out / "sweep", fmus=chosen(a))
+    fmus = chosen(a)
+    df = run_study(pts, jobs, sets, scheduler=a.scheduler, out=out / "sweep", fmus=fmus)
     df.to_csv(out / "fig5_11.csv", index=False)
     plot_study(df, out / "fig5_11.png")
-    print(f"{len(df)} points on the {df['fmus'].iloc[0]} FMUs")
+    print(f"{len(df)} points on the {fmus} FMUs")
     cols = ["panel", "algorithm", "Q_over_R_report", "beta", "status", "efficiency_pct",
             "force_pct"]
     print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))

@@ -53,12 +53,12 @@ def _sweep(p: argparse.ArgumentParser):
 
             for scn in dict.fromkeys(p.scenario for p in s.points if p.scenario):
                 probe(scn, a.sets)
+        fmus = chosen(a)
         res = sw.run(s, out=a.out, workers=a.workers, scheduler=a.scheduler, resume=a.resume,
-                     outputs=a.outputs, progress=False if a.no_progress else None,
-                     fmus=chosen(a))
+                     outputs=a.outputs, progress=False if a.no_progress else None, fmus=fmus)
         counts = ", ".join(f"{n} {k}" for k, n in sorted(res.counts.items()))
         print(f"{s.name}: {len(s.points)} points ({counts}); {res.ran} runs in "
-              f"{res.wall_time_s:.1f} s on the {res.table['fmus'].iloc[0]} FMUs; table in "
+              f"{res.wall_time_s:.1f} s on the {fmus} FMUs; table in "
               f"{res.out / 'results.csv'} and .parquet")
         failed = res.table[res.table["status"] != "ok"]
         for _, row in failed.head(10).iterrows():

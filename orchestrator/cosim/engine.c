@@ -180,8 +180,6 @@ static double now_s(void) {
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-double mdof_now(void) { return now_s(); }
-
 /* ---------------------------------------------------------------- signals */
 static volatile sig_atomic_t sig_count = 0, sig_num = 0;
 static struct sigaction old_int, old_term;
@@ -277,12 +275,6 @@ void mdof_chunk_release(Sync *s, int b) {
 }
 
 /* wait until the writer gave every full buffer back */
-void mdof_chunk_drain(Sync *s) {
-    pthread_mutex_lock(&s->mu);
-    while ((s->ready[0] || s->ready[1]) && !s->aborted) pthread_cond_wait(&s->cv, &s->mu);
-    pthread_mutex_unlock(&s->mu);
-}
-
 /* the run is over: the writer writes what is full, then stops */
 void mdof_chunk_close(Sync *s) {
     pthread_mutex_lock(&s->mu);

@@ -39,7 +39,6 @@ STORES = ("float", "int", "uint", "bool")
 R_DONE, R_STATUS, R_DIVERGED, R_INTERRUPTED, R_HOOK, R_CHUNK, R_ABORTED = range(7)
 #: the SCHED_FIFO priority of a paced run with --realtime-priority
 PRIORITY = 80
-P_POINT = 0
 
 _P = ctypes.c_void_p
 _I32, _I64, _D = ctypes.c_int32, ctypes.c_int64, ctypes.c_double
@@ -104,11 +103,9 @@ def library() -> ctypes.CDLL | None:
             raise MdofError(f"{SOURCE.name}: {name} = {getattr(lib, name)()} does not match "
                             f"engine.py's {ctypes.sizeof(size)} (edit both together)")
     lib.mdof_run.argtypes = [ctypes.POINTER(EngineData)]
-    lib.mdof_now.restype = ctypes.c_double
     lib.mdof_signal_received.argtypes = [ctypes.POINTER(ctypes.c_int)]
     lib.mdof_sync_new.restype = ctypes.c_void_p
-    for f in ("mdof_sync_free", "mdof_chunk_release", "mdof_chunk_close", "mdof_chunk_abort",
-              "mdof_chunk_drain"):
+    for f in ("mdof_sync_free", "mdof_chunk_release", "mdof_chunk_close", "mdof_chunk_abort"):
         getattr(lib, f).argtypes = [ctypes.c_void_p] + ([ctypes.c_int]
                                                         if f == "mdof_chunk_release" else [])
     lib.mdof_fifo.argtypes = [ctypes.c_int]
@@ -215,10 +212,10 @@ class Engine:
         self.steppers = (Stepper * max(len(steppers), 1))()
         self.step_of: list[Instance] = []
         for j, (inst, m) in enumerate(steppers):
-            cs: CStep = inst.c_step(shared.get(id(inst)) or shared.setdefault(
-                id(inst), {"failures": []}))
+            i = index(inst)
+            cs: CStep = inst.c_step(shared[id(inst)])
             st = self.steppers[j]
-            st.api, st.inst, st.multiple = cs.api, index(inst), m
+            st.api, st.inst, st.multiple = cs.api, i, m
             st.fn, st.c = cs.fn, ptr(cs.c)
             for q, f in enumerate(cs.flags or ()):
                 st.flags[q] = ptr(f)
@@ -251,6 +248,8 @@ class Engine:
             q = STORES.index(st_)
             e.n_trec[q], e.trec_idx[q] = len(v), ptr(v)
         self.chunks = chunks
+        #: each buffer's typed columns (all but "float"), handed to the recorder with it
+        self.tchunks = [{k: v for k, v in ch.items() if k != "float"} for ch in chunks]
         for b, ch in enumerate(chunks):
             for name, arr in ch.items():
                 assert arr.flags.c_contiguous
@@ -263,7 +262,6 @@ class Engine:
         if pacer is not None:
             e.paced, e.period, e.spin = 1, pacer.period, SPIN
             e.late, e.ends = ptr(pacer.late), ptr(pacer.ends)
-        e.phase = P_POINT
 
     # -- running -------------------------------------------------------------------------
     def run(self) -> int:
@@ -331,8 +329,7 @@ class Engine:
                     n = lib.mdof_chunk_wait(sync, b)
                     if n == 0:
                         return
-                    rec.chunk, rec.tchunk = bufs[b]["float"], {
-                        k: v for k, v in bufs[b].items() if k != "float"}
+                    rec.chunk, rec.tchunk = bufs[b]["float"], self.tchunks[b]
                     rec.flush(n)
                     lib.mdof_chunk_release(sync, b)
                     b ^= 1
@@ -353,14 +350,14 @@ class Engine:
         self.writer.join()
         self.lib.mdof_sync_free(self.sync)
         self.sync = self.e.sync = None
-        cur = self.chunks[int(self.e.buf)]
-        rec.chunk, rec.tchunk = cur["float"], {k: v for k, v in cur.items() if k != "float"}
+        b = int(self.e.buf)
+        rec.chunk, rec.tchunk = self.chunks[b]["float"], self.tchunks[b]
         if self.writer_error is not None:
             raise self.writer_error
 
-    def prioritize(self) -> bool:
+    def prioritize(self) -> None:
         """SCHED_FIFO and mlockall for the stepping thread where permitted; one log line when
-        refused. True if SCHED_FIFO was granted."""
+        refused."""
         fifo, lock = self.lib.mdof_fifo(PRIORITY), self.lib.mdof_mlockall()
         refused = [f"{what} ({os.strerror(err)})" for what, err in
                    ((f"SCHED_FIFO {PRIORITY}", fifo), ("mlockall", lock)) if err]
@@ -369,7 +366,6 @@ class Engine:
                         "RLIMIT_RTPRIO / RLIMIT_MEMLOCK allowance (ulimit -r, -l)",
                         " and ".join(refused))
         self.prioritized = not fifo or not lock
-        return not fifo
 
     def unprioritize(self) -> None:
         if getattr(self, "prioritized", False):

@@ -263,7 +263,7 @@ def initialize(sch: Schedule, actions: list[_Action]) -> None:
     stores = _stores(sch, vals)
     for a in actions:
         fn = getattr(a, "call", None) or (a.inst.get_real if a.kind == "get" else a.inst.set_real)
-        what = getattr(fn, "fmi_name", None) or a.inst.CALLS[a.kind]
+        what = a.what
         store = stores[a.store]
         if a.kind == "set":
             store.take(a.idx, out=a.view)
@@ -337,7 +337,7 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
         if a.kind == "get" and np.array_equal(slots, np.arange(slots[0], slots[0] + a.n)):
             slots = slice(int(slots[0]), int(slots[0]) + a.n)
         fn = getattr(a, "call", None) or (a.inst.get_real if a.kind == "get" else a.inst.set_real)
-        what = getattr(fn, "fmi_name", None) or a.inst.CALLS[a.kind]
+        what = a.what
         store = stores[a.store]
         acts.append((a.kind == "get", a.multiple, fn, a.inst.c, a.vrs, a.n, a.buf, a.view,
                      slots, a.inst, what, store, store.take))
@@ -513,8 +513,7 @@ def _priority(eng: Engine, wanted: bool) -> Iterator[None]:
     try:
         yield
     finally:
-        if wanted:
-            eng.unprioritize()
+        eng.unprioritize()  # (a no-op unless prioritize was granted something)
 
 
 def _run_c(eng: Engine, rec: Recorder, bar: _Progress, sch: Schedule, okbuf: np.ndarray,

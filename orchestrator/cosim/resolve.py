@@ -191,7 +191,7 @@ def native_fmu(s: Scenario, name: str, model: str, params: dict, multiple: int =
     core = {c.MODEL: c for c in all_cores()}[model]
     full = _resolved(s, core, params)
     h = s.step * multiple
-    reexport = f"mdof build --native --scenario {s.name} (with your --set overrides)"
+    reexport = _reexport(s)
     if dest is None:
         allp = {p.name: p.start for p in core.ports() if p.causality == "parameter"}
         allp.update(full)
@@ -202,12 +202,16 @@ def native_fmu(s: Scenario, name: str, model: str, params: dict, multiple: int =
     return out3 if fmi3_build else out2
 
 
+def _reexport(s: Scenario) -> str:
+    """What an FMU's refusal tells the user to run for a native FMU of scenario ``s``."""
+    return f"mdof build --native --scenario {s.name} (with your --set overrides)"
+
+
 def _resolved(s: Scenario, core, params: dict) -> dict:
     """``params`` with every String file parameter as an absolute path."""
     from orchestrator.cosim.scenario import file_parameter
-    from orchestrator.export.description_file import interface
 
-    types = {p.name: p.type for p in interface(core)[0]}
+    types = {p.name: p.type for p in core.ports()}
     full = {}
     for k, v in params.items():
         if types.get(k) == "String":
@@ -230,6 +234,7 @@ def as_native(s: Scenario, fmi3_build: bool = False) -> Scenario:
     out = copy.copy(s)  # the components that change are copied; the rest is shared
     out.components = dict(s.components)
     cores = {c.MODEL: c for c in all_cores()}
+    reexport = _reexport(s)
     for cname, comp in s.components.items():
         model = model_of(comp.fmu)
         if model is None or comp.fmu.startswith((ME_PREFIX, ME3_PREFIX)):
@@ -239,7 +244,6 @@ def as_native(s: Scenario, fmi3_build: bool = False) -> Scenario:
         core = cores[model]
         params = _resolved(s, core, comp.parameters)
         h = s.step * comp.step_multiple
-        reexport = f"mdof build --native --scenario {s.name} (with your --set overrides)"
         f2, f3 = native.step_fmus(core, h, params=params)
         fmu = f3 if fmi3_build else f2
         comp.fmu = str(fmu)
@@ -274,21 +278,14 @@ def check_core_parameters(s: Scenario) -> None:
     refuses (the frame's rules of M, C, K, a record that does not read) is an MdofError naming
     the component, for commands that do not run the FMUs (``mdof export-ssp``) as for those
     that do."""
-    from orchestrator.cosim.scenario import file_parameter
-
     for name, comp in s.components.items():
         cls = core_of(comp.fmu, s.base_dir)
         if cls is None:
             continue
         types = {p.name: p.type for p in cls.ports()}
-        params = {}
-        for k, v in comp.parameters.items():
-            if types.get(k) == "Real" and isinstance(v, int | float) and not isinstance(v, bool):
-                v = float(v)
-            elif types.get(k) == "String":
-                f = file_parameter(v, s.base_dir)
-                v = str(f) if f is not None else v
-            params[k] = v
+        params = {k: float(v) if types.get(k) == "Real" and isinstance(v, int | float)
+                  and not isinstance(v, bool) else v
+                  for k, v in _resolved(s, cls, comp.parameters).items()}
         try:
             cls(params, start_time=s.start)
         except (KeyError, TypeError, ValueError) as exc:

@@ -64,6 +64,7 @@ from orchestrator.export import fmi2, fmi3
 from orchestrator.export.description_file import DEFAULT_FILE, description_text, interface
 from orchestrator.export.model_description import content_guid
 from orchestrator.export.models import select_cores
+from orchestrator.files import write_text
 from orchestrator.host.archive import write_archive
 from orchestrator.version import __version__
 
@@ -898,8 +899,5 @@ def point_file(fmu: Path, core: type[Core], params: dict[str, Any], h: float, st
     text = description_text(point_export(core, params, h, start, stop, reexport), token,
                             all_fixed=True)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".txt")
-    with os.fdopen(fd, "wb") as f:
-        f.write(text.encode())
-    os.replace(tmp, path)
+    write_text(path, text)
     return path

@@ -27,8 +27,6 @@ from orchestrator.export.native import SOURCES, compile_sources, compilers, nati
 from orchestrator.host.archive import write_archive
 from orchestrator.version import __version__
 
-RUNTIME = ("me_lti.h", "me_fmi2.c", "me_fmi3.c")
-
 
 def me_dir() -> Path:
     """Default output folder: ``fmus/native/me`` (FMI 2) and ``fmus/native/me/fmi3`` (FMI 3)."""

@@ -55,19 +55,20 @@ _RHS = ctypes.CFUNCTYPE(c_int, c_double, c_void_p, c_void_p, c_void_p)
 _ROOT = ctypes.CFUNCTYPE(c_int, c_double, c_void_p, c_void_p, c_void_p)
 
 
-def _raw(lib: ctypes.CDLL, name: str, argtypes: list, restype: object = c_int):
+def bind(lib: ctypes.CDLL, name: str, argtypes: list, restype: object = c_int):
+    """``lib``'s function ``name`` as a new ctypes object with these argument and result types."""
     f = lib[name]  # a new function object: fmpy's bindings keep their own argtypes
     f.argtypes, f.restype = argtypes, restype
     return f
 
 
-_data = _raw(sundials_core, "N_VGetArrayPointer", [c_void_p], c_void_p)
-_init = _raw(sundials_cvode, "CVodeInit", [c_void_p, _RHS, c_double, c_void_p])
-_root_init = _raw(sundials_cvode, "CVodeRootInit", [c_void_p, c_int, _ROOT])
-_set_stop = _raw(sundials_cvode, "CVodeSetStopTime", [c_void_p, c_double])
-_cvode = _raw(sundials_cvode, "CVode", [c_void_p, c_double, c_void_p, POINTER(c_double), c_int])
-_root_info = _raw(sundials_cvode, "CVodeGetRootInfo", [c_void_p, c_void_p])
-_counters = {k: _raw(sundials_cvode, f"CVodeGetNum{k}", [c_void_p, POINTER(c_long)])
+_data = bind(sundials_core, "N_VGetArrayPointer", [c_void_p], c_void_p)
+_init = bind(sundials_cvode, "CVodeInit", [c_void_p, _RHS, c_double, c_void_p])
+_root_init = bind(sundials_cvode, "CVodeRootInit", [c_void_p, c_int, _ROOT])
+_set_stop = bind(sundials_cvode, "CVodeSetStopTime", [c_void_p, c_double])
+_cvode = bind(sundials_cvode, "CVode", [c_void_p, c_double, c_void_p, POINTER(c_double), c_int])
+_root_info = bind(sundials_cvode, "CVodeGetRootInfo", [c_void_p, c_void_p])
+_counters = {k: bind(sundials_cvode, f"CVodeGetNum{k}", [c_void_p, POINTER(c_long)])
              for k in ("Steps", "RhsEvals", "GEvals", "ErrTestFails")}
 del CVodeInit, CVodeRootInit  # the bindings above take plain addresses
 

@@ -39,7 +39,7 @@ from fmpy.fmi3 import FMU3Model
 from orchestrator.errors import MdofError
 from orchestrator.host.archive import Archive
 from orchestrator.host.base import Instance
-from orchestrator.host.cvode import CV_ROOT_RETURN, Cvode
+from orchestrator.host.cvode import CV_ROOT_RETURN, Cvode, bind
 from orchestrator.host.fmi2 import Instance2
 from orchestrator.host.fmi3 import Instance3
 
@@ -367,12 +367,6 @@ class MeStepper:
                 "events": dict(self.events), "event_iterations": self.iterations}
 
 
-def _raw(dll: Any, name: str, argtypes: list) -> Any:
-    f = dll[name]  # a new function object: fmpy's own keep their argtypes
-    f.argtypes, f.restype = argtypes, c_int
-    return f
-
-
 class Me2(MeStepper, Instance2):
     """An FMI 2.0 Model Exchange instance."""
 
@@ -394,16 +388,16 @@ class Me2(MeStepper, Instance2):
         dll, C, P = self.fmu.dll, c_void_p, c_void_p
         self.get_real = f["fmi2GetReal"]
         self._raw_set = f["fmi2SetReal"]
-        self._set_time = _raw(dll, "fmi2SetTime", [C, c_double])
-        self._set_x = _raw(dll, "fmi2SetContinuousStates", [C, P, c_size_t])
-        self._get_x = _raw(dll, "fmi2GetContinuousStates", [C, P, c_size_t])
-        self._get_dx = _raw(dll, "fmi2GetDerivatives", [C, P, c_size_t])
-        self._get_z = _raw(dll, "fmi2GetEventIndicators", [C, P, c_size_t])
-        self._nominals = _raw(dll, "fmi2GetNominalsOfContinuousStates", [C, P, c_size_t])
-        self._enter_event = _raw(dll, "fmi2EnterEventMode", [C])
-        self._enter_ct = _raw(dll, "fmi2EnterContinuousTimeMode", [C])
-        self._new_discrete = _raw(dll, "fmi2NewDiscreteStates", [C, POINTER(fmi2EventInfo)])
-        self._completed_fn = _raw(dll, "fmi2CompletedIntegratorStep", [C, c_int, P, P])
+        self._set_time = bind(dll, "fmi2SetTime", [C, c_double])
+        self._set_x = bind(dll, "fmi2SetContinuousStates", [C, P, c_size_t])
+        self._get_x = bind(dll, "fmi2GetContinuousStates", [C, P, c_size_t])
+        self._get_dx = bind(dll, "fmi2GetDerivatives", [C, P, c_size_t])
+        self._get_z = bind(dll, "fmi2GetEventIndicators", [C, P, c_size_t])
+        self._nominals = bind(dll, "fmi2GetNominalsOfContinuousStates", [C, P, c_size_t])
+        self._enter_event = bind(dll, "fmi2EnterEventMode", [C])
+        self._enter_ct = bind(dll, "fmi2EnterContinuousTimeMode", [C])
+        self._new_discrete = bind(dll, "fmi2NewDiscreteStates", [C, POINTER(fmi2EventInfo)])
+        self._completed_fn = bind(dll, "fmi2CompletedIntegratorStep", [C, c_int, P, P])
         self._info = fmi2EventInfo()
         self._flags = (c_int(), c_int())
         self.do_step = self.me_step
@@ -454,16 +448,16 @@ class Me3(MeStepper, Instance3):
     def _bind(self, f: dict[str, Any]) -> None:
         dll, C, P = self.fmu.dll, c_void_p, c_void_p
         self._get, self._set = f["fmi3GetFloat64"], f["fmi3SetFloat64"]
-        self._set_time = _raw(dll, "fmi3SetTime", [C, c_double])
-        self._set_x = _raw(dll, "fmi3SetContinuousStates", [C, P, c_size_t])
-        self._get_x = _raw(dll, "fmi3GetContinuousStates", [C, P, c_size_t])
-        self._get_dx = _raw(dll, "fmi3GetContinuousStateDerivatives", [C, P, c_size_t])
-        self._get_z = _raw(dll, "fmi3GetEventIndicators", [C, P, c_size_t])
-        self._nominals = _raw(dll, "fmi3GetNominalsOfContinuousStates", [C, P, c_size_t])
-        self._enter_event = _raw(dll, "fmi3EnterEventMode", [C])
-        self._enter_ct = _raw(dll, "fmi3EnterContinuousTimeMode", [C])
-        self._update_fn = _raw(dll, "fmi3UpdateDiscreteStates", [C, P, P, P, P, P, P])
-        self._completed_fn = _raw(dll, "fmi3CompletedIntegratorStep", [C, c_bool, P, P])
+        self._set_time = bind(dll, "fmi3SetTime", [C, c_double])
+        self._set_x = bind(dll, "fmi3SetContinuousStates", [C, P, c_size_t])
+        self._get_x = bind(dll, "fmi3GetContinuousStates", [C, P, c_size_t])
+        self._get_dx = bind(dll, "fmi3GetContinuousStateDerivatives", [C, P, c_size_t])
+        self._get_z = bind(dll, "fmi3GetEventIndicators", [C, P, c_size_t])
+        self._nominals = bind(dll, "fmi3GetNominalsOfContinuousStates", [C, P, c_size_t])
+        self._enter_event = bind(dll, "fmi3EnterEventMode", [C])
+        self._enter_ct = bind(dll, "fmi3EnterContinuousTimeMode", [C])
+        self._update_fn = bind(dll, "fmi3UpdateDiscreteStates", [C, P, P, P, P, P, P])
+        self._completed_fn = bind(dll, "fmi3CompletedIntegratorStep", [C, c_bool, P, P])
         self._b = [c_bool() for _ in range(5)]
         self._tn = c_double()
         self._ev_refs = (*[byref(b) for b in self._b], byref(self._tn))

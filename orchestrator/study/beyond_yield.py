@@ -13,7 +13,7 @@ pattern, composed by ``mdof analyze``'s machinery with the frame's K replaced by
 from __future__ import annotations
 
 import itertools
-import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +22,7 @@ import numpy as np
 from orchestrator.analysis.stability import load_analysis
 from orchestrator.cosim import scenario as sc
 from orchestrator.cosim.master import run
+from orchestrator.files import write_json, write_text
 from structure_fmu.nonlinear_frame import POST_YIELD_RATIO, YIELD_DRIFT, shear_fit, shear_stiffness
 from structure_fmu.structure import Structure
 
@@ -108,7 +109,8 @@ def tangent_stability(ratio: float = POST_YIELD_RATIO) -> list[dict[str, Any]]:
                     for i in range(3) for j in range(3)]
             a = load_analysis(sc.load(CASES[case], sets), margins=False, classical=False,
                               rms=False)
-            pole = max(a["other_poles"] + a["modes"], key=lambda p: p["rate_per_s"])
+            pole = max(a["other_poles"] + a["modes"],  # (an overdamped mode has no rate)
+                       key=lambda p: -math.inf if p["rate_per_s"] is None else p["rate_per_s"])
             rows.append({"case": case, "yielded": "".join(map(str, pattern)),
                          "stable": a["stable"], "spectral_radius": a["spectral_radius"],
                          "least_decaying": a["least_decaying"]["origin"],
@@ -166,8 +168,8 @@ def study(out: Path, scales: tuple[float, ...] = SCALES, stop: float | None = No
         sweep.append({"yield_drift": dy, **metrics(res, dy)})
     stability = tangent_stability()
     result = {"stop": stop, "runs": rows, "yield_sweep": sweep, "tangent_stability": stability}
-    (out / "beyond_yield.json").write_text(json.dumps(result, indent=2) + "\n")
-    (out / "beyond_yield.md").write_text(markdown(result) + "\n")
+    write_json(out / "beyond_yield.json", result)
+    write_text(out / "beyond_yield.md", markdown(result) + "\n")
     if loops:
         plot_loops(loops, out / "loops.png")
     return result

@@ -38,7 +38,7 @@ from orchestrator.analysis.design import design_report
 from orchestrator.analysis.frf import acceleration_frfs, find_peaks_in_bands, loop_input_frf
 from orchestrator.cosim import scenario as sc
 from orchestrator.errors import MdofError
-from orchestrator.files import write_json
+from orchestrator.files import write_json, write_text
 from orchestrator.study import measurement
 from orchestrator.study.ioc_study import FIG_QR, plot_study, run_study, study_points
 from orchestrator.study.robust_section import robust_section
@@ -649,8 +649,8 @@ def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
            f"{agree:.1e} of each peak ({CHECK_SCENARIO}, {CHECK_STOP:g} s)."),
     ]
     text = "\n".join(md) + "\n"
-    (out / "report.md").write_text(text)
-    (out / "report.html").write_text(_html(text, out))
+    write_text(out / "report.md", text)
+    write_text(out / "report.html", _html(text, out))
     phase("tables and figures")
     data = {"fmus": fmus, "pythonfmu_native_max_rel_diff": agree, "phases_s": phases,
             "modal": modal, "lqr": lqr, "model_against_measurement": against,

@@ -239,8 +239,9 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     one :func:`shared_pool` keeps, when it keeps one of that size)."""
     from dask.distributed import Client, LocalCluster
 
-    if not scheduler and (workers or os.cpu_count() or 1) in _SHARED:
-        yield _SHARED[workers or os.cpu_count() or 1]
+    n = workers or os.cpu_count() or 1
+    if not scheduler and n in _SHARED:
+        yield _SHARED[n]
         return
 
     scrub_sys_path()  # worker processes inherit sys.path

@@ -34,14 +34,14 @@ import numpy as np
 import scipy.linalg as sla
 
 from fmu_kit.ports import Port
-from fmu_kit.units import INCH
+from fmu_kit.units import INCH, LBF
 
 from .structure import ALPHA_SI, KC_SI
 
 #: Placeholders (the report gives no actuator data; docs/models.md says where each comes from)
 AREA = 2.0 * INCH ** 2  # m2: 2 in^2, a 6 kip actuator at 3000 psi
 VOLUME = 1.0e-4  # m3: each chamber at mid-stroke with its line to the valve (6.1 in^3)
-BULK_MODULUS = 100_000 * 4.4482216152605 / INCH ** 2  # Pa: 100 ksi, Merritt's design value
+BULK_MODULUS = 100_000 * LBF / INCH ** 2  # Pa: 100 ksi, Merritt's design value
 VALVE_GAIN = 10 * 3.785411784e-3 / 60  # m3/s: 10 gpm at full opening
 SERVO_GAIN = 200.0  # 1/m: full opening at 5 mm of stroke error (loop gain 97.8 1/s)
 LEAKAGE = 5.0e-13  # m3/(s.Pa): the valve's flow-pressure coefficient at null plus the piston's
