@@ -89,7 +89,7 @@ def test_native_report_equals_the_pythonfmu_report(report, native_report):
     nat = json.loads((native_report[0] / "report.json").read_text())
     assert nat["fmus"] == "native"
     assert 0 <= nat["pythonfmu_native_max_rel_diff"] <= 1e-12
-    assert "tables and figures" in nat["phases_s"] and len(nat["phases_s"]) == 6
+    assert "tables and figures" in nat["phases_s"] and len(nat["phases_s"]) == 7
     skip = {"fmus", "pythonfmu_native_max_rel_diff", "phases_s"}
     a = dict(_numbers({k: v for k, v in py.items() if k not in skip}))
     b = dict(_numbers({k: v for k, v in nat.items() if k not in skip}))
@@ -105,3 +105,20 @@ def test_native_report_equals_the_pythonfmu_report(report, native_report):
             assert x == y, k
     md = (native_report[0] / "report.md").read_text()
     assert "on the native FMUs" in md
+
+
+def test_stability_rows_from_the_pool_equal_the_loop_computed_here(report):
+    """The stability section's loops ran as tasks of the report's worker pool; the same loop
+    computed in this process gives the row the report printed, and a panel of the map that
+    is also a shipped scenario is that scenario's margin scan, not a second one."""
+    from orchestrator.study import stability_section as ss
+
+    md = (report[0] / "report.md").read_text()
+    r = ss.analyze_loop("lqr-3modes-35ms", ())
+    (label, scan), = r["margins"].items()
+    assert r["map"] is scan
+    m = scan.margin()
+    row = next(line for line in md.splitlines() if line.startswith("| `lqr-3modes-35ms` |"))
+    assert (f"| `{label}` | 35 | {1e3 * m['stable_from_s']:.0f} - "
+            f"{1e3 * m['stable_to_s']:.0f} |") in row
+    assert md.count("| `lqr-") + md.count("| `ioc-") >= len(ss._margin_names())

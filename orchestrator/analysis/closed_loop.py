@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -112,11 +113,14 @@ class Part:
     def open_loop_z(self, steps: int | None = None) -> np.ndarray:
         """Eigenvalues of the component's map over ``steps`` base steps (default: its period;
         a multiple of it)."""
+        z = self._own_z
+        return z.copy() if steps is None else z ** (steps // self.period_base_steps)
+
+    @cached_property
+    def _own_z(self) -> np.ndarray:
+        """Eigenvalues of the map over its period (a Part is never changed once made)."""
         a = lift(self.pieces)[0]
-        if not a.size:
-            return np.zeros(0, dtype=complex)
-        z = np.linalg.eigvals(a).astype(complex)
-        return z if steps is None else z ** (steps // self.period_base_steps)
+        return np.linalg.eigvals(a).astype(complex) if a.size else np.zeros(0, dtype=complex)
 
 
 def _typed(port_type: str, value: Any, base: Path | None) -> Any:

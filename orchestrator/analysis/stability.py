@@ -132,7 +132,8 @@ def match_modes(s: np.ndarray, refs: np.ndarray, others: np.ndarray) -> list[int
     return [None if j is None else int(cand_idx[j]) for j in pick[:len(refs)]]
 
 
-def loop_modes(cl: Composed, parts: dict[str, Part]) -> LoopModes:
+def loop_modes(cl: Composed, parts: dict[str, Part],
+               refs: tuple[np.ndarray, np.ndarray] | None = None) -> LoopModes:
     """Classify the closed loop's poles.
 
     The structure's modes: the oscillatory closed-loop poles (Im s > 0) nearest, one to one and
@@ -141,10 +142,12 @@ def loop_modes(cl: Composed, parts: dict[str, Part]) -> LoopModes:
     a structural mode. Every pole is also labelled with the open-loop pole it is nearest to in
     the z-plane (one to one over all poles: each component's own, held outputs and delay
     cells at z = 0), so a filter, servo, sensor or delay-line pole is named as such.
+    ``refs``: ``(frame_poles(parts), filter_poles(parts.values()))`` when already known.
     """
     mu = cl.eigenvalues()
     s = _s_of(mu, cl.dt)
-    mode_index = match_modes(s, frame_poles(parts), filter_poles(parts.values()))
+    refs = refs or (frame_poles(parts), filter_poles(parts.values()))
+    mode_index = match_modes(s, *refs)
     mode_s = [None if j is None else complex(s[j]) for j in mode_index]
     # origins: one-to-one with the open-loop poles, mapped to the period P h
     ol, labels = [], []
@@ -243,12 +246,13 @@ def delay_scan(s: sc.Scenario, parts: dict[str, Part], label: str,
     conn = {c.label: c for c in s.connections}[label]
     lo, hi = round(search[0] / h), max(round(search[1] / h), sc.multiple_of(conn.delay, h))
     ns = sorted(set(range(lo, hi + 1, stride)) | {hi, sc.multiple_of(conn.delay, h)})
-    nm = len(frame_poles(parts))
+    refs = frame_poles(parts), filter_poles(parts.values())  # the same at every delay
+    nm = len(refs[0])
     rho = np.empty(len(ns))
     f, z, r = (np.full((len(ns), nm), np.nan) for _ in range(3))
     for i, n in enumerate(ns):
         try:
-            lm = loop_modes(compose(s, parts, delays={label: n}), parts)
+            lm = loop_modes(compose(s, parts, delays={label: n}), parts, refs)
         except MdofError:  # an algebraic loop at zero delay: no discrete system
             rho[i] = np.inf
             continue

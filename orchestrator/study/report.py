@@ -41,7 +41,10 @@ from orchestrator.errors import MdofError
 from orchestrator.files import write_json, write_text
 from orchestrator.study import measurement
 from orchestrator.study.ioc_study import FIG_QR, plot_study, run_study, study_points
-from orchestrator.study.robust_section import robust_section
+from orchestrator.study.robust_section import STABLE, UNSTABLE, robust_section
+from orchestrator.study.robust_section import loop_entry as robust_loop
+from orchestrator.study.stability_section import analyze_loop as stability_loop
+from orchestrator.study.stability_section import loops as stability_loops
 from orchestrator.study.stability_section import stability_section
 from orchestrator.sweep import engine as sw
 from structure_fmu.report_numbers import TABLE_5_I, TABLE_5_II, TABLE_5_III
@@ -443,33 +446,64 @@ def run_json(r: Run) -> dict[str, Any]:
 CHECK_SCENARIO, CHECK_STOP, CHECK_TOL = "ioc-closed-35ms", 5.0, 1e-12
 
 
-def builds_agree(scenario: str = CHECK_SCENARIO, stop: float = CHECK_STOP) -> Any:
-    """A callable giving the largest difference between the pythonfmu and the native run of
-    ``scenario`` (for ``stop`` s), relative to each recorded signal's peak. The native FMUs
-    and description files are made now; the two runs happen when it is called (beside the
-    report's runs)."""
+def builds_agree(scenario: str = CHECK_SCENARIO, stop: float = CHECK_STOP
+                 ) -> tuple[sc.Scenario, sc.Scenario]:
+    """The two scenarios of the self-check, ``scenario`` for ``stop`` s on the pythonfmu and
+    on the native FMUs, made ready now (native FMUs and description files written, the
+    pythonfmu FMUs built if stale); :func:`max_rel_diff` runs them (beside the report's runs)."""
     from orchestrator.cosim.master import fmu_set
-    from orchestrator.cosim.master import run as run_scenario
     from orchestrator.cosim.resolve import as_native
 
     s = sc.load(scenario, [f"experiment.stop={stop!r}"])
     ns = as_native(s)
-    fmu_set(s)  # the pythonfmu FMUs resolved (built if stale) now, not in a thread
+    fmu_set(s)  # resolved now, not in a worker
+    return s, ns
 
-    def compare() -> float:
-        a = run_scenario(s, progress=False).frame()
-        b = run_scenario(ns, progress=False).frame()
-        if list(a.columns) != list(b.columns) or len(a) != len(b):
-            return math.inf
-        worst = 0.0
-        for c in a.columns:
-            x, y = a[c].to_numpy(float), b[c].to_numpy(float)
-            peak = float(np.abs(x).max()) if len(x) else 0.0
-            d = float(np.abs(x - y).max()) if len(x) else 0.0
-            worst = max(worst, d / peak if peak > 0 else (0.0 if d == 0 else math.inf))
-        return worst
 
-    return compare
+def max_rel_diff(a_scenario: sc.Scenario, b_scenario: sc.Scenario) -> float:
+    """Run both scenarios; their largest difference relative to each recorded signal's peak
+    (inf when they record different columns or rows)."""
+    from orchestrator.cosim.master import run as run_scenario
+
+    a = run_scenario(a_scenario, progress=False).frame()
+    b = run_scenario(b_scenario, progress=False).frame()
+    if list(a.columns) != list(b.columns) or len(a) != len(b):
+        return math.inf
+    worst = 0.0
+    for c in a.columns:
+        x, y = a[c].to_numpy(float), b[c].to_numpy(float)
+        peak = float(np.abs(x).max()) if len(x) else 0.0
+        d = float(np.abs(x - y).max()) if len(x) else 0.0
+        worst = max(worst, d / peak if peak > 0 else (0.0 if d == 0 else math.inf))
+    return worst
+
+
+class _Beside:
+    """Work beside the report's runs: tasks of the shared worker pool at a lower priority than
+    the runs and the study (so they fill the pool's idle time and the end), or, without a
+    pool, one thread of this process."""
+
+    def __init__(self, workers: int) -> None:
+        self.client = sw.shared_client(workers)
+        self.thread = None if self.client is not None else ThreadPoolExecutor(1)
+        self.futures: list[Any] = []
+
+    def submit(self, fn: Any, *args: Any) -> Any:
+        fut = (self.client.submit(fn, *args, pure=False, priority=-1) if self.client is not None
+               else self.thread.submit(fn, *args))
+        self.futures.append(fut)
+        return fut
+
+    def __enter__(self) -> _Beside:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        """Cancel what has not run (after a failure or an interrupt; nothing is left after
+        success)."""
+        if self.client is not None:
+            self.client.cancel([f for f in self.futures if not f.done()])
+        else:
+            self.thread.shutdown(wait=True, cancel_futures=True)
 
 
 def build_report(out: Path, workers: int = 2, progress: bool = True,
@@ -519,139 +553,141 @@ def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
 
     agree = None
     check = builds_agree() if fmus == "native" else None
-    if fmus == "native":  # every run's native FMUs made here, before the threads start
+    if fmus == "native":  # every run's native FMUs made here, before the tasks start
         from orchestrator.cosim.resolve import as_native
 
         for n, o, _ in jobs:
             as_native(sc.load(n, list(o)))
         phase("native FMUs and description files")
-    say(f"running {len(jobs)} scenarios on {workers} processes ({fmus} FMUs)"
-        + (f"; beside them the self-check: {CHECK_SCENARIO} for {CHECK_STOP:g} s on the "
-           "pythonfmu and the native FMUs" if check else ""))
-    with ThreadPoolExecutor(3) as pool:  # the analyses and the check need no run: beside them
-        stability = pool.submit(stability_section, out)
-        checked = pool.submit(check) if check else None
-        robust = pool.submit(robust_section, out)
+    with _Beside(workers) as beside:
+        stab = {k: beside.submit(stability_loop, *k) for k in stability_loops()}
+        rob = {n: beside.submit(robust_loop, n) for n in STABLE + UNSTABLE}
+        checked = beside.submit(max_rel_diff, *check) if check else None
+        say(f"running {len(jobs)} scenarios on {workers} processes ({fmus} FMUs); beside them "
+            f"the stability and robustness sections ({len(stab) + len(rob)} tasks)"
+            + (f" and the self-check: {CHECK_SCENARIO} for {CHECK_STOP:g} s on the "
+               "pythonfmu and the native FMUs" if check else ""))
         runs = run_all(jobs, workers, out / "runs", fmus)
         phase(f"{len(jobs)} runs")
-        stability_md = stability.result()
-        robust_md = robust.result()
+        ec = runs[:len(EL_CENTRO)]
+        demos = runs[len(EL_CENTRO):len(EL_CENTRO) + len(DEMOS)]
+        wn = runs[len(EL_CENTRO) + len(DEMOS):len(EL_CENTRO) + len(DEMOS) + len(WHITE_NOISE)]
+        n_cal = len(EL_CENTRO) + len(DEMOS) + len(WHITE_NOISE)
+        n_csi = n_cal + len(measurement.jobs())
+        calibrated = {r.name: r for r in runs[n_cal:n_csi]}
+        csi = {("uncontrolled" if r.name == measurement.AS_RUN else r.name): r for r in runs[n_csi:]}
+        say("Fig. 5-11 parameter study")
+        points = (study_points(qr=FIG_QR[:5], beta=[0.0, 0.5, 1.0]) if stop is None
+                  else study_points(qr=[5e4], beta=[0.5], sets=short))
+        study = run_study(points, jobs=workers, progress=False, fmus=fmus)
+        phase(f"Fig. 5-11 study ({len(points)} points)")
+        study.to_csv(out / "fig5_11.csv", index=False)
+        plot_study(study, out / "fig5_11.png")
+        say("tables and figures")
+
+        modal_md, modal = modal_table()
+        lqr_md, lqr = lqr_tables()
+        by = {r.name: r for r in ec}
+        classical = [by["uncontrolled"], by["lqr-3modes-35ms"], by["lqr-1mode-filter-88ms"]]
+        ioc = [by["uncontrolled"], by["ioc-open-35ms"], by["ioc-open-closed-35ms"],
+               by["ioc-closed-35ms"]]
+        figs = {
+            "acc_classical": fig_histories(classical, "a", (8, 9, 10), "floor absolute accelerations, "
+                                           "classical closed-loop algorithms", out / "fig5_08-10.png"),
+            "disp_classical": fig_histories(classical, "x", (19, 20, 21), "floor relative "
+                                            "displacements, classical algorithms",
+                                            out / "fig5_19-21.png"),
+            "disp_ioc": fig_histories(ioc, "x", (12, 13, 14), "floor relative displacements, "
+                                      "instantaneous optimal algorithms", out / "fig5_12-14.png"),
+            "force_ioc": fig_forces(ioc[1:], 18, "instantaneous optimal algorithms",
+                                    out / "fig5_18.png"),
+            "force_classical": fig_forces(classical[1:], 22, "classical algorithms",
+                                          out / "fig5_22.png"),
+        }
+        frf_c, frf_c_tab = fig_frfs(wn[:3], (5, 6, 7), out / "fig5_05-07.png")
+        frf_i, frf_i_tab = fig_frfs([wn[0], wn[3]], (15, 16, 17), out / "fig5_15-17.png")
+        demo_md = []
+        for k, (r, (_, _, _, expected)) in enumerate(zip(demos, DEMOS, strict=True)):
+            name, verdict = fig_demo(r, expected, "", out / f"demo_{k + 1}.png")
+            demo_md.append(f"| {r.label} | `{r.name}` | {verdict} | {expected} |")
+            figs[f"demo_{k + 1}"] = name
+
+
+        delayed = design_report(3, delay=0.035)
+        against = measurement.compare(by, calibrated, csi)
+        csi_md = measurement.csi_markdown(against, measurement.lqr_damping())
+        figs["actuator_frf"] = fig_actuator_frfs(out / "actuator_frf.png")
+        phase("tables and figures")
+        stability_md = stability_section(out, {k: f.result() for k, f in stab.items()})
+        robust_md = robust_section(out, {n: f.result() for n, f in rob.items()})
         if checked is not None:
             agree = checked.result()
             say(f"pythonfmu vs native: largest difference {agree:.2e} of each peak "
                 f"(limit {CHECK_TOL:g})")
             if not agree <= CHECK_TOL:
-                raise MdofError(f"the native FMUs differ from the pythonfmu FMUs by {agree:.3g} "
-                                f"of a peak in {CHECK_SCENARIO} (limit {CHECK_TOL:g}): report "
-                                "not written")
-        phase("stability and robustness sections and self-check (beside the runs)")
-    ec = runs[:len(EL_CENTRO)]
-    demos = runs[len(EL_CENTRO):len(EL_CENTRO) + len(DEMOS)]
-    wn = runs[len(EL_CENTRO) + len(DEMOS):len(EL_CENTRO) + len(DEMOS) + len(WHITE_NOISE)]
-    n_cal = len(EL_CENTRO) + len(DEMOS) + len(WHITE_NOISE)
-    n_csi = n_cal + len(measurement.jobs())
-    calibrated = {r.name: r for r in runs[n_cal:n_csi]}
-    csi = {("uncontrolled" if r.name == measurement.AS_RUN else r.name): r for r in runs[n_csi:]}
-    say("Fig. 5-11 parameter study")
-    points = (study_points(qr=FIG_QR[:5], beta=[0.0, 0.5, 1.0]) if stop is None
-              else study_points(qr=[5e4], beta=[0.5], sets=short))
-    study = run_study(points, jobs=workers, progress=False, fmus=fmus)
-    phase(f"Fig. 5-11 study ({len(points)} points)")
-    study.to_csv(out / "fig5_11.csv", index=False)
-    plot_study(study, out / "fig5_11.png")
-    say("tables and figures")
-
-    modal_md, modal = modal_table()
-    lqr_md, lqr = lqr_tables()
-    by = {r.name: r for r in ec}
-    classical = [by["uncontrolled"], by["lqr-3modes-35ms"], by["lqr-1mode-filter-88ms"]]
-    ioc = [by["uncontrolled"], by["ioc-open-35ms"], by["ioc-open-closed-35ms"],
-           by["ioc-closed-35ms"]]
-    figs = {
-        "acc_classical": fig_histories(classical, "a", (8, 9, 10), "floor absolute accelerations, "
-                                       "classical closed-loop algorithms", out / "fig5_08-10.png"),
-        "disp_classical": fig_histories(classical, "x", (19, 20, 21), "floor relative "
-                                        "displacements, classical algorithms",
-                                        out / "fig5_19-21.png"),
-        "disp_ioc": fig_histories(ioc, "x", (12, 13, 14), "floor relative displacements, "
-                                  "instantaneous optimal algorithms", out / "fig5_12-14.png"),
-        "force_ioc": fig_forces(ioc[1:], 18, "instantaneous optimal algorithms",
-                                out / "fig5_18.png"),
-        "force_classical": fig_forces(classical[1:], 22, "classical algorithms",
-                                      out / "fig5_22.png"),
-    }
-    frf_c, frf_c_tab = fig_frfs(wn[:3], (5, 6, 7), out / "fig5_05-07.png")
-    frf_i, frf_i_tab = fig_frfs([wn[0], wn[3]], (15, 16, 17), out / "fig5_15-17.png")
-    demo_md = []
-    for k, (r, (_, _, _, expected)) in enumerate(zip(demos, DEMOS, strict=True)):
-        name, verdict = fig_demo(r, expected, "", out / f"demo_{k + 1}.png")
-        demo_md.append(f"| {r.label} | `{r.name}` | {verdict} | {expected} |")
-        figs[f"demo_{k + 1}"] = name
-
-
-    delayed = design_report(3, delay=0.035)
-    against = measurement.compare(by, calibrated, csi)
-    csi_md = measurement.csi_markdown(against, measurement.lqr_damping())
-    figs["actuator_frf"] = fig_actuator_frfs(out / "actuator_frf.png")
-    md = [
-        "# NCEER-88-0025 reproduced: active tendon control of a 3-story frame",
-        "",
-        "Generated by `mdof run` (mdof-active-control). Every run is a co-simulation of the "
-        "package's FMI 2.0 FMUs under the report's exact 35 ms / 88 ms loop delays; all values "
-        "are the model's, next to the report's in parentheses or in their own column. SI "
-        "internally; tables in the report's units (in, lb, s, g).",
-        "",
-        "## Table 5-I: modal properties of the model structure",
-        "", modal_md, "",
-        "## Table 5-II: classical optimal control (Q = [[K,0],[0,0]], R = 20 kc)",
-        "", lqr_md, "",
-        f"Under the exact sampled loop with a 35 ms delay (3 modes): compensated damping "
-        f"{', '.join(f'{d:.2f}' for d in delayed['achieved_damping_pct'])} % (stable: "
-        f"{delayed['stable']}); uncompensated "
-        f"{', '.join(f'{d:.2f}' for d in delayed['uncompensated_damping_pct'])} % (stable: "
-        f"{delayed['uncompensated_stable']}).",
-        "",
-        "## Table 5-III: peak responses under El Centro 25 %",
-        "Peaks model (report); reductions in % against the model's own uncontrolled run. The "
-        "report's values exist for the uncontrolled and the three instantaneous algorithms.",
-        "", peaks_table(ec), "",
-        "Efficiencies (mean reductions) and peak tendon force in % of the 6250 lb weight:",
-        "", efficiency_table(ec), "",
-        "## Model against measurement",
-        "", measurement.markdown(against), "",
-        csi_md, "",
-        f"![Actuator FRFs from the command: applied force and tendon tension, kinematic and "
-        f"hydraulic]({figs['actuator_frf']})", "",
-        "## Figures",
-        f"![Figs. 5-8 to 5-10: floor accelerations, classical algorithms]({figs['acc_classical']})",
-        f"![Figs. 5-19 to 5-21: floor relative displacements, classical algorithms]"
-        f"({figs['disp_classical']})",
-        f"![Figs. 5-12 to 5-14: floor relative displacements, instantaneous algorithms]"
-        f"({figs['disp_ioc']})",
-        f"![Fig. 5-18: control forces, instantaneous algorithms]({figs['force_ioc']})",
-        f"![Fig. 5-22: control forces, classical algorithms]({figs['force_classical']})",
-        f"![Figs. 5-5 to 5-7: acceleration FRFs, classical algorithms]({frf_c})",
-        "", frf_c_tab, "",
-        f"![Figs. 5-15 to 5-17: acceleration FRFs, instantaneous open-closed-loop]({frf_i})",
-        "", frf_i_tab, "",
-        "![Fig. 5-11: efficiency against Q/R and beta](fig5_11.png)",
-        "",
-        stability_md,
-        robust_md,
-        "## Stability demonstrations",
-        "| demonstration | scenario | verdict (this model) | report |", "|---|---|---|---|",
-        *demo_md, "",
-        *[f"![{DEMOS[k][2]}]({figs[f'demo_{k + 1}']})" for k in range(len(DEMOS))],
-        "",
-        f"Wall time {time.perf_counter() - t0:.0f} s for {len(jobs)} runs and "
-        f"{len(points)} study points on the {fmus} FMUs"
-        + ("." if agree is None else f"; the native FMUs agree with the pythonfmu FMUs within "
-           f"{agree:.1e} of each peak ({CHECK_SCENARIO}, {CHECK_STOP:g} s)."),
-    ]
+                raise MdofError(f"the native FMUs differ from the pythonfmu FMUs by "
+                                f"{agree:.3g} of a peak in {CHECK_SCENARIO} (limit "
+                                f"{CHECK_TOL:g}): report not written")
+        phase("stability and robustness sections and self-check (what was left of them)")
+        md = [
+            "# NCEER-88-0025 reproduced: active tendon control of a 3-story frame",
+            "",
+            "Generated by `mdof run` (mdof-active-control). Every run is a co-simulation of the "
+            "package's FMI 2.0 FMUs under the report's exact 35 ms / 88 ms loop delays; all values "
+            "are the model's, next to the report's in parentheses or in their own column. SI "
+            "internally; tables in the report's units (in, lb, s, g).",
+            "",
+            "## Table 5-I: modal properties of the model structure",
+            "", modal_md, "",
+            "## Table 5-II: classical optimal control (Q = [[K,0],[0,0]], R = 20 kc)",
+            "", lqr_md, "",
+            f"Under the exact sampled loop with a 35 ms delay (3 modes): compensated damping "
+            f"{', '.join(f'{d:.2f}' for d in delayed['achieved_damping_pct'])} % (stable: "
+            f"{delayed['stable']}); uncompensated "
+            f"{', '.join(f'{d:.2f}' for d in delayed['uncompensated_damping_pct'])} % (stable: "
+            f"{delayed['uncompensated_stable']}).",
+            "",
+            "## Table 5-III: peak responses under El Centro 25 %",
+            "Peaks model (report); reductions in % against the model's own uncontrolled run. The "
+            "report's values exist for the uncontrolled and the three instantaneous algorithms.",
+            "", peaks_table(ec), "",
+            "Efficiencies (mean reductions) and peak tendon force in % of the 6250 lb weight:",
+            "", efficiency_table(ec), "",
+            "## Model against measurement",
+            "", measurement.markdown(against), "",
+            csi_md, "",
+            f"![Actuator FRFs from the command: applied force and tendon tension, kinematic and "
+            f"hydraulic]({figs['actuator_frf']})", "",
+            "## Figures",
+            f"![Figs. 5-8 to 5-10: floor accelerations, classical algorithms]({figs['acc_classical']})",
+            f"![Figs. 5-19 to 5-21: floor relative displacements, classical algorithms]"
+            f"({figs['disp_classical']})",
+            f"![Figs. 5-12 to 5-14: floor relative displacements, instantaneous algorithms]"
+            f"({figs['disp_ioc']})",
+            f"![Fig. 5-18: control forces, instantaneous algorithms]({figs['force_ioc']})",
+            f"![Fig. 5-22: control forces, classical algorithms]({figs['force_classical']})",
+            f"![Figs. 5-5 to 5-7: acceleration FRFs, classical algorithms]({frf_c})",
+            "", frf_c_tab, "",
+            f"![Figs. 5-15 to 5-17: acceleration FRFs, instantaneous open-closed-loop]({frf_i})",
+            "", frf_i_tab, "",
+            "![Fig. 5-11: efficiency against Q/R and beta](fig5_11.png)",
+            "",
+            stability_md,
+            robust_md,
+            "## Stability demonstrations",
+            "| demonstration | scenario | verdict (this model) | report |", "|---|---|---|---|",
+            *demo_md, "",
+            *[f"![{DEMOS[k][2]}]({figs[f'demo_{k + 1}']})" for k in range(len(DEMOS))],
+            "",
+            f"Wall time {time.perf_counter() - t0:.0f} s for {len(jobs)} runs and "
+            f"{len(points)} study points on the {fmus} FMUs"
+            + ("." if agree is None else f"; the native FMUs agree with the pythonfmu FMUs within "
+               f"{agree:.1e} of each peak ({CHECK_SCENARIO}, {CHECK_STOP:g} s)."),
+        ]
     text = "\n".join(md) + "\n"
     write_text(out / "report.md", text)
     write_text(out / "report.html", _html(text, out))
-    phase("tables and figures")
+    phase("report files")
     data = {"fmus": fmus, "pythonfmu_native_max_rel_diff": agree, "phases_s": phases,
             "modal": modal, "lqr": lqr, "model_against_measurement": against,
             "runs": {r.name: run_json(r) for r in ec + [d for d in demos

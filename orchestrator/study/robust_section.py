@@ -46,29 +46,32 @@ def _direction(wc: dict[str, Any]) -> str:
                      for k, v in d.items() if v)
 
 
-def compute() -> dict[str, Any]:
-    """Every number of the section (plain data)."""
-    t0, c0 = time.perf_counter(), time.process_time()
-    out: dict[str, Any] = {"sigmas": list(SIGMAS), "samples": SAMPLES, "maxiter": MAXITER,
-                           "seed": SEED, "loops": {}}
-    for name in STABLE + UNSTABLE:
-        r = _curve(name)
-        stable = bool(r["nominal"]["stable"])
-        key = "p_unstable" if stable else "p_stable"
-        e: dict[str, Any] = {"stable": stable, "key": key,
-                             "curve": [lev[key] for lev in r["summary"]]}
-        if stable:
-            wc = _worst(name, WORST_SPEC, MAXITER)
-            sc_ = _worst(name, SCALE_SPEC, 3)
-            e.update(radius=wc["stability_radius"], worst_rho=wc["point"]["spectral_radius"],
-                     direction=_direction(wc), scale=sc_["stability_radius"])
-        else:
-            sc_ = _worst(name, SCALE_SPEC, 3)
-            e.update(scale=sc_["stabilizing_radius"])
-        out["loops"][name] = e
-    out["wall_time_s"] = time.perf_counter() - t0
-    out["cpu_time_s"] = time.process_time() - c0
-    return out
+def loop_entry(name: str) -> dict[str, Any]:
+    """One loop's numbers (plain data; one task of the report's worker pool)."""
+    c0 = time.process_time()
+    r = _curve(name)
+    stable = bool(r["nominal"]["stable"])
+    key = "p_unstable" if stable else "p_stable"
+    e: dict[str, Any] = {"stable": stable, "key": key,
+                         "curve": [lev[key] for lev in r["summary"]]}
+    if stable:
+        wc = _worst(name, WORST_SPEC, MAXITER)
+        sc_ = _worst(name, SCALE_SPEC, 3)
+        e.update(radius=wc["stability_radius"], worst_rho=wc["point"]["spectral_radius"],
+                 direction=_direction(wc), scale=sc_["stability_radius"])
+    else:
+        sc_ = _worst(name, SCALE_SPEC, 3)
+        e.update(scale=sc_["stabilizing_radius"])
+    e["cpu_time_s"] = time.process_time() - c0
+    return e
+
+
+def compute(done: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Every number of the section (plain data); ``done``: the :func:`loop_entry` of each
+    loop of ``STABLE + UNSTABLE`` when computed elsewhere (the report's worker pool)."""
+    loops = {n: (done[n] if done is not None else loop_entry(n)) for n in STABLE + UNSTABLE}
+    return {"sigmas": list(SIGMAS), "samples": SAMPLES, "maxiter": MAXITER, "seed": SEED,
+            "loops": loops, "cpu_time_s": sum(e["cpu_time_s"] for e in loops.values())}
 
 
 def _plot(data: dict[str, Any], path: Path) -> None:
@@ -98,9 +101,9 @@ def _plot(data: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
-def robust_section(out: Path) -> str:
-    """Write ``robust.png`` into ``out``; the section's markdown."""
-    data = compute()
+def robust_section(out: Path, done: dict[str, dict[str, Any]] | None = None) -> str:
+    """Write ``robust.png`` into ``out``; the section's markdown (``done``: :func:`compute`)."""
+    data = compute(done)
     _plot(data, out / "robust.png")
     head = "| loop | nominal | " + " | ".join(f"{100 * s:.0f} %" for s in SIGMAS) + \
         " | stability radius (worst direction) | worst direction (signs of the K entries) | " \
@@ -164,5 +167,5 @@ def robust_section(out: Path) -> str:
         f"intervals). Stability radius: the smallest relative change of an entry along the "
         f"worst direction in the box +-15 % (L-BFGS-B from the nominal, {MAXITER} iterations) "
         "that destabilizes the loop; the common scale on K searched in 0.5-1.5. Computed in "
-        f"{data['wall_time_s']:.1f} s (CPU {data['cpu_time_s']:.1f} s; docs/robust.md).",
+        f"{data['cpu_time_s']:.1f} s of CPU, one task per loop (docs/robust.md).",
         "", "![robustness](robust.png)", "", *rows, "", claim1, "", claim2, ""])

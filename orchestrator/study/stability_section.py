@@ -5,6 +5,7 @@ scenarios, computed by :mod:`orchestrator.analysis.stability` before any run."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from orchestrator.analysis import stability as st
 from orchestrator.analysis.closed_loop import make_parts
@@ -17,25 +18,49 @@ MAP = {"LQR 3 modes, compensated 35 ms": ("lqr-3modes-35ms", ()),
        "IOC closed loop, uncompensated": ("ioc-closed-35ms", ("controller.delay=0",))}
 
 
-def stability_section(out: Path) -> str:
-    """Write ``stability_map.png`` into ``out``; the section's markdown."""
+def _margin_names() -> list[str]:
+    return [n for n in sc.list_scenarios()
+            if not n.startswith("uncontrolled") and not n.endswith("whitenoise")]
+
+
+def loops() -> list[tuple[str, tuple[str, ...]]]:
+    """Every loop the section analyzes, once each (the map's panels, then every shipped
+    controlled scenario): the arguments of :func:`analyze_loop`, one task each."""
+    return list(dict.fromkeys([*MAP.values(), *((n, ()) for n in _margin_names())]))
+
+
+def analyze_loop(name: str, sets: tuple[str, ...]) -> dict[str, Any]:
+    """One loop's share of the section: ``map`` (the scan of its controlled connection, for a
+    panel of the map), ``verdict`` and ``margins`` (for a shipped scenario as shipped). A
+    panel that is also a shipped scenario reuses its margin's scan, the same computation."""
+    s = sc.load(name, list(sets))
+    parts = make_parts(s)
+    out: dict[str, Any] = {}
     scans = {}
-    for label, (name, sets) in MAP.items():
-        s = sc.load(name, list(sets))
-        parts = make_parts(s)
-        scans[label] = st.delay_scan(s, parts, st.controlled_connection(s, parts))
+    if not sets and name in _margin_names():
+        out["verdict"] = st.analyze(s, parts, margins=False, classical=False, rms=False)
+        out["margins"] = scans = st.delay_margins(s, parts)
+    if (name, sets) in MAP.values():
+        label = st.controlled_connection(s, parts)
+        out["map"] = scans[label] if label in scans else st.delay_scan(s, parts, label)
+    return out
+
+
+def stability_section(out: Path, done: dict[tuple[str, tuple[str, ...]], dict] | None = None
+                      ) -> str:
+    """Write ``stability_map.png`` into ``out``; the section's markdown. ``done``: the
+    :func:`analyze_loop` result of each of :func:`loops`, when computed elsewhere (the
+    report's worker pool); else computed here."""
+    done = done if done is not None else {k: analyze_loop(*k) for k in loops()}
+    scans = {label: done[k]["map"] for label, k in MAP.items()}
     st.plot_stability_map(scans, out / "stability_map.png",
                           "closed-loop damping against the loop delay (mdof analyze)")
     rows = ["| scenario | verdict | least-decaying pole (1/s) | delayed connection | nominal "
             "(ms) | stable interval around it (ms) | every stable interval in 0-150 ms |",
             "|---|---|---|---|---|---|---|"]
-    names = [n for n in sc.list_scenarios()
-             if not n.startswith("uncontrolled") and not n.endswith("whitenoise")]
-    for name in names:
-        s = sc.load(name)
-        parts = make_parts(s)
-        r = st.analyze(s, parts, margins=False, classical=False, rms=False)
-        for label, scan in st.delay_margins(s, parts).items():
+    for name in _margin_names():
+        r = done[(name, ())]["verdict"]
+        for label, scan in done[(name, ())]["margins"].items():
             m = scan.margin()
             here = (f"{1e3 * m['stable_from_s']:.0f} - {1e3 * m['stable_to_s']:.0f}"
                     if m["stable_from_s"] is not None else "unstable")

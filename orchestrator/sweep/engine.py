@@ -233,6 +233,11 @@ def shared_pool(workers: int) -> Iterator[None]:
             _SHARED.pop(workers, None)
 
 
+def shared_client(workers: int) -> Any | None:
+    """The Dask client :func:`shared_pool` keeps for ``workers`` processes, else None."""
+    return _SHARED.get(workers)
+
+
 @contextmanager
 def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
     """A Dask client: on ``scheduler``, or on a LocalCluster of ``workers`` processes (the

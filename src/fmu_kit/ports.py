@@ -124,6 +124,24 @@ class Core:
     #: Why ``mdof build --native`` must refuse the core ("" if it can be exported).
     NOT_NATIVE: ClassVar[str] = ""
 
+    def __init_subclass__(cls, **kw: Any) -> None:
+        """A subclass's :meth:`ports` is computed once per class (it is constant: a classmethod
+        of no argument, frozen Ports), and each call returns a fresh list of them."""
+        super().__init_subclass__(**kw)
+        own = cls.__dict__.get("ports")
+        if isinstance(own, classmethod):
+            fn = own.__func__
+            cache: dict[type, tuple[Port, ...]] = {}
+
+            def ports(c: type) -> list[Port]:
+                if c not in cache:
+                    cache[c] = tuple(fn(c))
+                return list(cache[c])
+
+            ports.__doc__, ports.__name__, ports.__qualname__ = \
+                fn.__doc__, fn.__name__, fn.__qualname__
+            cls.ports = classmethod(ports)  # type: ignore[method-assign]
+
     def __init__(self, params: dict[str, Any] | None = None, start_time: float = 0.0) -> None:
         ports = self.ports()
         self.params: dict[str, Any] = {
