@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -86,17 +87,32 @@ def part_build() -> None:
           f"calls (target 20 s); {_load()}")
 
 
-def _cli(args: list[str], label: str, target: float) -> float:
+def _cli(args: list[str], label: str, target: float | None, env: dict | None = None) -> float:
     t0 = time.perf_counter()
     p = subprocess.run([sys.executable, "-m", "orchestrator", *args], capture_output=True,
-                       text=True)
+                       text=True, env=env)
     wall = time.perf_counter() - t0
     tail = (p.stdout.strip().splitlines() or [""])[-1]
-    print(f"{label}: {wall:.1f} s (target {target:g} s), exit {p.returncode}; {_load()}\n"
+    aim = "no target" if target is None else f"target {target:g} s"
+    print(f"{label}: {wall:.1f} s ({aim}), exit {p.returncode}; {_load()}\n"
           f"  {tail}")
     if p.returncode:
         print(p.stderr[-1500:])
     return wall
+
+
+def _empty_cache(tmp: Path) -> tuple[dict, Path]:
+    """An environment with an empty compile cache and no native FMU (the pythonfmu FMUs
+    copied), and the compile log it writes."""
+    from orchestrator.paths import fmu_dir
+
+    fmus = tmp / "fmus"
+    fmus.mkdir(parents=True)
+    for f in fmu_dir().glob("*.fmu"):
+        shutil.copy2(f, fmus / f.name)
+    log = tmp / "cc.log"
+    return {**os.environ, "MDOF_CACHE_DIR": str(tmp / "cache"), "MDOF_FMU_DIR": str(fmus),
+            "MDOF_COMPILE_LOG": str(log)}, log
 
 
 def part_study(out: Path) -> None:
@@ -113,15 +129,24 @@ def part_calibrate(out: Path) -> None:
 
 
 def part_sweep(out: Path, n: int) -> None:
-    q = np.geomspace(5e3, 5e6, 40)
-    s = np.linspace(0.05, 0.5, max(1, n // 40))
-    toml = out / "bench-1000.toml"
-    toml.write_text('name = "bench-1000"\nscenario = "ioc-closed-35ms"\n'
-                    'set = ["experiment.stop=5.0"]\nreference = false\n[axes]\n'
-                    f'"controller.Q_over_R" = {json.dumps([float(v) for v in q])}\n'
-                    f'"ground.scale" = {json.dumps([float(v) for v in s])}\n')
-    _cli(["sweep", str(toml), "--workers", "2", "--no-progress", "--out", str(out / "sweep")],
-         f"mdof sweep, {len(q) * len(s)} points of 5 s, 2 workers", 60)
+    """From an empty compile cache: the n-point sweep, then a 10-point one from another, with
+    the compiler calls each made."""
+    calls = {}
+    for m in (n, 10):
+        q = np.geomspace(5e3, 5e6, min(40, m))
+        s = np.linspace(0.05, 0.5, max(1, m // len(q)))
+        toml = out / f"bench-{m}.toml"
+        toml.write_text(f'name = "bench-{m}"\nscenario = "ioc-closed-35ms"\n'
+                        'set = ["experiment.stop=5.0"]\nreference = false\n[axes]\n'
+                        f'"controller.Q_over_R" = {json.dumps([float(v) for v in q])}\n'
+                        f'"ground.scale" = {json.dumps([float(v) for v in s])}\n')
+        env, log = _empty_cache(out / f"empty-{m}")
+        _cli(["sweep", str(toml), "--workers", "2", "--no-progress", "--out",
+              str(out / f"sweep-{m}")], f"mdof sweep, {len(q) * len(s)} points of 5 s, 2 "
+             "workers, from an empty compile cache", 60 if m == n else None, env)
+        calls[m] = len(log.read_text().splitlines()) if log.is_file() else 0
+    print(f"  compiler calls from an empty cache: {calls[n]} for {n} points, {calls[10]} for "
+          "10 points")
 
 
 def part_report(out: Path) -> None:

@@ -5,8 +5,9 @@
   point (its own resources/description.txt), and equal to the pythonfmu twin;
 * the FMU refuses, with fmi2Error / fmi3Error, a fixed parameter that disagrees with the values
   the file was made for, a damaged file and a file made for another FMU;
-* from an empty compile cache, a second design point and a longer sweep make no compiler call
-  (``MDOF_COMPILE_LOG``), and the sweep table names the native build;
+* from an empty compile cache, a second design point makes no compiler call, and a longer
+  sweep makes as many as a short one (``MDOF_COMPILE_LOG``); the sweep table names the
+  native build;
 * without a C compiler the batch jobs run the pythonfmu FMUs and say so.
 """
 
@@ -159,34 +160,38 @@ def _native_calls(log: Path) -> list[str]:
 
 
 def test_sweep_compiles_as_much_as_a_short_one(tmp_path, monkeypatch):
-    """A 6-point native sweep from an empty cache makes as many compiler calls as a 2-point
-    one, and its table says the native build ran."""
+    """Each from its own empty compile cache (and no native FMU), a 40-point native sweep on
+    ioc-closed-35ms over controller.Q_over_R x ground.scale makes as many compiler calls as a
+    10-point one (the runtime, once per FMI version), and its table says the native build
+    ran."""
     from orchestrator.sweep import engine as sw
 
-    log = tmp_path / "compile.log"
-    monkeypatch.setenv("MDOF_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setenv("MDOF_FMU_DIR", str(tmp_path / "fmus"))
-    monkeypatch.setenv("MDOF_COMPILE_LOG", str(log))
-    monkeypatch.setattr(native, "_STEP_FMUS", {})
     monkeypatch.setattr(resolve, "_FRESH", set())  # the pythonfmu FMUs: built in this folder
 
     def sweep(n: int) -> sw.Sweep:
-        pts = [sw.Point(i, "g", "uncontrolled", {}, ("experiment.stop=0.3",
-                                                    f"ground.scale={0.1 + 0.05 * i}",
-                                                    f"frame.modal_damping[1]={0.01 + 0.01 * i}",
-                                                    "frame.damping=modal"))
-               for i in range(n)]
+        qr = np.geomspace(5e3, 5e6, n // 2)
+        pts = [sw.Point(i, "g", "ioc-closed-35ms", {}, (
+            "experiment.stop=0.05", f"controller.Q_over_R={float(qr[i // 2])!r}",
+            f"ground.scale={0.1 + 0.2 * (i % 2)}")) for i in range(n)]
         return sw.Sweep(f"s{n}", "", pts, [], None)
 
-    res = sw.run(sweep(2), out=tmp_path / "a", workers=0, progress=False, fmus="native")
-    short = len(log.read_text().splitlines())
-    res6 = sw.run(sweep(6), out=tmp_path / "b", workers=0, progress=False, fmus="native")
-    assert len(_native_calls(log)) == 2 and len(log.read_text().splitlines()) == short
-    for r in (res, res6):
+    runs, calls = {}, {}
+    for n in (10, 40):
+        log = tmp_path / f"compile{n}.log"
+        monkeypatch.setenv("MDOF_CACHE_DIR", str(tmp_path / f"cache{n}"))
+        monkeypatch.setenv("MDOF_COMPILE_LOG", str(log))
+        monkeypatch.setattr(native, "_STEP_FMUS", {})
+        shutil.rmtree(tmp_path / "fmus" / "native", ignore_errors=True)  # made from the cache
+        runs[n] = sw.run(sweep(n), out=tmp_path / f"s{n}", workers=0, progress=False,
+                         fmus="native")
+        calls[n] = _native_calls(log)
+    assert len(calls[10]) == 2 and len(calls[40]) == len(calls[10]), calls
+    for r in runs.values():
         assert set(r.table["fmus"]) == {"native"} and set(r.table["status"]) == {"ok"}
-    assert res6.table["reused"].iloc[1:].all()  # one FMU set: instances reused via reset
-    peaks = res6.table["peak:frame.x[3]"].to_numpy()
-    assert np.all(np.diff(peaks) > 0)  # a larger scale each point: the points are distinct
+    assert runs[40].table["reused"].iloc[1:].all()  # one FMU set: instances reused via reset
+    peaks = runs[40].table["peak:tendon.F"].to_numpy()
+    assert len(set(peaks.round(15))) == 40  # every point is a distinct design
 
 
 def test_no_compiler_falls_back_to_pythonfmu(tmp_path, monkeypatch):
