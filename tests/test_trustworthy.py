@@ -390,7 +390,14 @@ def test_time_grids_no_run_can_take_are_refused(capsys, value, fragment):
     (["run", "--realtime", "2"], "--realtime needs a scenario"),
     (["study", "ioc", "--table", "--qr", "5e4"], "--qr is for the Fig. 5-11 study, not --table"),
     (["sweep", "--out", "x"], "--out needs a sweep"),
-    (["study", "ioc", "--set", "frame.nope=1"], "frame (Frame.fmu) has no variable 'nope'"),
+    (["study", "ioc", "--fmus", "pythonfmu", "--set", "frame.nope=1"],
+     "frame (Frame.fmu) has no variable 'nope'"),
+    (["study", "ioc", "--native", "--set", "frame.nope=1"], "Frame: unknown parameter 'nope'"),
+    (["study", "ioc", "--table", "--native"], "--native is for the Fig. 5-11 study, not --table"),
+    # the probe runs the build the study will run (native here), and the pythonfmu one
+    (["study", "ioc", "--set", "controller.beta=-3"], "Q_over_R and beta must be >= 0"),
+    (["study", "ioc", "--fmus", "pythonfmu", "--set", "controller.beta=-3"],
+     "Q_over_R and beta must be >= 0"),
 ])
 def test_options_a_mode_would_ignore_are_refused(capsys, tmp_path, monkeypatch, fmu_dir, argv,
                                                  fragment):

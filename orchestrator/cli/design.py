@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 
 from fmu_kit.units import INCH, LBF
-from orchestrator.analysis.design import design_report
 from orchestrator.cli.arguments import Items, Number
 from orchestrator.cli.registry import command
 from orchestrator.errors import MdofError
@@ -86,6 +85,8 @@ def _design(p: argparse.ArgumentParser):
     def run(a):
         if a.filter and a.delay is None:
             raise MdofError("--filter needs --delay (the transport delay before the filter)")
+        from orchestrator.analysis.design import design_report  # scipy.signal: 1 s to import
+
         r = design_report(a.modes, a.delay, _parse_floors(a.measured), a.step, a.filter)
         if a.json:
             from orchestrator.files import json_text

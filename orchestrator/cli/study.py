@@ -38,7 +38,8 @@ def _ioc(a: argparse.Namespace) -> int:
     if a.table:
         given = [o for o, v in (("--qr", a.qr), ("--beta", a.beta), ("--jobs", a.jobs),
                                 ("--scheduler", a.scheduler),
-                                ("--algorithms", a.algorithms != list(ALGORITHMS))) if v]
+                                ("--algorithms", a.algorithms != list(ALGORITHMS)),
+                                ("--fmus", a.fmus), ("--native", a.native)) if v]
         if given:
             raise MdofError(f"{given[0]} is for the Fig. 5-11 study, not --table (the Table "
                             "5-III comparison runs the three ioc-*-35ms scenarios as they are)")
@@ -50,8 +51,9 @@ def _ioc(a: argparse.Namespace) -> int:
         sets.append(f"controller.dt={a.dt!r}")
     if a.stop is not None:
         sets.append(f"experiment.stop={a.stop!r}")
+    fmus = "pythonfmu" if a.table else chosen(a)  # the table runs the design card's build
     for scn in dict.fromkeys(ALGORITHMS.values()):  # a bad --set: refused before the study
-        probe(scn, sets)
+        probe(scn, sets, fmus=fmus)
 
     out = Path(a.out) if a.out else default_out("study-ioc")
     make_folder(out)
@@ -65,7 +67,6 @@ def _ioc(a: argparse.Namespace) -> int:
     pts = study_points(a.qr or FIG_QR, a.beta or FIG_BETA, a.algorithms, sets)
     jobs = a.jobs or min(2, os.cpu_count() or 1)
     shutil.rmtree(out / "sweep", ignore_errors=True)  # the sweep's files of an earlier study
-    fmus = chosen(a)
     df = run_study(pts, jobs, sets, scheduler=a.scheduler, out=out / "sweep", fmus=fmus)
     df.to_csv(out / "fig5_11.csv", index=False)
     plot_study(df, out / "fig5_11.png")

@@ -9,14 +9,20 @@ from orchestrator.cosim import scenario as sc
 from orchestrator.errors import MdofError
 
 
-def probe(scenario: str, sets: Sequence[str], what: str = "--set") -> None:
-    """Run ``scenario`` with ``sets`` for two output steps; MdofError naming ``sets`` and the
-    models' refusal if it does not run."""
+def probe(scenario: str, sets: Sequence[str], what: str = "--set",
+          fmus: str = "pythonfmu") -> None:
+    """Run ``scenario`` with ``sets`` for two output steps on the ``fmus`` build the batch
+    will run; MdofError naming ``sets`` and the models' refusal if it does not run."""
     from orchestrator.cosim.master import run
+    from orchestrator.cosim.resolve import as_native
 
     s = sc.load(scenario, list(sets))
     h = s.output_interval or s.step
-    res = run(scenario, [*sets, f"experiment.stop={s.start + 2 * h!r}"])
+    shown = " ".join(f"{what} {x}" for x in sets)
+    short = sc.load(scenario, [*sets, f"experiment.stop={s.start + 2 * h!r}"])
+    try:
+        res = run(as_native(short) if fmus == "native" else short)
+    except MdofError as exc:  # the native build's design step refused it
+        raise MdofError(f"{shown}: {s.name} does not run: {exc}") from None
     if not res.ok:
-        shown = " ".join(f"{what} {x}" for x in sets)
         raise MdofError(f"{shown}: {s.name} does not run: {res.message}")
