@@ -104,3 +104,32 @@ def test_realtime_priority_refused_says_so_in_one_line(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "orchestrator", "run", "uncontrolled",
                           "--realtime-priority"], capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "--realtime-priority needs --realtime" in bad.stderr
+
+
+def test_a_paced_run_whose_writer_fails_stops_with_the_rows_written(tmp_path):
+    """The writer thread's second chunk fails (a full disk, injected into the sink): C is
+    told (mdof_chunk_abort), returns R_ABORTED at its next hand-off, and the run ends in one
+    MdofError naming the rows written, which stay in the .part file; no row is lost or
+    written twice."""
+    import errno
+
+    from orchestrator.cosim import master
+    from orchestrator.cosim.output import CsvSink
+    from orchestrator.cosim.recorder import CHUNK
+    from orchestrator.errors import MdofError
+
+    class Full(CsvSink):
+        def _write(self, t, rows, trows):
+            if self.n >= CHUNK:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            super()._write(t, rows, trows)
+
+    sink = Full(tmp_path)
+    with pytest.raises(MdofError, match=f"failed after {CHUNK} rows: .*No space left"):
+        master.run("uncontrolled", ["experiment.stop=5"], sink=sink, realtime=5.0,
+                   engine="c")
+    rows = (tmp_path / ".results.csv.part").read_text().splitlines()
+    assert rows[0].startswith("time,") and len(rows) == 1 + CHUNK
+    assert [float(r.split(",")[0]) for r in rows[1:]] == pytest.approx(
+        [k * 1e-3 for k in range(CHUNK)], abs=1e-12)
+    assert not (tmp_path / "results.csv").exists()

@@ -18,7 +18,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.signal as sig
 
 from structure_fmu.structure import Structure
 
@@ -68,6 +67,8 @@ def estimate_frf(x: np.ndarray, y: np.ndarray, fs: float, nperseg: int | None = 
                          f"{y.shape}")
     nperseg = nperseg or max(256, len(x) // 8)
     kw = {"fs": fs, "nperseg": nperseg, "window": "hann", "detrend": detrend}
+    import scipy.signal as sig  # here, not at the top: importing it takes about 1 s
+
     f, pxx = sig.welch(x, **kw)
     _, pyy = sig.welch(y, **kw)
     _, pxy = sig.csd(x, y, **kw)

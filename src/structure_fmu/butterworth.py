@@ -10,7 +10,6 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-import scipy.signal as sig
 
 from fmu_kit.description import Continuous, Description, Lti
 from fmu_kit.lti import zoh
@@ -24,12 +23,16 @@ def analog_ss(order: int, cutoff_hz: float) -> tuple[np.ndarray, ...]:
         raise ValueError(f"Butterworth order must be >= 1, got {order}")
     if cutoff_hz <= 0:
         raise ValueError(f"Butterworth cutoff must be > 0 Hz, got {cutoff_hz}")
+    import scipy.signal as sig  # here, not at the top: importing it takes about 1 s
+
     z, p, k = sig.butter(order, 2 * np.pi * cutoff_hz, analog=True, output="zpk")
     return tuple(np.real_if_close(m) for m in sig.zpk2ss(z, p, k))
 
 
 def response(order: int, cutoff_hz: float, f_hz: np.ndarray | float) -> np.ndarray:
     """Complex analog frequency response H(j 2 pi f)."""
+    import scipy.signal as sig
+
     b, a = sig.butter(order, 2 * np.pi * cutoff_hz, analog=True)
     return sig.freqs(b, a, 2 * np.pi * np.atleast_1d(f_hz))[1]
 
