@@ -188,6 +188,12 @@ class CsvSink:
         self.ncol = 0
 
     def _fail(self, exc: OSError) -> MdofError:
+        if self.f is not None:  # what was written reaches the .part file now, not at exit
+            try:
+                self.f.close()
+            except OSError:
+                pass
+            self.f = None
         return MdofError(f"writing {self.path} failed after {self.n} rows: {_why(exc)}; the "
                          f"rows written so far are in {self.part}")
 
