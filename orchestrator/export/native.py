@@ -425,26 +425,37 @@ def make_export(core: type[Core], params: dict[str, Any] | None = None, h: float
     h = float(h0 if h is None else h)
     start = float(t0 if start is None else start)
     stop = float(t1 if stop is None else stop)
-    full = {p.name: p.start for p in core.ports() if p.causality == "parameter"}
+    full, desc, flat, calc = _described(core, params, h, start, stop)
+    flags, rules = _probe(core, full, h, start, stop, flat, calc)
+    return _shown(Export(core, full, h, start, stop, desc, flat, calc, flags, rules,
+                         reexport or "mdof build --native --scenario SCENARIO"))
+
+
+def _described(core: type[Core], params: dict[str, Any] | None, h: float, start: float,
+               stop: float) -> tuple[dict[str, Any], Any, Any, Any]:
+    """Every parameter's value (the core's defaults, then ``params``) and the core's
+    description there: (values, description, flat, calculated); MdofError for an unknown
+    parameter, an element the runtime cannot express or parameters the core refuses."""
+    full = {p.name: p.start for p in interface(core)[0] if p.causality == "parameter"}
     for k, v in (params or {}).items():
         if k not in full:
             raise MdofError(f"{core.MODEL}: unknown parameter {k!r}")
         full[k] = v
     try:
-        desc, flat, calc = _describe(core, full, h, start, stop)
+        return (full, *_describe(core, full, h, start, stop))
     except NotDescribable as exc:
         raise MdofError(f"--native: component {core.MODEL}: {exc.element} (the native runtime "
                         "cannot express it; use the pythonfmu FMU)") from None
     except (ValueError, KeyError, TypeError) as exc:
         raise MdofError(f"--native: {core.MODEL}: {exc}") from None
-    flags, rules = _probe(core, full, h, start, stop, flat, calc)
-    ex = Export(core, full, h, start, stop, desc, flat, calc, flags, rules,
-                reexport or "mdof build --native --scenario SCENARIO")
-    # a String naming a file is shown by its file name: the data is in the FMU, and the
-    # archive holds no absolute path (the runtime compares file names)
-    for p in core.ports():
+
+
+def _shown(ex: Export) -> Export:
+    """A String naming a file is shown by its file name: the data is in the FMU, and the
+    archive holds no absolute path (the runtime compares file names)."""
+    for p in interface(ex.core)[0]:
         if p.type == "String" and p.causality == "parameter":
-            v = str(full[p.name])
+            v = str(ex.params[p.name])
             if ("/" in v or "\\" in v) and Path(v).is_file():
                 ex.shown[p.name] = Path(v).name
     return ex
@@ -760,12 +771,18 @@ def export_key(core: type[Core], params: dict[str, Any], h: float, start: float,
 
     d = hashlib.sha256(repr((core.MODEL, h, start, stop, full)).encode())
     d.update(_code_digest(core.__module__))
+    _digest_params(d, params)
+    return d.hexdigest()[:24]
+
+
+def _digest_params(d: Any, params: dict[str, Any]) -> None:
+    """Each parameter into the hash ``d`` by name and value, a file parameter also by its
+    content."""
     for k in sorted(params):
         v = params[k]
-        d.update(f"{k}={v!r}".encode())
+        d.update(f"\0{k}={v!r}".encode())
         if isinstance(v, str) and ("/" in v or "\\" in v) and Path(v).is_file():
-            d.update(Path(v).read_bytes())
-    return d.hexdigest()[:24]
+            d.update(hashlib.sha256(Path(v).read_bytes()).digest())
 
 
 def _key_of(fmu: Path) -> str | None:
@@ -833,25 +850,8 @@ def point_export(core: type[Core], params: dict[str, Any], h: float, start: floa
                  stop: float, reexport: str) -> Export:
     """``core`` described at a design point, without probing: in its description file every
     parameter is fixed at the point's value (:func:`description_text` ``all_fixed``)."""
-    full = {p.name: p.start for p in interface(core)[0] if p.causality == "parameter"}
-    for k, v in params.items():
-        if k not in full:
-            raise MdofError(f"{core.MODEL}: unknown parameter {k!r}")
-        full[k] = v
-    try:
-        desc, flat, calc = _describe(core, full, h, start, stop)
-    except NotDescribable as exc:
-        raise MdofError(f"--native: component {core.MODEL}: {exc.element} (the native runtime "
-                        "cannot express it; use the pythonfmu FMU)") from None
-    except (ValueError, KeyError, TypeError) as exc:
-        raise MdofError(f"--native: {core.MODEL}: {exc}") from None
-    ex = Export(core, full, h, start, stop, desc, flat, calc, {}, [], reexport)
-    for p in interface(core)[0]:
-        if p.type == "String" and p.causality == "parameter":
-            v = str(full[p.name])
-            if ("/" in v or "\\" in v) and Path(v).is_file():
-                ex.shown[p.name] = Path(v).name
-    return ex
+    full, desc, flat, calc = _described(core, params, h, start, stop)
+    return _shown(Export(core, full, h, start, stop, desc, flat, calc, {}, [], reexport))
 
 
 def point_key(token: str, core: type[Core], params: dict[str, Any], h: float, start: float,
@@ -860,11 +860,7 @@ def point_key(token: str, core: type[Core], params: dict[str, Any], h: float, st
     code, the runtime and the builder), the parameters (a file by its content), the step and
     the experiment."""
     d = hashlib.sha256(repr((token, core.MODEL, float(h), float(start), float(stop))).encode())
-    for k in sorted(params):
-        v = params[k]
-        d.update(f"\0{k}={v!r}".encode())
-        if isinstance(v, str) and ("/" in v or "\\" in v) and Path(v).is_file():
-            d.update(hashlib.sha256(Path(v).read_bytes()).digest())
+    _digest_params(d, params)
     return d.hexdigest()[:32]
 
 

@@ -101,14 +101,46 @@ def _units(vs: list[dict[str, Any]]) -> set[str]:
     return {v["unit"] for v in vs if v.get("unit") and v["unit"] != "1"}
 
 
+def _about(core: type[Core]) -> dict[str, str]:
+    return {"description": f"{core.DESCRIPTION} (Model Exchange: the continuous system before "
+                           "the ZOH)",
+            "generationTool": f"mdof-active-control {__version__} (native ME)"}
+
+
+def _value(v: dict[str, Any], base: int) -> dict[str, str]:
+    """A variable's unit, start, nominal and derivative attributes (variables numbered from
+    ``base``)."""
+    attrs = {}
+    if v.get("unit") and v["unit"] != "1":
+        attrs["unit"] = v["unit"]
+    if "start" in v:
+        attrs["start"] = f"{float(v['start']):.17g}"
+    if "nominal" in v:
+        attrs["nominal"] = f"{float(v['nominal']):.17g}"
+    if "derivative" in v:
+        attrs["derivative"] = str(v["derivative"] + base)
+    return attrs
+
+
+def _structure(k: Continuous, base: int) -> tuple[list[tuple[int, str]], list[tuple[int, str]]]:
+    """(outputs, state derivatives) as (variable number from ``base``, its dependencies): the
+    variables are the states, their derivatives, the inputs, the outputs, in this order."""
+    nx, nu = len(k.states), len(k.inputs)
+    ix, iu = list(range(base, base + nx)), list(range(base + 2 * nx, base + 2 * nx + nu))
+    y = [(base + 2 * nx + nu + i,
+          " ".join(x for x in (_deps(k.C[i], ix), _deps(k.D[i], iu)) if x))
+         for i in range(len(k.outputs))]
+    dx = [(base + nx + i, " ".join(x for x in (_deps(k.A[i], ix), _deps(k.B[i], iu)) if x))
+          for i in range(nx)]
+    return y, dx
+
+
 def md2(core: type[Core], k: Continuous, guid: str) -> bytes:
     """FMI 2.0 Model Exchange modelDescription.xml."""
     vs = _variables(core, k)
-    nx, nu = len(k.states), len(k.inputs)
+    nx = len(k.states)
     root = Element("fmiModelDescription", {
-        "fmiVersion": "2.0", "modelName": core.MODEL, "guid": guid,
-        "description": f"{core.DESCRIPTION} (Model Exchange: the continuous system before the "
-                       "ZOH)", "generationTool": f"mdof-active-control {__version__} (native ME)",
+        "fmiVersion": "2.0", "modelName": core.MODEL, "guid": guid, **_about(core),
         "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
     me = SubElement(root, "ModelExchange", {
         "modelIdentifier": core.MODEL, "completedIntegratorStepNotNeeded": "true",
@@ -124,32 +156,17 @@ def md2(core: type[Core], k: Continuous, guid: str) -> bytes:
             **({"description": v["description"]} if v.get("description") else {}),
             "causality": v["causality"], "variability": "continuous",
             **({"initial": v["initial"]} if v.get("initial") else {})})
-        attrs = {}
-        if v.get("unit") and v["unit"] != "1":
-            attrs["unit"] = v["unit"]
-        if "start" in v:
-            attrs["start"] = f"{float(v['start']):.17g}"
-        if "nominal" in v:
-            attrs["nominal"] = f"{float(v['nominal']):.17g}"
-        if "derivative" in v:
-            attrs["derivative"] = str(v["derivative"] + 1)
-        SubElement(sv, "Real", attrs)
-    index_x = list(range(1, nx + 1))
-    index_u = list(range(2 * nx + 1, 2 * nx + nu + 1))
+        SubElement(sv, "Real", _value(v, 1))  # FMI 2 refers to variables by 1-based index
     ms = SubElement(root, "ModelStructure")
     outs = SubElement(ms, "Outputs")
     ders = SubElement(ms, "Derivatives") if nx else None  # the schema: not empty
     init = SubElement(ms, "InitialUnknowns")
-    rows = []
-    for i in range(len(k.outputs)):
-        dep = " ".join(x for x in (_deps(k.C[i], index_x), _deps(k.D[i], index_u)) if x)
-        rows.append((2 * nx + nu + i + 1, dep))
-        SubElement(outs, "Unknown", {"index": str(2 * nx + nu + i + 1), "dependencies": dep})
-    for i in range(nx):
-        dep = " ".join(x for x in (_deps(k.A[i], index_x), _deps(k.B[i], index_u)) if x)
-        SubElement(ders, "Unknown", {"index": str(nx + i + 1), "dependencies": dep})
-        rows.append((nx + i + 1, dep))
-    for index, dep in sorted(rows):
+    y, dx = _structure(k, 1)
+    for index, dep in y:
+        SubElement(outs, "Unknown", {"index": str(index), "dependencies": dep})
+    for index, dep in dx:
+        SubElement(ders, "Unknown", {"index": str(index), "dependencies": dep})
+    for index, dep in sorted(y + dx):
         SubElement(init, "Unknown", {"index": str(index), "dependencies": dep})
     indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8") + b"\n"
@@ -158,12 +175,9 @@ def md2(core: type[Core], k: Continuous, guid: str) -> bytes:
 def md3(core: type[Core], k: Continuous, token: str) -> bytes:
     """FMI 3.0 Model Exchange modelDescription.xml (flat names: ``F[1]`` is one scalar)."""
     vs = _variables(core, k)
-    nx, nu = len(k.states), len(k.inputs)
     root = Element("fmiModelDescription", {
         "fmiVersion": "3.0", "modelName": core.MODEL, "instantiationToken": token,
-        "description": f"{core.DESCRIPTION} (Model Exchange: the continuous system before the "
-                       "ZOH)", "generationTool": f"mdof-active-control {__version__} (native ME)",
-        "variableNamingConvention": "flat"})
+        **_about(core), "variableNamingConvention": "flat"})
     SubElement(root, "ModelExchange", {
         "modelIdentifier": core.MODEL, "needsCompletedIntegratorStep": "false",
         "canGetAndSetFMUState": "false", "canSerializeFMUState": "false",
@@ -178,29 +192,15 @@ def md3(core: type[Core], k: Continuous, token: str) -> bytes:
                  **({"description": v["description"]} if v.get("description") else {}),
                  "causality": v["causality"], "variability": "continuous",
                  **({"initial": v["initial"]} if v.get("initial") else {})}
-        if v.get("unit") and v["unit"] != "1":
-            attrs["unit"] = v["unit"]
-        if "start" in v:
-            attrs["start"] = f"{float(v['start']):.17g}"
-        if "nominal" in v:
-            attrs["nominal"] = f"{float(v['nominal']):.17g}"
-        if "derivative" in v:
-            attrs["derivative"] = str(v["derivative"])
-        SubElement(mv, "Float64", attrs)
-    vr_x = list(range(nx))
-    vr_u = list(range(2 * nx, 2 * nx + nu))
+        SubElement(mv, "Float64", {**attrs, **_value(v, 0)})
     ms = SubElement(root, "ModelStructure")
-    rows = []
-    for i in range(len(k.outputs)):
-        dep = " ".join(x for x in (_deps(k.C[i], vr_x), _deps(k.D[i], vr_u)) if x)
-        SubElement(ms, "Output", {"valueReference": str(2 * nx + nu + i), "dependencies": dep})
-        rows.append((2 * nx + nu + i, dep))
-    for i in range(nx):
-        dep = " ".join(x for x in (_deps(k.A[i], vr_x), _deps(k.B[i], vr_u)) if x)
-        SubElement(ms, "ContinuousStateDerivative", {"valueReference": str(nx + i),
+    y, dx = _structure(k, 0)
+    for vr, dep in y:
+        SubElement(ms, "Output", {"valueReference": str(vr), "dependencies": dep})
+    for vr, dep in dx:
+        SubElement(ms, "ContinuousStateDerivative", {"valueReference": str(vr),
                                                      "dependencies": dep})
-        rows.append((nx + i, dep))
-    for vr, dep in sorted(rows):
+    for vr, dep in sorted(y + dx):
         SubElement(ms, "InitialUnknown", {"valueReference": str(vr), "dependencies": dep})
     indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8") + b"\n"

@@ -284,6 +284,21 @@ class MeStepper:
             plan = self._set_plans[id(vrs)] = (view, np.full(n, np.nan), discrete)
         return plan
 
+    def set_real(self, c: Any, vrs: Any, n: int, buf: Any) -> int:
+        """Set real inputs (the FMI version's own set, ``_set_real``), a changed discrete one
+        after entering Event Mode (:meth:`_before_set`)."""
+        view, last, discrete = self._held(vrs, n, buf)
+        st = self._before_set(not np.array_equal(view, last), discrete)
+        if st > 1:
+            return st
+        last[:] = view
+        return self._set_real(c, vrs, n, buf)
+
+    def _completed(self) -> tuple[int, bool, bool]:
+        a, b = self._flags
+        st = self._completed_fn(self.c, 1, byref(a), byref(b))
+        return st, bool(a.value), bool(b.value)
+
     def _before_set(self, changed: bool, discrete: bool) -> int:
         """A set of inputs between steps: Event Mode first for a discrete input."""
         if self.mode != "ct" or not changed:
@@ -402,13 +417,7 @@ class Me2(MeStepper, Instance2):
         self._flags = (c_int(), c_int())
         self.do_step = self.me_step
 
-    def set_real(self, c: Any, vrs: Any, n: int, buf: Any) -> int:
-        view, last, discrete = self._held(vrs, n, buf)
-        changed = not np.array_equal(view, last)
-        st = self._before_set(changed, discrete)
-        if st > 1:
-            return st
-        last[:] = view
+    def _set_real(self, c: Any, vrs: Any, n: int, buf: Any) -> int:
         return self._raw_set(c, vrs, n, buf)
 
     def _update(self) -> tuple:
@@ -417,11 +426,6 @@ class Me2(MeStepper, Instance2):
         return (st, i.newDiscreteStatesNeeded, i.terminateSimulation,
                 i.nominalsOfContinuousStatesChanged, i.valuesOfContinuousStatesChanged,
                 i.nextEventTimeDefined, i.nextEventTime)
-
-    def _completed(self) -> tuple[int, bool, bool]:
-        a, b = self._flags
-        st = self._completed_fn(self.c, 1, byref(a), byref(b))
-        return st, bool(a.value), bool(b.value)
 
 
 class Me3(MeStepper, Instance3):
@@ -461,15 +465,9 @@ class Me3(MeStepper, Instance3):
         self._b = [c_bool() for _ in range(5)]
         self._tn = c_double()
         self._ev_refs = (*[byref(b) for b in self._b], byref(self._tn))
-        self._cb = (c_bool(), c_bool())
+        self._flags = (c_bool(), c_bool())
 
-    def set_real(self, c: Any, vrs: Any, n: int, buf: Any) -> int:
-        view, last, discrete = self._held(vrs, n, buf)
-        changed = not np.array_equal(view, last)
-        st = self._before_set(changed, discrete)
-        if st > 1:
-            return st
-        last[:] = view
+    def _set_real(self, c: Any, vrs: Any, n: int, buf: Any) -> int:
         return Instance3.set_real(self, c, vrs, n, buf)
 
     def do_step(self, c: Any, t: float, h: float) -> int:
@@ -480,10 +478,6 @@ class Me3(MeStepper, Instance3):
         b = self._b
         return (st, b[0].value, b[1].value, b[2].value, b[3].value, b[4].value, self._tn.value)
 
-    def _completed(self) -> tuple[int, bool, bool]:
-        a, b = self._cb
-        st = self._completed_fn(self.c, True, byref(a), byref(b))
-        return st, bool(a.value), bool(b.value)
 
 
 
