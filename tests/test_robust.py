@@ -196,6 +196,19 @@ def test_bad_options_exit_2(capsys, args, words):
     assert len(err) == 1 and words in err[0], err
 
 
+@pytest.mark.parametrize("spec", ["frame.K=normal:1e308", "frame.K=scale:normal:1e308"])
+def test_a_spread_that_overflows_is_no_plant(capsys, spec):
+    """(was: an internal error, LinAlgError from eigvalsh on inf entries, and numpy's overflow
+    warnings on stderr) draws that overflow to inf are not physical, so the spread is refused
+    in one line."""
+    assert main(["robust", "lqr-3modes-35ms", "--vary", spec, "--workers", "0", "--samples",
+                 "4", "--starts", "0", "--margins", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()  # the nominal verdict, then the error
+    assert len(err) == 2 and err[0].startswith("robust: lqr-3modes-35ms is stable"), err
+    assert err[1] == ("mdof: error: robust: at level 1 fewer than 1 in 100 draws is a physical "
+                      "plant (positive definite, no sign change): the spread is too large"), err
+
+
 def _unc(name: str, specs: list[str], sets: list[str] | None = None):
     s = sc.load(name, sets or [])
     parts = make_parts(s)

@@ -99,7 +99,8 @@ class Spec:
         x0 = np.array([d.nominal for d in self.dims])
         if self.kind in ("normal", "scale-normal"):
             z = norm.ppf(np.clip(u, 1e-15, 1 - 1e-15))
-            return x0 * (1.0 + level * self.a * z)
+            with np.errstate(over="ignore", invalid="ignore"):  # a spread too large: inf,
+                return x0 * (1.0 + level * self.a * z)  # which valid() refuses
         lo, hi = self.spread(level)
         if self.kind == "grid":
             # the grid points inside the scaled range (the nominal is one of them)
@@ -392,7 +393,8 @@ class Uncertainty:
         """Rows that are physical: factors keep their sign, the structure matrices stay
         symmetric positive definite (C semi-definite)."""
         x = np.atleast_2d(x)
-        ok = np.ones(len(x), dtype=bool)
+        ok = np.isfinite(x).all(axis=1)  # an overflowing draw is no plant
+        x = np.where(ok[:, None], x, self.nominal)
         for sp, c in zip(self.specs, self.columns(), strict=True):
             ok &= sp.keeps_sign(x[:, c])
         for (comp, name), m0 in self.matrices.items():
@@ -404,8 +406,12 @@ class Uncertainty:
                     for k, k0 in zip(d.keys, d.key_nominal, strict=True):
                         m = _INDEX.match(k)
                         if m and m.group(1) == name and m.group(3) is not None:
-                            col = x[:, j] * k0 if sp.scale else x[:, j]
+                            with np.errstate(over="ignore"):
+                                col = x[:, j] * k0 if sp.scale else x[:, j]
                             mats[:, int(m.group(2)) - 1, int(m.group(3)) - 1] = col
+            finite = np.isfinite(mats).all(axis=(1, 2))
+            ok &= finite
+            mats[~finite] = m0
             low = np.linalg.eigvalsh(mats).min(axis=1)
             tol = 0.0 if MATRICES[name] else -1e-9 * np.abs(m0).max()
             ok &= low > tol
