@@ -374,3 +374,23 @@ components = ["ground", "frame"]
     out = capsys.readouterr().out
     assert code == 1
     assert "reference run" in out and "failed: points 1 have no reductions" in out
+
+
+def test_a_task_that_raises_on_its_worker_is_a_failed_row():
+    """A task that raises on its worker (as when the worker dies: the sweep's tasks
+    themselves never raise) comes back from as_completed as (type, exception, traceback) and
+    is recorded as a failed row naming the exception; a result is the row itself."""
+    import operator
+
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    t = sw.Task("p1", "point", {}, [], {})
+    with LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        futs = [client.submit(operator.truediv, 1, 0), client.submit(dict, id="p1", status="ok")]
+        rows = {f.key: sw._row_of(t, f, res) for f, res in
+                as_completed(futs, with_results=True, raise_errors=False)}
+    bad, good = rows[futs[0].key], rows[futs[1].key]
+    assert bad == {"id": "p1", "kind": "point", "status": "failed", "diverged": False,
+                   "error": "ZeroDivisionError: division by zero"}
+    assert good == {"id": "p1", "status": "ok"}

@@ -103,6 +103,23 @@ def list_scenarios() -> list[str]:
     return sorted(p.stem for p in paths.SCENARIOS.glob("*.toml"))
 
 
+_TOML: dict[tuple[str, int, int], dict[str, Any]] = {}  # (file, mtime, size) -> checked data
+
+
+def _checked_toml(p: Path) -> dict[str, Any]:
+    """A scenario file's data, checked against the schema; parsed once while the file is
+    unchanged (a sweep loads the same file for every point), a copy each call."""
+    st = p.stat()
+    key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _TOML:
+        data = read_toml(p)
+        schema.check(data, str(p))
+        if len(_TOML) > 256:
+            _TOML.clear()
+        _TOML[key] = data
+    return copy.deepcopy(_TOML[key])
+
+
 def _read(ref: str | Path, seen: tuple[Path, ...] = ()) -> tuple[dict[str, Any], Path, str]:
     """Read a scenario file by name or path, with ``extends`` merged in; each file is checked
     against the schema before it is merged."""
@@ -116,8 +133,7 @@ def _read(ref: str | Path, seen: tuple[Path, ...] = ()) -> tuple[dict[str, Any],
         p = shipped
     if not p.is_file():
         raise MdofError(f"scenario file not found: {ref}")
-    data = read_toml(p)
-    schema.check(data, str(p))
+    data = _checked_toml(p)
     real = p.resolve()
     if real in seen:
         raise MdofError(f"{p}: 'extends' cycle: {' -> '.join(str(s) for s in (*seen, real))}")

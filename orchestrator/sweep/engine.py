@@ -453,19 +453,26 @@ def _submit_all(client: Any, todo: list[Task], record: Callable[[dict], None], b
                             key=f"mdof-{t.kind}-{t.id}-{uuid.uuid4().hex[:8]}", pure=False,
                             priority=1 if t.kind == "reference" else 0)
         futures[fut] = t
-    for fut in as_completed(futures):
+    # results gathered on the client's own thread as they come, not one round trip each
+    for fut, res in as_completed(futures, with_results=True, raise_errors=False):
         if interrupt.requested():  # keep what finished; the rest is missing (see --resume)
             client.cancel(list(futures))
             break
         t = futures.pop(fut)
-        try:
-            row = fut.result()
-        except Exception as exc:  # the worker died or the task could not run: record it
-            row = {"id": t.id, "kind": t.kind, "status": "failed", "diverged": False,
-                   "error": f"{type(exc).__name__}: {exc}"}
+        row = _row_of(t, fut, res)
         fut.release()
         record({**row, "files": t.file_key})
         bar.update()
+
+
+def _row_of(t: Task, fut: Any, res: Any) -> dict[str, Any]:
+    """A finished task's row (``res``: its result, or ``(type, exception, traceback)`` when it
+    raised): a task whose worker died or that could not run is a failed row naming why."""
+    if fut.status != "error":
+        return res
+    exc = res[1]
+    return {"id": t.id, "kind": t.kind, "status": "failed", "diverged": False,
+            "error": f"{type(exc).__name__}: {exc}"}
 
 
 def _write_series(path: Path, series: dict[str, Any]) -> None:
