@@ -122,3 +122,28 @@ def test_stability_rows_from_the_pool_equal_the_loop_computed_here(report):
     assert (f"| `{label}` | 35 | {1e3 * m['stable_from_s']:.0f} - "
             f"{1e3 * m['stable_to_s']:.0f} |") in row
     assert md.count("| `lqr-") + md.count("| `ioc-") >= len(ss._margin_names())
+
+
+def test_stability_section_without_openseespy_says_so_in_its_row(tmp_path, monkeypatch):
+    """(was: the report failed on a machine installed with `pip install -e .`, the README's
+    main command: the section analyzed the *-nonlinear-100 loops, whose NonlinearFrame needs
+    openseespy) openseespy hidden from this Python: its loops get a row saying what to
+    install, the others are analyzed."""
+    import importlib.util
+
+    from orchestrator.study import stability_section as ss
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "openseespy" else real(name, *a))
+    monkeypatch.setattr(ss, "MAP", {"LQR": ("lqr-3modes-35ms", ())})
+    monkeypatch.setattr(ss, "_margin_names",
+                        lambda: ["lqr-3modes-35ms", "lqr-3modes-35ms-nonlinear-100"])
+    assert ss.analyze_loop("lqr-3modes-35ms-nonlinear-100", ()) == {"missing": ["openseespy"]}
+    md = ss.stability_section(tmp_path)
+    rows = [r for r in md.splitlines() if r.startswith("| `lqr-3modes-35ms")]
+    assert len(rows) == 2 and rows[0].startswith("| `lqr-3modes-35ms` | stable |")
+    assert rows[1].startswith("| `lqr-3modes-35ms-nonlinear-100` | not analyzed: its models "
+                              "need openseespy, not installed in this Python (pip install "
+                              "'mdof-active-control[opensees]') |")
+    assert (tmp_path / "stability_map.png").is_file()

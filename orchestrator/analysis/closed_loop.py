@@ -132,6 +132,18 @@ def _typed(port_type: str, value: Any, base: Path | None) -> Any:
     return value
 
 
+def missing_requirements(s: sc.Scenario) -> list[str]:
+    """The Python packages the cores of ``s`` need (their ``REQUIRES``) that this Python
+    cannot import, e.g. openseespy for a NonlinearFrame."""
+    from importlib.util import find_spec
+
+    need = []
+    for comp in s.components.values():
+        cls = core_of(comp.fmu, s.base_dir)
+        need += [r for r in getattr(cls, "REQUIRES", ()) if find_spec(r.replace("-", "_")) is None]
+    return list(dict.fromkeys(need))
+
+
 def make_parts(s: sc.Scenario) -> dict[str, Part]:
     """Every component of ``s`` linearized at its step (scenario order).
 

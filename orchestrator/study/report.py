@@ -478,6 +478,15 @@ def max_rel_diff(a_scenario: sc.Scenario, b_scenario: sc.Scenario) -> float:
     return worst
 
 
+def _captured(fn: Any, *args: Any) -> tuple[bool, Any]:
+    """(True, fn(*args)), or (False, its MdofError): returned, not raised, so that Dask does
+    not print the refusal and its traceback on the terminal (the report prints it once)."""
+    try:
+        return True, fn(*args)
+    except MdofError as exc:
+        return False, exc
+
+
 class _Beside:
     """Work beside the report's runs: tasks of the shared worker pool at a lower priority than
     the runs and the study (so they fill the pool's idle time and the end), or, without a
@@ -489,10 +498,18 @@ class _Beside:
         self.futures: list[Any] = []
 
     def submit(self, fn: Any, *args: Any) -> Any:
-        fut = (self.client.submit(fn, *args, pure=False, priority=-1) if self.client is not None
-               else self.thread.submit(fn, *args))
+        fut = (self.client.submit(_captured, fn, *args, pure=False, priority=-1)
+               if self.client is not None else self.thread.submit(_captured, fn, *args))
         self.futures.append(fut)
         return fut
+
+    @staticmethod
+    def result(fut: Any) -> Any:
+        """The task's value; its MdofError raised here."""
+        ok, value = fut.result()
+        if not ok:
+            raise value
+        return value
 
     def __enter__(self) -> _Beside:
         return self
@@ -618,10 +635,10 @@ def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
         csi_md = measurement.csi_markdown(against, measurement.lqr_damping())
         figs["actuator_frf"] = fig_actuator_frfs(out / "actuator_frf.png")
         phase("tables and figures")
-        stability_md = stability_section(out, {k: f.result() for k, f in stab.items()})
-        robust_md = robust_section(out, {n: f.result() for n, f in rob.items()})
+        stability_md = stability_section(out, {k: beside.result(f) for k, f in stab.items()})
+        robust_md = robust_section(out, {n: beside.result(f) for n, f in rob.items()})
         if checked is not None:
-            agree = checked.result()
+            agree = beside.result(checked)
             say(f"pythonfmu vs native: largest difference {agree:.2e} of each peak "
                 f"(limit {CHECK_TOL:g})")
             if not agree <= CHECK_TOL:

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from orchestrator.analysis import stability as st
-from orchestrator.analysis.closed_loop import make_parts
+from orchestrator.analysis.closed_loop import make_parts, missing_requirements
 from orchestrator.cosim import scenario as sc
 
 #: panels of the stability map: label -> (scenario, overrides)
@@ -34,6 +34,9 @@ def analyze_loop(name: str, sets: tuple[str, ...]) -> dict[str, Any]:
     panel of the map), ``verdict`` and ``margins`` (for a shipped scenario as shipped). A
     panel that is also a shipped scenario reuses its margin's scan, the same computation."""
     s = sc.load(name, list(sets))
+    missing = missing_requirements(s)
+    if missing:  # e.g. a NonlinearFrame without openseespy: a row says so
+        return {"missing": missing}
     parts = make_parts(s)
     out: dict[str, Any] = {}
     scans = {}
@@ -59,6 +62,13 @@ def stability_section(out: Path, done: dict[tuple[str, tuple[str, ...]], dict] |
             "(ms) | stable interval around it (ms) | every stable interval in 0-150 ms |",
             "|---|---|---|---|---|---|---|"]
     for name in _margin_names():
+        if "missing" in done[(name, ())]:
+            need = done[(name, ())]["missing"]
+            how = ("pip install 'mdof-active-control[opensees]'" if need == ["openseespy"]
+                   else f"pip install {' '.join(need)}")
+            rows.append(f"| `{name}` | not analyzed: its models need {', '.join(need)}, not "
+                        f"installed in this Python ({how}) | - | - | - | - | - |")
+            continue
         r = done[(name, ())]["verdict"]
         for label, scan in done[(name, ())]["margins"].items():
             m = scan.margin()
