@@ -381,12 +381,15 @@ def test_a_task_that_raises_on_its_worker_is_a_failed_row():
     themselves never raise) comes back from as_completed as (type, exception, traceback) and
     is recorded as a failed row naming the exception; a result is the row itself."""
     import operator
+    import warnings
 
     from dask.distributed import Client, LocalCluster, as_completed
 
     t = sw.Task("p1", "point", {}, [], {})
-    with LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
+    with warnings.catch_warnings():  # Dask's port notices, as in the sweep engine
+        warnings.simplefilter("ignore")
+        cluster = LocalCluster(n_workers=1, processes=False, dashboard_address=None)
+    with cluster, Client(cluster) as client:
         futs = [client.submit(operator.truediv, 1, 0), client.submit(dict, id="p1", status="ok")]
         rows = {f.key: sw._row_of(t, f, res) for f, res in
                 as_completed(futs, with_results=True, raise_errors=False)}
