@@ -45,3 +45,35 @@ def test_interrupted_run_writes_what_it_computed(tmp_path, point, sig):
     assert sorted(f.name for f in out.iterdir()) == ["displacements.png", "results.csv",
                                                      "run.json", "summary.json"]
     assert not list(Path(tmp).glob("mdof_*")), list(Path(tmp).iterdir())
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["sweep", "smoke", "--workers", "0"], "points done, table in {out}/results.csv (--resume "
+                                            "runs the rest)"),
+    (["study", "ioc", "--qr", "5e4", "--beta", "0", "--jobs", "1"],
+     "study points done (their table in {out}/sweep/results.csv); the study was not written"),
+    (["run"], "the report was not written; 1 of 22 runs done, their files in {out}/runs"),
+])
+def test_interrupted_batch_jobs_say_what_is_kept(tmp_path, argv, words):
+    """SIGINT after a batch job's first row (hook ``sweep``): exit 130 and one line that says
+    what is kept in the job's own terms (only mdof sweep has --resume), the table on disk."""
+    out = tmp_path / "out"
+    env = {**os.environ, "MDOF_TEST_HOOK": "sweep"}
+    p = subprocess.Popen([sys.executable, "-m", "orchestrator", *argv, "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    seen = []
+    for line in p.stderr:  # the report's progress lines come first
+        seen.append(line)
+        if line.strip() == "mdof-test-hook: sweep":
+            break
+    else:
+        raise AssertionError("".join(seen))
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode == 130, stderr
+    assert "Traceback" not in stderr + stdout
+    last = stderr.strip().splitlines()[-1]
+    assert last.startswith("mdof: interrupted by SIGINT: ") and words.format(out=out) in last, \
+        stderr
+    table = out / "runs" if argv[0] == "run" else out / "sweep" if argv[0] == "study" else out
+    assert len((table / "points.jsonl").read_text().splitlines()) >= 1

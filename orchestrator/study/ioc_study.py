@@ -168,8 +168,17 @@ def run_study(points: list[dict[str, Any]], jobs: int = 1, sets: Sequence[str] =
         sw.Point(i, p["panel"], p["scenario"], {}, tuple(p["overrides"]))
         for i, p in enumerate(points)], [], sw.Reference("uncontrolled", ("ground", "frame")))
     with tempfile.TemporaryDirectory(prefix="mdof_study_") as tmp:
-        res = sw.run(sweep, out=out or tmp, workers=0 if jobs <= 1 and not scheduler else jobs,
-                     scheduler=scheduler, progress=progress, fmus=fmus)
+        try:
+            res = sw.run(sweep, out=out or tmp, workers=0 if jobs <= 1 and not scheduler else jobs,
+                         scheduler=scheduler, progress=progress, fmus=fmus)
+        except sw.SweepInterrupted as exc:  # no --resume here: say what is kept
+            from orchestrator.cosim.interrupt import signal_name
+            from orchestrator.errors import Interrupted
+
+            kept = f" (their table in {exc.table})" if out else ""
+            raise Interrupted(exc.signum, f"interrupted by {signal_name(exc.signum)}: "
+                                          f"{exc.done} of {exc.total} study points done{kept}; "
+                                          "the study was not written") from None
     rows = []
     for p, (_, r) in zip(points, res.table.iterrows(), strict=True):
         row = {k: v for k, v in p.items() if k != "overrides"}

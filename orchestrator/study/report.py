@@ -37,7 +37,8 @@ from fmu_kit.units import G0, INCH, LBF
 from orchestrator.analysis.design import design_report
 from orchestrator.analysis.frf import acceleration_frfs, find_peaks_in_bands, loop_input_frf
 from orchestrator.cosim import scenario as sc
-from orchestrator.errors import MdofError
+from orchestrator.cosim.interrupt import signal_name
+from orchestrator.errors import Interrupted, MdofError
 from orchestrator.files import write_json, write_text
 from orchestrator.study import measurement
 from orchestrator.study.ioc_study import FIG_QR, plot_study, run_study, study_points
@@ -111,8 +112,14 @@ def run_all(jobs: list[tuple[str, tuple[str, ...], str]], workers: int, out: Pat
         points.append(sw.Point(i, "report", name, {},
                                (*overrides, f"record.variables={json.dumps(record)}")))
     shutil.rmtree(out, ignore_errors=True)  # the runs of an earlier report
-    res = sw.run(sw.Sweep("report", "the report's experiment set", points, [], None), out=out,
-                 workers=workers if workers > 1 else 0, outputs=True, progress=False, fmus=fmus)
+    try:
+        res = sw.run(sw.Sweep("report", "the report's experiment set", points, [], None),
+                     out=out, workers=workers if workers > 1 else 0, outputs=True,
+                     progress=False, fmus=fmus)
+    except sw.SweepInterrupted as exc:  # no --resume here: say what is kept
+        raise Interrupted(exc.signum, f"interrupted by {signal_name(exc.signum)}: the report "
+                                      f"was not written; {exc.done} of {exc.total} runs done, "
+                                      f"their files in {out}") from None
     runs = []
     for (name, _, label), p, (_, row) in zip(jobs, points, res.table.iterrows(), strict=True):
         if row["status"] == "failed":

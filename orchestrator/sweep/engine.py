@@ -29,7 +29,7 @@ from orchestrator.cosim import scenario as sc
 from orchestrator.cosim.output import claim
 from orchestrator.cosim.resolve import FILE_PARAMETER, as_native, resolve_fmu
 from orchestrator.cosim.results import default_out, package_versions
-from orchestrator.errors import MdofError
+from orchestrator.errors import Interrupted, MdofError
 from orchestrator.files import json_text, write_json
 from orchestrator.host.archive import read_file, release_snapshots, scrub_sys_path
 from orchestrator.sweep import worker as sweep_worker
@@ -410,6 +410,7 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
                 rows[row["id"]] = row
                 log.write(json_text(row) + "\n")
                 log.flush()
+                interrupt.test_hook("sweep")  # tests signal here, a row on disk
 
             ref_ids = set(refs.values())
             for rid, err in unresolved.items():
@@ -430,13 +431,20 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
         _write_tables(out, table, rows, refs)
         counts = {k: int(v) for k, v in table["status"].value_counts().items()}
         if interrupt.requested():
-            from orchestrator.errors import Interrupted
-
-            raise Interrupted(interrupt.requested(),
-                              f"interrupted by {interrupt.signal_name(interrupt.requested())}: "
-                              f"{counts.get('ok', 0)} of {len(sweep.points)} points done, table in "
-                              f"{out / 'results.csv'} (--resume runs the rest)")
+            raise SweepInterrupted(interrupt.requested(), counts.get("ok", 0),
+                                   len(sweep.points), out / "results.csv")
         return SweepRun(table, out, len(todo), counts, time.perf_counter() - t0)
+
+
+class SweepInterrupted(Interrupted):
+    """A signal stopped a sweep after its table was written: ``done`` of ``total`` points ok,
+    the table in ``table``. Jobs built on sweeps (the report, the study) say what it means
+    for them; the message is ``mdof sweep``'s."""
+
+    def __init__(self, signum: int, done: int, total: int, table: Path) -> None:
+        self.done, self.total, self.table = done, total, table
+        super().__init__(signum, f"interrupted by {interrupt.signal_name(signum)}: {done} of "
+                                 f"{total} points done, table in {table} (--resume runs the rest)")
 
 
 def _submit_all(client: Any, todo: list[Task], record: Callable[[dict], None], bar: Any) -> None:
