@@ -77,3 +77,40 @@ def test_interrupted_batch_jobs_say_what_is_kept(tmp_path, argv, words):
         stderr
     table = out / "runs" if argv[0] == "run" else out / "sweep" if argv[0] == "study" else out
     assert len((table / "points.jsonl").read_text().splitlines()) >= 1
+
+
+def test_interrupted_robust_stops_and_writes_what_it_evaluated(tmp_path):
+    """(was: mdof robust went on through every phase after Ctrl-C, then exited 130) SIGINT
+    after the first chunk of samples (hook ``robust``): the evaluation stops, the later phases
+    do not run, the files hold the samples evaluated, marked, and the exit is 130."""
+    import pandas as pd
+
+    out = tmp_path / "out"
+    env = {**os.environ, "MDOF_TEST_HOOK": "robust"}
+    p = subprocess.Popen([sys.executable, "-m", "orchestrator", "robust", "lqr-3modes-35ms",
+                          "--vary", "frame.K=normal:0.1", "--samples", "600", "--workers", "0",
+                          "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    seen = []
+    for line in p.stderr:
+        seen.append(line)
+        if line.strip() == "mdof-test-hook: robust":
+            break
+    else:
+        raise AssertionError("".join(seen))
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode == 130, stderr
+    assert "Traceback" not in stderr + stdout
+    assert stderr.strip().splitlines()[-1] == (
+        "mdof: interrupted by SIGINT after the samples' evaluation: 250 of 600 samples "
+        f"evaluated, written to {out} (robust.json: interrupted); what came after it did not "
+        "run")
+    doc = json.loads((out / "robust.json").read_text())
+    assert doc["interrupted"] == {"signal": "SIGINT", "after": "the samples' evaluation",
+                                  "not_evaluated": 350}
+    lev = doc["summary"][0]
+    assert lev["not_evaluated"] == 350 and lev["evaluated"] + lev["refused"] == 250
+    assert "worst_case" not in doc and doc["worst_samples"] == []
+    df = pd.read_parquet(out / "samples.parquet")
+    assert len(df) == 600 and (df["error"] == "not evaluated: interrupted").sum() == 350

@@ -32,6 +32,7 @@ from orchestrator.analysis.robust import (
     sobol_ranking,
     stability_radius,
 )
+from orchestrator.cosim import interrupt
 from orchestrator.cosim import scenario as sc
 from orchestrator.errors import MdofError
 
@@ -39,6 +40,8 @@ from orchestrator.errors import MdofError
 IN_PROCESS_BELOW = 2000
 #: samples per Dask task
 CHUNK = 250
+#: the error of a sample a signal kept from being evaluated
+NOT_EVALUATED = "not evaluated: interrupted"
 
 
 @dataclass
@@ -108,24 +111,28 @@ def evaluate_all(key: tuple, x: np.ndarray, workers: int | None,
     """Rows of every sample, in chunks of :data:`CHUNK`; on ``workers`` Dask worker processes
     (0: here). A one-line progress bar on stderr when it is a terminal. Also returns the CPU
     time of the evaluations (s, summed over the workers: a figure the machine's load does not
-    inflate)."""
+    inflate). A signal (SIGINT, SIGTERM) stops it after the chunk under way: the samples not
+    evaluated keep NaN rows and the error :data:`NOT_EVALUATED`."""
     import sys
 
     from tqdm import tqdm
 
     n = len(x)
     rows = np.full((n, len(COLUMNS)), np.nan)
-    errors: list[str | None] = [None] * n
+    errors: list[str | None] = [NOT_EVALUATED] * n
     starts = list(range(0, n, CHUNK))
     cpu = 0.0
     with tqdm(total=n, desc="robust", unit="sample", disable=None, file=sys.stderr,
               leave=False) as bar:
         if workers == 0 or (workers is None and n < IN_PROCESS_BELOW):
             for i in starts:
+                if interrupt.requested():
+                    break
                 r, e, c = _chunk(key, x[i:i + CHUNK])
                 rows[i:i + len(r)], errors[i:i + len(r)] = r, e
                 cpu += c
                 bar.update(len(r))
+                interrupt.test_hook("robust")  # tests signal here, a chunk evaluated
             return rows, errors, cpu
         from dask.distributed import as_completed
 
@@ -137,6 +144,9 @@ def evaluate_all(key: tuple, x: np.ndarray, workers: int | None,
                  f"workers (cluster up in {time.perf_counter() - t0:.1f} s)")
             futs = {client.submit(_chunk, key, x[i:i + CHUNK], pure=False): i for i in starts}
             for fut in as_completed(futs):
+                if interrupt.requested():
+                    client.cancel(list(futs))
+                    break
                 i = futs[fut]
                 r, e, c = fut.result()
                 rows[i:i + len(r)], errors[i:i + len(r)] = r, e
@@ -252,17 +262,23 @@ def run(cfg: Config, note: Callable[[str], None] = lambda _m: None) -> dict[str,
     t1 = time.perf_counter()
     rows, errors, cpu = evaluate_all(key, x_all, cfg.workers, note)
     t_eval = time.perf_counter() - t1
-    note(f"robust: {len(x_all)} samples evaluated in {t_eval:.1f} s "
-         f"({1e3 * t_eval / len(x_all):.2f} ms each; CPU {1e3 * cpu / len(x_all):.2f} ms each)")
+    n_done = sum(e != NOT_EVALUATED for e in errors)
+    each = max(n_done, 1)
+    note(f"robust: {n_done} samples evaluated in {t_eval:.1f} s "
+         f"({1e3 * t_eval / each:.2f} ms each; CPU {1e3 * cpu / each:.2f} ms each)")
     lev_col = np.repeat(np.arange(len(cfg.levels)), cfg.samples)
+    skipped = np.array([e == NOT_EVALUATED for e in errors], dtype=bool)
     levels_out = []
     for i, (lev, d) in enumerate(zip(cfg.levels, draws, strict=True)):
         r = rows[lev_col == i]
         ok = np.isfinite(r[:, 1])
         k = int((r[ok, 0] == 0).sum())
         n = int(ok.sum())
+        gone = int(skipped[lev_col == i].sum())
         entry: dict[str, Any] = {"level": lev, "samples": cfg.samples, "evaluated": n,
-                                 "refused": cfg.samples - n, "redrawn": d.redrawn}
+                                 "refused": cfg.samples - n - gone, "redrawn": d.redrawn}
+        if gone:
+            entry["not_evaluated"] = gone
         if n:
             entry["p_unstable"] = probability(k, n)
             entry["p_stable"] = probability(n - k, n)
@@ -281,16 +297,34 @@ def run(cfg: Config, note: Callable[[str], None] = lambda _m: None) -> dict[str,
         "specs": _specs(unc), "controller_variations": [sp.text for sp in unc.specs
                                                         if sp.controller],
         "components": _components(ev), "nominal": nominal, "summary": levels_out}
-    if len(unc.specs) > 1:
-        result["per_spec"] = _per_spec(key, ev, draws[-1], cfg, note)
-    if cfg.design == "sobol":
-        result["sobol"] = _sobol(key, ev, cfg, note)
+    done = ["the samples' evaluation"]  # the last phase completed
+
+    def stop() -> bool:
+        """A signal came: record after which phase the run stopped; the rest is skipped."""
+        signum = interrupt.requested()
+        if signum and "interrupted" not in result:
+            result["interrupted"] = {"signal": interrupt.signal_name(signum), "after": done[-1],
+                                     "not_evaluated": int(skipped.sum())}
+        return bool(signum)
+
+    if len(unc.specs) > 1 and not stop():
+        per = _per_spec(key, ev, draws[-1], cfg, note)
+        if not stop():  # a signal during it: its numbers are partial, left out
+            result["per_spec"] = per
+            done.append("each spec alone")
+    if cfg.design == "sobol" and not stop():
+        sob = _sobol(key, ev, cfg, note)
+        if not stop():
+            result["sobol"] = sob
+            done.append("the Sobol indices")
     # delay margins of the worst samples (largest spectral radius, every level)
     order = [int(i) for i in np.argsort(-np.nan_to_num(rows[:, 1], nan=-1.0))
              if np.isfinite(rows[i, 1])][:cfg.margins]
     t2 = time.perf_counter()
     worst_samples = []
     for i in order:
+        if stop():
+            break
         entry = {"level": cfg.levels[lev_col[i]], "sample": int(i % cfg.samples),
                  **_point(ev, x_all[i])}
         try:
@@ -298,11 +332,13 @@ def run(cfg: Config, note: Callable[[str], None] = lambda _m: None) -> dict[str,
         except (ValueError, MdofError) as exc:
             entry["delay_margins"] = {"error": str(exc)}
         worst_samples.append(entry)
-    if order:
-        note(f"robust: delay margins of the {len(order)} worst samples in "
+    if worst_samples:
+        note(f"robust: delay margins of the {len(worst_samples)} worst samples in "
              f"{time.perf_counter() - t2:.1f} s")
     result["worst_samples"] = worst_samples
-    if cfg.starts:
+    if worst_samples:
+        done.append(f"the delay margins of {len(worst_samples)} worst samples")
+    if cfg.starts and not stop():
         top = lev_col == len(cfg.levels) - 1
         wc = worst_case(ev, x_all[top], rows[top, 1], cfg.starts, cfg.maxiter, nominal_stable)
         result["worst_case"] = wc
@@ -314,8 +350,11 @@ def run(cfg: Config, note: Callable[[str], None] = lambda _m: None) -> dict[str,
              + f" radius {_pct(rad['relative'])} along it"
              + (f" ({rad['note']})" if rad.get("note") else "")
              + f"; {wc['evaluations']} evaluations in {wc['wall_time_s']:.1f} s")
-    result["smallest_flip_sample"] = _smallest_flip(ev, x_all, rows, lev_col, cfg,
-                                                    nominal_stable)
+    if "worst_case" in result:
+        done.append("the worst-case search")
+    result["smallest_flip_sample"] = (None if stop() else
+                                      _smallest_flip(ev, x_all, rows, lev_col, cfg,
+                                                     nominal_stable))
     result["unstable_samples"] = int(np.sum(rows[np.isfinite(rows[:, 1]), 0] == 0))
     result["wall_time_s"] = {"total": time.perf_counter() - t0, "evaluation": t_eval,
                              "evaluation_cpu": cpu}

@@ -95,6 +95,10 @@ def _print(r: dict) -> None:
         for var, e in sim.get("exceed", {}).items():
             print(f"  P({var} > {e['threshold']:g}) = {e['p']:.4f} "
                   f"[{e['ci95'][0]:.4f}, {e['ci95'][1]:.4f}]")
+    stop = r.get("interrupted")
+    if stop:
+        print(f"\ninterrupted by {stop['signal']} after {stop['after']} "
+              f"({stop['not_evaluated']} samples not evaluated): the figures above are partial")
     print(f"\n{r['unstable_samples']} unstable sample(s); {r['wall_time_s']['total']:.1f} s")
 
 
@@ -159,19 +163,31 @@ def _robust(p: argparse.ArgumentParser):
     def _finish(a, cfg, exceed, note) -> int:
         from orchestrator.analysis import robust_run, robust_sim
         from orchestrator.analysis.robust_files import write_outputs
+        from orchestrator.cosim import interrupt
         from orchestrator.files import json_text
 
         out = robust_run.run(cfg, note)
-        if a.simulate:
+        stopped = out["result"].get("interrupted")
+        if a.simulate and not stopped:
             out["result"]["simulate"] = robust_sim.simulate(out, a.simulate, exceed, a.workers,
                                                             a.out, note)
-        if a.out:
-            write_outputs(out, a.out)
-            note(f"robust: files in {a.out}")
-        if a.json:
-            print(json_text(out["result"]))
-        else:
-            _print(out["result"])
+        with interrupt.shielded():  # what was computed is written in full
+            if a.out:
+                write_outputs(out, a.out)
+                note(f"robust: files in {a.out}")
+            if a.json:
+                print(json_text(out["result"]))
+            else:
+                _print(out["result"])
+        if stopped:
+            from orchestrator.errors import Interrupted
+
+            n = len(out["rows"])
+            where = f", written to {a.out} (robust.json: interrupted)" if a.out else ""
+            raise Interrupted(interrupt.requested() or 2,
+                              f"interrupted by {stopped['signal']} after {stopped['after']}: "
+                              f"{n - stopped['not_evaluated']} of {n} samples evaluated"
+                              f"{where}; what came after it did not run")
         return 1 if out["result"]["unstable_samples"] else 0
 
     return run

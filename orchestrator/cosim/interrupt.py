@@ -6,9 +6,9 @@ honoured raises :class:`~orchestrator.errors.Interrupted` at once, except once t
 loop has stopped for the first (:func:`hold`) and inside :func:`shielded` (a command writing
 what it computed: summary.json, the last rows).
 
-``MDOF_TEST_HOOK=init|step|write|sweep`` (tests only; ``sweep``: after a sweep's row is
-written) makes a run pause at that point, announcing ``mdof-test-hook: POINT`` on stderr,
-until a signal arrives (at most 60 s).
+``MDOF_TEST_HOOK=init|step|write|sweep|robust`` (tests only; ``sweep``: after a sweep's row
+is written, ``robust``: after a chunk of ``mdof robust``'s samples) makes a run pause at that
+point, announcing ``mdof-test-hook: POINT`` on stderr, until a signal arrives (at most 60 s).
 """
 
 from __future__ import annotations
