@@ -114,3 +114,29 @@ def test_interrupted_robust_stops_and_writes_what_it_evaluated(tmp_path):
     assert "worst_case" not in doc and doc["worst_samples"] == []
     df = pd.read_parquet(out / "samples.parquet")
     assert len(df) == 600 and (df["error"] == "not evaluated: interrupted").sum() == 350
+
+
+def test_interrupted_calibration_keeps_its_evaluations(tmp_path):
+    """(was: `interrupted by SIGINT` and nothing kept: the --out folder removed) SIGINT in the
+    first run of a fit (hook ``step``): exit 130, one line naming what is kept, the
+    evaluations so far in interrupted.json, no parameter set (the fit did not finish)."""
+    out = tmp_path / "out"
+    env = {**os.environ, "MDOF_TEST_HOOK": "step"}
+    p = subprocess.Popen([sys.executable, "-m", "orchestrator", "calibrate", "uncontrolled",
+                          "--targets", "table-5-iii-uncontrolled", "--set",
+                          "frame.damping=modal", "--fit", "frame.modal_damping[1]=0.002:0.2",
+                          "--no-progress", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    line = p.stderr.readline()
+    assert line.strip() == "mdof-test-hook: step", line + p.stderr.read()
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode == 130, stderr
+    assert "Traceback" not in stderr + stdout
+    assert stderr.strip().splitlines() == [
+        "mdof: interrupted by SIGINT after 0 evaluations (1 runs): the evaluations so far in "
+        f"{out / 'interrupted.json'}; no parameter set written (the fit did not finish)"]
+    rec = json.loads((out / "interrupted.json").read_text())
+    assert rec["interrupted"] == "SIGINT" and rec["runs"] == 1 and rec["history"] == []
+    assert rec["fits"] == ["frame.modal_damping[1]"] and rec["best_so_far"] is None
+    assert sorted(f.name for f in out.iterdir()) == ["interrupted.json"]

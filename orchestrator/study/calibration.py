@@ -27,7 +27,7 @@ import numpy as np
 
 from orchestrator.cosim import interrupt
 from orchestrator.cosim import scenario as sc
-from orchestrator.errors import MdofError
+from orchestrator.errors import Interrupted, MdofError
 from orchestrator.files import json_text, read_text, write_text
 
 #: the metrics a target can name
@@ -570,10 +570,27 @@ def calibrate(scenario: str | dict[str, Any], targets: Sequence[Target] | str | 
         return _calibrate(scenario, targets, fits, sets, workers, progress, max_evaluations,
                           scheduler, fmus)
     with claim(out):  # checked before the first run, held until the files are written
-        cal = _calibrate(scenario, targets, fits, sets, workers, progress, max_evaluations,
-                         scheduler, fmus)
+        try:
+            cal = _calibrate(scenario, targets, fits, sets, workers, progress,
+                             max_evaluations, scheduler, fmus)
+        except FitInterrupted as exc:  # what was computed is kept: the evaluations so far
+            with interrupt.shielded():
+                write_text(Path(out) / "interrupted.json", json_text(exc.record) + "\n")
+            raise Interrupted(exc.signum, f"{exc}: the evaluations so far in "
+                                          f"{Path(out) / 'interrupted.json'}; no parameter set "
+                                          "written (the fit did not finish)") from None
         write(cal, out)
     return cal
+
+
+class FitInterrupted(Interrupted):
+    """A signal stopped the fit; ``record``: what it had done (the evaluations so far)."""
+
+    def __init__(self, signum: int, record: dict[str, Any]) -> None:
+        self.record = record
+        n = len(record["history"])
+        super().__init__(signum, f"interrupted by {interrupt.signal_name(signum)} after {n} "
+                                 f"evaluation{'s' * (n != 1)} ({record['runs']} runs)")
 
 
 def _calibrate(scenario: str | dict[str, Any], targets: Sequence[Target] | str | Path,
@@ -605,12 +622,21 @@ def _calibrate(scenario: str | dict[str, Any], targets: Sequence[Target] | str |
             jac_cache[np.asarray(z, float).tobytes()] = dy
             return (prob.sqrt_w / np.abs(prob.value))[:, None] * dy
 
-        y0 = prob.outputs([z0])[0]
-        opt = least_squares(prob.fun, z0, jac=jac, bounds=(zlo, zhi), method="trf",
-                            x_scale=1.0, max_nfev=max_evaluations, xtol=XTOL, ftol=FTOL,
-                            gtol=GTOL)
-        z = np.asarray(opt.x, float)
-        y, dy = prob.derivatives(z, zlo, zhi)
+        try:
+            y0 = prob.outputs([z0])[0]
+            opt = least_squares(prob.fun, z0, jac=jac, bounds=(zlo, zhi), method="trf",
+                                x_scale=1.0, max_nfev=max_evaluations, xtol=XTOL, ftol=FTOL,
+                                gtol=GTOL)
+            z = np.asarray(opt.x, float)
+            y, dy = prob.derivatives(z, zlo, zhi)
+        except Interrupted as exc:
+            best = min(prob.history, key=lambda h: h["cost"], default=None)
+            raise FitInterrupted(exc.signum, {
+                "scenario": scenario if isinstance(scenario, str) else str(
+                    scenario.get("name", "scenario")),
+                "sets": sets, "targets_file": tfile, "fits": [f.key for f in fits],
+                "fmus": fmus, "interrupted": interrupt.signal_name(exc.signum),
+                "runs": batch.runs, "best_so_far": best, "history": prob.history}) from None
         runs = batch.runs
     p = np.array(prob.params(z))
     r0, r = prob.residuals_of(y0), prob.residuals_of(y)
