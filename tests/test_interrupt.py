@@ -140,3 +140,26 @@ def test_interrupted_calibration_keeps_its_evaluations(tmp_path):
     assert rec["interrupted"] == "SIGINT" and rec["runs"] == 1 and rec["history"] == []
     assert rec["fits"] == ["frame.modal_damping[1]"] and rec["best_so_far"] is None
     assert sorted(f.name for f in out.iterdir()) == ["interrupted.json"]
+
+
+def test_interrupted_beyond_yield_study_writes_its_runs(tmp_path):
+    """(was: an internal error, ZeroDivisionError: the interrupted base run's peak drift is 0
+    and the next runs went on) SIGINT in the first run (hook ``step``): exit 130, one line,
+    beyond_yield.json with the runs so far and the signal."""
+    out = tmp_path / "out"
+    env = {**os.environ, "MDOF_TEST_HOOK": "step"}
+    p = subprocess.Popen([sys.executable, "-m", "orchestrator", "study", "beyond-yield",
+                          "--stop", "2", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    line = p.stderr.readline()
+    assert line.strip() == "mdof-test-hook: step", line + p.stderr.read()
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode == 130, stderr
+    assert "Traceback" not in stderr + stdout
+    assert stderr.strip().splitlines()[-1] == (
+        "mdof: interrupted by SIGINT: 1 of 22 runs done (the last one cut short), in "
+        f"{out / 'beyond_yield.json'}; the tables and the figure not written")
+    doc = json.loads((out / "beyond_yield.json").read_text())
+    assert doc["interrupted"] == "SIGINT" and [r["status"] for r in doc["runs"]] == ["interrupted"]
+    assert sorted(f.name for f in out.iterdir()) == ["beyond_yield.json"]

@@ -20,8 +20,10 @@ from typing import Any
 import numpy as np
 
 from orchestrator.analysis.stability import load_analysis
+from orchestrator.cosim import interrupt
 from orchestrator.cosim import scenario as sc
 from orchestrator.cosim.master import run
+from orchestrator.errors import Interrupted
 from orchestrator.files import write_json, write_text
 from structure_fmu.nonlinear_frame import POST_YIELD_RATIO, YIELD_DRIFT, shear_fit, shear_stiffness
 from structure_fmu.structure import Structure
@@ -150,22 +152,27 @@ def study(out: Path, scales: tuple[float, ...] = SCALES, stop: float | None = No
     stop = RECORD_END + TAIL if stop is None else float(stop)
     rows: list[dict[str, Any]] = []
     loops: dict[str, Any] = {}
-    for scale, case, nonlinear in itertools.product(scales, CASES, (False, True)):
+    grid = list(itertools.product(scales, CASES, (False, True)))
+    for scale, case, nonlinear in grid:
         res = run_case(case, scale, nonlinear, stop, sets)
         rows.append({"case": case, "scale": scale, "model": "nonlinear" if nonlinear else
                      "linear", **metrics(res)})
+        _stopped(out, {"stop": stop, "runs": rows}, len(rows), len(grid) + len(yield_drifts))
         if nonlinear and scale == max(scales):
             loops[case] = res
     for r in rows:  # peak-drift reductions against the same model's uncontrolled run
         base = next(b for b in rows if b["case"] == "uncontrolled" and b["scale"] == r["scale"]
                     and b["model"] == r["model"])
         for i in (1, 2, 3):
-            r[f"reduction_{i}_pct"] = 100 * (1 - r[f"peak_drift_{i}"] / base[f"peak_drift_{i}"])
-    sweep = []
+            b = base[f"peak_drift_{i}"]
+            r[f"reduction_{i}_pct"] = 100 * (1 - r[f"peak_drift_{i}"] / b) if b > 0 else None
+    sweep: list[dict[str, Any]] = []
     for dy in yield_drifts:
         res = run_case("uncontrolled", 1.0, True, stop,
                        [*(sets or []), *[f"frame.yield_drift[{i}]={dy!r}" for i in (1, 2, 3)]])
         sweep.append({"yield_drift": dy, **metrics(res, dy)})
+        _stopped(out, {"stop": stop, "runs": rows, "yield_sweep": sweep},
+                 len(rows) + len(sweep), len(grid) + len(yield_drifts))
     stability = tangent_stability()
     result = {"stop": stop, "runs": rows, "yield_sweep": sweep, "tangent_stability": stability}
     write_json(out / "beyond_yield.json", result)
@@ -173,6 +180,21 @@ def study(out: Path, scales: tuple[float, ...] = SCALES, stop: float | None = No
     if loops:
         plot_loops(loops, out / "loops.png")
     return result
+
+
+def _stopped(out: Path, done: dict[str, Any], n: int, total: int) -> None:
+    """After a run: when a signal asked to stop, write what is done (beyond_yield.json,
+    ``interrupted``; the last run is the interrupted one) and raise Interrupted."""
+    signum = interrupt.requested()
+    if not signum:
+        return
+    with interrupt.shielded():
+        write_json(out / "beyond_yield.json",
+                   {**done, "interrupted": interrupt.signal_name(signum)})
+    raise Interrupted(signum, f"interrupted by {interrupt.signal_name(signum)}: {n} of {total} "
+                              f"runs done (the last one cut short), in "
+                              f"{out / 'beyond_yield.json'}; the tables and the figure not "
+                              "written")
 
 
 def _three(r: dict[str, Any], key: str, factor: float = 1.0, fmt: str = ".2f") -> str:
@@ -190,7 +212,8 @@ def markdown(result: dict[str, Any]) -> str:
              "peak stroke (mm) |", "|" + "---|" * 11]
     for r in result["runs"]:
         red = "-" if r["case"] == "uncontrolled" else " / ".join(
-            f"{r[f'reduction_{i}_pct']:.0f}" for i in (1, 2, 3))
+            "-" if r[f"reduction_{i}_pct"] is None else f"{r[f'reduction_{i}_pct']:.0f}"
+            for i in (1, 2, 3))
         lines.append(f"| {r['case']} | {100 * r['scale']:.0f} % | {r['model']} | {r['status']} | "
                      f"{_three(r, 'peak_drift', mm)} | {_three(r, 'residual_drift', mm, '.3f')} | "
                      f"{_three(r, 'ductility')} | {red} | {r['hysteretic_energy']:.1f} | "
