@@ -94,6 +94,12 @@ axes = { scenario = ["uncontrolled", "uncontrolled-whitenoise"] }
     ('scenario = "uncontrolled"\n[axes]\n"ground.scale" = { start = 0, stop = 1 }\n',
      "either 'step' or 'num'"),
     ('scenario = "uncontrolled"\n[axes]\n"ground.scale" = []\n', "non-empty list"),
+    # (was: every point failed, exit 1) a parameter the model does not have, refused at once
+    ('scenario = "ioc-closed-35ms"\n[axes]\n"controller.Q_over_RR" = [1, 2]\n',
+     "controller.Q_over_RR: controller (IocClosedLoop) has no parameter 'Q_over_RR'; did you "
+     "mean controller.Q_over_R?"),
+    ('scenario = "uncontrolled"\nset = ["frame.nope=1"]\n[axes]\n"ground.scale" = [1]\n',
+     "frame.nope: frame (Frame) has no parameter 'nope'"),
 ])
 def test_bad_sweep_files(tmp_path, text, message):
     with pytest.raises(MdofError, match=message.replace("(", r"\(").replace(")", r"\)")):

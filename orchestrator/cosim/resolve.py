@@ -273,6 +273,19 @@ def choose_build(requested: str | None) -> tuple[str, str | None]:
     return "native", None
 
 
+def unknown_parameters(s: Scenario) -> list[tuple[str, str, str, list[str]]]:
+    """(component, model, parameter, the model's parameters) of every parameter set on a
+    component built from this tree's cores that its core does not have."""
+    out = []
+    for name, comp in s.components.items():
+        cls = core_of(comp.fmu, s.base_dir)
+        if cls is None:
+            continue
+        have = [p.name for p in cls.ports() if p.causality == "parameter"]
+        out += [(name, cls.MODEL, k, have) for k in comp.parameters if k not in have]
+    return out
+
+
 def check_core_parameters(s: Scenario) -> None:
     """Each component built from this tree's cores, made with its parameters: a value its core
     refuses (the frame's rules of M, C, K, a record that does not read) is an MdofError naming

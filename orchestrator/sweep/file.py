@@ -310,9 +310,30 @@ def load(ref: str | Path, overrides: list[str] | None = None,
             scen = values.get(SCENARIO_AXIS, base_ref)
             sets = fixed + [f"{a}={literal(v)}" for a, v in values.items() if a != SCENARIO_AXIS]
             points.append(Point(len(points), gname, scen, values, tuple(sets)))
+    _check_names(points, name)
     return Sweep(name, str(data.get("description", "")), points, axis_names,
                  _reference(data.get("reference", {}), base, name), _reductions(data, name),
                  base, data)
+
+
+def _check_names(points: list[Point], name: str) -> None:
+    """A parameter the model does not have (a typo in an axis or a set) is refused before the
+    sweep, not failed at every point: checked on the first point of each scenario."""
+    from orchestrator.cosim.resolve import unknown_parameters
+
+    seen: list[Any] = []
+    for p in points:
+        if p.scenario in seen:
+            continue
+        seen.append(p.scenario)
+        try:
+            s = sc.load(p.scenario, list(p.overrides))
+        except MdofError:
+            continue  # a point that does not load: its row says why
+        for comp, model, param, have in unknown_parameters(s)[:1]:
+            near = schema.nearest(param, have)
+            raise MdofError(f"{name}: {comp}.{param}: {comp} ({model}) has no parameter "
+                            f"{param!r}" + (f"; did you mean {comp}.{near}?" if near else ""))
 
 
 def _reference(raw: Any, base: Path, name: str) -> Reference | None:
