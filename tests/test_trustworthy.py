@@ -390,9 +390,11 @@ def test_time_grids_no_run_can_take_are_refused(capsys, value, fragment):
     (["run", "--realtime", "2"], "--realtime needs a scenario"),
     (["study", "ioc", "--table", "--qr", "5e4"], "--qr is for the Fig. 5-11 study, not --table"),
     (["sweep", "--out", "x"], "--out needs a sweep"),
+    # the same words on either build
     (["study", "ioc", "--fmus", "pythonfmu", "--set", "frame.nope=1"],
-     "frame (Frame.fmu) has no variable 'nope'"),
-    (["study", "ioc", "--native", "--set", "frame.nope=1"], "Frame: unknown parameter 'nope'"),
+     "--set frame.nope=1: ioc-open-35ms: frame.nope: frame (Frame) has no parameter 'nope'"),
+    (["study", "ioc", "--native", "--set", "frame.nope=1"],
+     "--set frame.nope=1: ioc-open-35ms: frame.nope: frame (Frame) has no parameter 'nope'"),
     (["study", "ioc", "--table", "--native"], "--native is for the Fig. 5-11 study, not --table"),
     # the probe runs the build the study will run (native here), and the pythonfmu one
     (["study", "ioc", "--set", "controller.beta=-3"], "Q_over_R and beta must be >= 0"),
@@ -405,3 +407,24 @@ def test_options_a_mode_would_ignore_are_refused(capsys, tmp_path, monkeypatch, 
     monkeypatch.chdir(tmp_path)
     assert fragment in _one_line(capsys, argv)
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", "uncontrolled", "--native"],
+    ["analyze", "uncontrolled"],
+    ["robust", "uncontrolled", "--vary", "frame.K=normal:0.1"],
+    ["calibrate", "uncontrolled", "--targets", "table-5-iii-uncontrolled", "--fit",
+     "frame.K[1,1]=1e6:3e6"],
+    ["export-ssp", "uncontrolled"],
+    ["build", "--native", "--scenario", "uncontrolled"],
+])
+def test_a_parameter_the_model_lacks_is_named_alike_by_every_command(capsys, tmp_path,
+                                                                    monkeypatch, argv):
+    """(were: "Frame: unknown parameter 'nope'" without the component; '"Frame: unknown
+    parameter 'nope'"' in quotes; calibrate blamed the bound: "the model refuses
+    frame.K[1,1]=1e+06") one line naming the component, the model and the parameter."""
+    monkeypatch.chdir(tmp_path)
+    out = ["--dest", str(tmp_path / "d")] if argv[0] == "build" else [
+        "--out", str(tmp_path / ("o.ssp" if argv[0] == "export-ssp" else "o"))]
+    err = _one_line(capsys, [*argv, "--set", "frame.nope=1", *out])
+    assert err == "mdof: error: uncontrolled: frame.nope: frame (Frame) has no parameter 'nope'"

@@ -42,7 +42,7 @@ from fmu_kit.description import (
     linearize_periodic,
 )
 from orchestrator.cosim import scenario as sc
-from orchestrator.cosim.resolve import core_of
+from orchestrator.cosim.resolve import check_parameter_names, core_of
 from orchestrator.errors import MdofError
 
 #: stable means a spectral radius below this
@@ -153,6 +153,7 @@ def make_parts(s: sc.Scenario) -> dict[str, Part]:
         A component not built from this project's cores (a foreign FMU: no description), a
         parameter its core refuses, or an element its description cannot express.
     """
+    check_parameter_names(s)
     parts: dict[str, Part] = {}
     for name, comp in s.components.items():
         cls = core_of(comp.fmu, s.base_dir)

@@ -141,11 +141,12 @@ def _build(p: argparse.ArgumentParser):
 
 
 def _build_native_scenario(scenario: str, sets: list[str], dest: str | None) -> list[Path]:
-    from orchestrator.cosim.resolve import model_of, native_fmu
+    from orchestrator.cosim.resolve import check_parameter_names, model_of, native_fmu
     from orchestrator.cosim.scenario import load
     from orchestrator.export.native import native_dir
 
     s = load(scenario, sets)
+    check_parameter_names(s)
     folder = Path(dest) if dest else native_dir() / s.name
     out = []
     for name, comp in s.components.items():

@@ -231,6 +231,7 @@ def as_native(s: Scenario, fmi3_build: bool = False) -> Scenario:
     """
     from orchestrator.export import native
 
+    check_parameter_names(s)
     out = copy.copy(s)  # the components that change are copied; the rest is shared
     out.components = dict(s.components)
     cores = {c.MODEL: c for c in all_cores()}
@@ -286,11 +287,23 @@ def unknown_parameters(s: Scenario) -> list[tuple[str, str, str, list[str]]]:
     return out
 
 
+def check_parameter_names(s: Scenario) -> None:
+    """MdofError, in one line with the nearest name, for the first parameter set on a
+    component (by the scenario, a parameter set or ``--set``) that its core does not have."""
+    from orchestrator.cosim.schema import nearest
+
+    for comp, model, param, have in unknown_parameters(s)[:1]:
+        near = nearest(param, have)
+        raise MdofError(f"{s.name}: {comp}.{param}: {comp} ({model}) has no parameter "
+                        f"{param!r}" + (f"; did you mean {comp}.{near}?" if near else ""))
+
+
 def check_core_parameters(s: Scenario) -> None:
     """Each component built from this tree's cores, made with its parameters: a value its core
     refuses (the frame's rules of M, C, K, a record that does not read) is an MdofError naming
     the component, for commands that do not run the FMUs (``mdof export-ssp``) as for those
     that do."""
+    check_parameter_names(s)
     for name, comp in s.components.items():
         cls = core_of(comp.fmu, s.base_dir)
         if cls is None:

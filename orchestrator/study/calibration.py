@@ -254,7 +254,7 @@ def check_inputs(scenario: str | dict[str, Any], sets: Sequence[str], fits: Sequ
         The components each fitted key's head (``COMP`` or ``SET``) reaches.
     """
     from orchestrator.cosim.master import run
-    from orchestrator.cosim.resolve import resolve_fmu
+    from orchestrator.cosim.resolve import check_parameter_names, resolve_fmu
     from orchestrator.host.archive import load as load_archive
 
     if not fits:
@@ -264,6 +264,7 @@ def check_inputs(scenario: str | dict[str, Any], sets: Sequence[str], fits: Sequ
     if dup:
         raise MdofError(f"--fit {dup[0]}: given twice")
     s = sc.load(scenario, list(sets))
+    check_parameter_names(s)  # a --set naming no parameter: said so, not blamed on a bound
     starts: dict[str, float] = {}
     reach: dict[str, list[str]] = {}
     for f, key in [(g, k) for g in fits for k in g.keys]:

@@ -319,7 +319,7 @@ def load(ref: str | Path, overrides: list[str] | None = None,
 def _check_names(points: list[Point], name: str) -> None:
     """A parameter the model does not have (a typo in an axis or a set) is refused before the
     sweep, not failed at every point: checked on the first point of each scenario."""
-    from orchestrator.cosim.resolve import unknown_parameters
+    from orchestrator.cosim.resolve import check_parameter_names
 
     seen: list[Any] = []
     for p in points:
@@ -330,10 +330,10 @@ def _check_names(points: list[Point], name: str) -> None:
             s = sc.load(p.scenario, list(p.overrides))
         except MdofError:
             continue  # a point that does not load: its row says why
-        for comp, model, param, have in unknown_parameters(s)[:1]:
-            near = schema.nearest(param, have)
-            raise MdofError(f"{name}: {comp}.{param}: {comp} ({model}) has no parameter "
-                            f"{param!r}" + (f"; did you mean {comp}.{near}?" if near else ""))
+        try:
+            check_parameter_names(s)
+        except MdofError as exc:
+            raise MdofError(f"{name}: {exc}") from None
 
 
 def _reference(raw: Any, base: Path, name: str) -> Reference | None:
