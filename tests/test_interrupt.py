@@ -47,6 +47,27 @@ def test_interrupted_run_writes_what_it_computed(tmp_path, point, sig):
     assert not list(Path(tmp).glob("mdof_*")), list(Path(tmp).iterdir())
 
 
+def _sigint_at(point: str, argv: list[str]) -> str:
+    """Run ``mdof ARGV`` with the test hook at ``point``, SIGINT it there; its stderr, after
+    checking exit 130 and no traceback."""
+    env = {**os.environ, "MDOF_TEST_HOOK": point}
+    p = subprocess.Popen([sys.executable, "-m", "orchestrator", *argv],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    seen = []
+    for line in p.stderr:  # progress lines may come first
+        seen.append(line)
+        if line.strip() == f"mdof-test-hook: {point}":
+            break
+    else:
+        raise AssertionError("".join(seen))
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=120)
+    assert p.returncode == 130, stderr
+    assert "Traceback" not in stderr + stdout
+    return stderr
+
+
+
 @pytest.mark.parametrize("argv, words", [
     (["sweep", "smoke", "--workers", "0"], "points done, table in {out}/results.csv (--resume "
                                             "runs the rest)"),
@@ -58,20 +79,7 @@ def test_interrupted_batch_jobs_say_what_is_kept(tmp_path, argv, words):
     """SIGINT after a batch job's first row (hook ``sweep``): exit 130 and one line that says
     what is kept in the job's own terms (only mdof sweep has --resume), the table on disk."""
     out = tmp_path / "out"
-    env = {**os.environ, "MDOF_TEST_HOOK": "sweep"}
-    p = subprocess.Popen([sys.executable, "-m", "orchestrator", *argv, "--out", str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    seen = []
-    for line in p.stderr:  # the report's progress lines come first
-        seen.append(line)
-        if line.strip() == "mdof-test-hook: sweep":
-            break
-    else:
-        raise AssertionError("".join(seen))
-    p.send_signal(signal.SIGINT)
-    stdout, stderr = p.communicate(timeout=120)
-    assert p.returncode == 130, stderr
-    assert "Traceback" not in stderr + stdout
+    stderr = _sigint_at("sweep", [*argv, "--out", str(out)])
     last = stderr.strip().splitlines()[-1]
     assert last.startswith("mdof: interrupted by SIGINT: ") and words.format(out=out) in last, \
         stderr
@@ -86,22 +94,8 @@ def test_interrupted_robust_stops_and_writes_what_it_evaluated(tmp_path):
     import pandas as pd
 
     out = tmp_path / "out"
-    env = {**os.environ, "MDOF_TEST_HOOK": "robust"}
-    p = subprocess.Popen([sys.executable, "-m", "orchestrator", "robust", "lqr-3modes-35ms",
-                          "--vary", "frame.K=normal:0.1", "--samples", "600", "--workers", "0",
-                          "--out", str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    seen = []
-    for line in p.stderr:
-        seen.append(line)
-        if line.strip() == "mdof-test-hook: robust":
-            break
-    else:
-        raise AssertionError("".join(seen))
-    p.send_signal(signal.SIGINT)
-    stdout, stderr = p.communicate(timeout=120)
-    assert p.returncode == 130, stderr
-    assert "Traceback" not in stderr + stdout
+    stderr = _sigint_at("robust", ["robust", "lqr-3modes-35ms", "--vary", "frame.K=normal:0.1",
+                                   "--samples", "600", "--workers", "0", "--out", str(out)])
     assert stderr.strip().splitlines()[-1] == (
         "mdof: interrupted by SIGINT after the samples' evaluation: 250 of 600 samples "
         f"evaluated, written to {out} (robust.json: interrupted); what came after it did not "
@@ -121,18 +115,10 @@ def test_interrupted_calibration_keeps_its_evaluations(tmp_path):
     first run of a fit (hook ``step``): exit 130, one line naming what is kept, the
     evaluations so far in interrupted.json, no parameter set (the fit did not finish)."""
     out = tmp_path / "out"
-    env = {**os.environ, "MDOF_TEST_HOOK": "step"}
-    p = subprocess.Popen([sys.executable, "-m", "orchestrator", "calibrate", "uncontrolled",
-                          "--targets", "table-5-iii-uncontrolled", "--set",
-                          "frame.damping=modal", "--fit", "frame.modal_damping[1]=0.002:0.2",
-                          "--no-progress", "--out", str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    line = p.stderr.readline()
-    assert line.strip() == "mdof-test-hook: step", line + p.stderr.read()
-    p.send_signal(signal.SIGINT)
-    stdout, stderr = p.communicate(timeout=120)
-    assert p.returncode == 130, stderr
-    assert "Traceback" not in stderr + stdout
+    stderr = _sigint_at("step", ["calibrate", "uncontrolled", "--targets",
+                                 "table-5-iii-uncontrolled", "--set", "frame.damping=modal",
+                                 "--fit", "frame.modal_damping[1]=0.002:0.2", "--no-progress",
+                                 "--out", str(out)])
     assert stderr.strip().splitlines() == [
         "mdof: interrupted by SIGINT after 0 evaluations (1 runs): the evaluations so far in "
         f"{out / 'interrupted.json'}; no parameter set written (the fit did not finish)"]
@@ -147,16 +133,7 @@ def test_interrupted_beyond_yield_study_writes_its_runs(tmp_path):
     and the next runs went on) SIGINT in the first run (hook ``step``): exit 130, one line,
     beyond_yield.json with the runs so far and the signal."""
     out = tmp_path / "out"
-    env = {**os.environ, "MDOF_TEST_HOOK": "step"}
-    p = subprocess.Popen([sys.executable, "-m", "orchestrator", "study", "beyond-yield",
-                          "--stop", "2", "--out", str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    line = p.stderr.readline()
-    assert line.strip() == "mdof-test-hook: step", line + p.stderr.read()
-    p.send_signal(signal.SIGINT)
-    stdout, stderr = p.communicate(timeout=120)
-    assert p.returncode == 130, stderr
-    assert "Traceback" not in stderr + stdout
+    stderr = _sigint_at("step", ["study", "beyond-yield", "--stop", "2", "--out", str(out)])
     assert stderr.strip().splitlines()[-1] == (
         "mdof: interrupted by SIGINT: 1 of 22 runs done (the last one cut short), in "
         f"{out / 'beyond_yield.json'}; the tables and the figure not written")
