@@ -46,6 +46,25 @@ def test_table_5_iii(table):
         assert table[alg]["status"] == "ok"
 
 
+def test_table_5_iii_on_native_fmus_equals_the_pythonfmu_table(table):
+    """mdof study ioc --table runs the build asked for (native by default where a compiler
+    is): every number within 1e-12 relative of the pythonfmu table."""
+    import shutil
+
+    if shutil.which("gcc") is None:
+        pytest.skip("no gcc")
+    nat = table_5_iii(STOP, "native")
+    assert nat.keys() == table.keys()
+    for row, vals in table.items():
+        assert nat[row].keys() == vals.keys()
+        for k, v in vals.items():
+            w = nat[row][k]
+            if isinstance(v, float):
+                assert w == pytest.approx(v, rel=1e-12, abs=1e-12 * 100), (row, k)
+            else:
+                assert w == v, (row, k)
+
+
 def test_exact_plant_three_algorithms_agree_within_one_point(table):
     lines, worst = [], 0.0
     for q in RESPONSES:

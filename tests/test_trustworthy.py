@@ -395,7 +395,6 @@ def test_time_grids_no_run_can_take_are_refused(capsys, value, fragment):
      "--set frame.nope=1: ioc-open-35ms: frame.nope: frame (Frame) has no parameter 'nope'"),
     (["study", "ioc", "--native", "--set", "frame.nope=1"],
      "--set frame.nope=1: ioc-open-35ms: frame.nope: frame (Frame) has no parameter 'nope'"),
-    (["study", "ioc", "--table", "--native"], "--native is for the Fig. 5-11 study, not --table"),
     # the probe runs the build the study will run (native here), and the pythonfmu one
     (["study", "ioc", "--set", "controller.beta=-3"], "Q_over_R and beta must be >= 0"),
     (["study", "ioc", "--fmus", "pythonfmu", "--set", "controller.beta=-3"],

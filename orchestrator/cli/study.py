@@ -38,8 +38,7 @@ def _ioc(a: argparse.Namespace) -> int:
     if a.table:
         given = [o for o, v in (("--qr", a.qr), ("--beta", a.beta), ("--jobs", a.jobs),
                                 ("--scheduler", a.scheduler),
-                                ("--algorithms", a.algorithms != list(ALGORITHMS)),
-                                ("--fmus", a.fmus), ("--native", a.native)) if v]
+                                ("--algorithms", a.algorithms != list(ALGORITHMS))) if v]
         if given:
             raise MdofError(f"{given[0]} is for the Fig. 5-11 study, not --table (the Table "
                             "5-III comparison runs the three ioc-*-35ms scenarios as they are)")
@@ -51,18 +50,18 @@ def _ioc(a: argparse.Namespace) -> int:
         sets.append(f"controller.dt={a.dt!r}")
     if a.stop is not None:
         sets.append(f"experiment.stop={a.stop!r}")
-    fmus = "pythonfmu" if a.table else chosen(a)  # the table runs the design card's build
+    fmus = chosen(a)
     for scn in dict.fromkeys(ALGORITHMS.values()):  # a bad --set: refused before the study
         probe(scn, sets, fmus=fmus)
 
     out = Path(a.out) if a.out else default_out("study-ioc")
     make_folder(out)
     if a.table:
-        tab = table_5_iii(sets)
+        tab = table_5_iii(sets, fmus)
         text = table_markdown(tab)
-        (out / "table_5_iii.md").write_text(text + "\n")
+        (out / "table_5_iii.md").write_text(f"On the {fmus} FMUs.\n\n{text}\n")
         print(text)
-        print(f"\nTable 5-III comparison in {out / 'table_5_iii.md'}")
+        print(f"\nTable 5-III comparison on the {fmus} FMUs in {out / 'table_5_iii.md'}")
         return 0
     pts = study_points(a.qr or FIG_QR, a.beta or FIG_BETA, a.algorithms, sets)
     jobs = a.jobs or min(2, os.cpu_count() or 1)

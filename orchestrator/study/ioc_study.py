@@ -64,12 +64,22 @@ def baseline_overrides(overrides: Sequence[str]) -> tuple[str, ...]:
     return tuple(o for o in overrides if o.strip().startswith(BASELINE_PREFIXES))
 
 
-@lru_cache(maxsize=16)
-def baseline_peaks(scenario: str = "uncontrolled", overrides: tuple[str, ...] = ()) -> dict:
-    """Peaks of the uncontrolled reference run (cached per process)."""
+def _run(scenario: str, overrides: Sequence[str], fmus: str) -> Any:
+    """``scenario`` with ``overrides`` run on the ``fmus`` build (native: its description
+    files, docs/native.md)."""
     from orchestrator.cosim.master import run
+    from orchestrator.cosim.resolve import as_native
+    from orchestrator.cosim.scenario import load
 
-    res = run(scenario, list(overrides))
+    s = load(scenario, list(overrides))
+    return run(as_native(s) if fmus == "native" else s)
+
+
+@lru_cache(maxsize=16)
+def baseline_peaks(scenario: str = "uncontrolled", overrides: tuple[str, ...] = (),
+                   fmus: str = "pythonfmu") -> dict:
+    """Peaks of the uncontrolled reference run on the ``fmus`` build (cached per process)."""
+    res = _run(scenario, overrides, fmus)
     if not res.ok:
         raise MdofError(f"{scenario}: the uncontrolled reference did not run: {res.message}")
     return response_peaks(res)
@@ -88,7 +98,8 @@ def metrics(peaks: dict[str, float], base: dict[str, float]) -> dict[str, float]
 
 
 def efficiency_metrics(scenario: str, overrides: Sequence[str] = (),
-                       baseline: str | dict[str, float] = "uncontrolled") -> dict[str, Any]:
+                       baseline: str | dict[str, float] = "uncontrolled",
+                       fmus: str = "pythonfmu") -> dict[str, Any]:
     """Run one point and measure it against the uncontrolled reference.
 
     Parameters
@@ -100,6 +111,8 @@ def efficiency_metrics(scenario: str, overrides: Sequence[str] = (),
     baseline : str or dict
         The uncontrolled scenario (run with the point's :func:`baseline_overrides`), or its
         peaks already computed (:func:`baseline_peaks`).
+    fmus : str
+        The FMU build that runs: ``pythonfmu`` or ``native``.
 
     Returns
     -------
@@ -108,11 +121,9 @@ def efficiency_metrics(scenario: str, overrides: Sequence[str] = (),
         ``red_pct:q[i]``, ``eff_pct:q``, ``efficiency_pct`` (NaN unless ok) and
         ``force_pct`` (peak tendon force in % of the weight).
     """
-    from orchestrator.cosim.master import run
-
-    res = run(scenario, list(overrides))
+    res = _run(scenario, overrides, fmus)
     base = (baseline if isinstance(baseline, dict)
-            else baseline_peaks(baseline, baseline_overrides(overrides)))
+            else baseline_peaks(baseline, baseline_overrides(overrides), fmus))
     peaks = response_peaks(res)
     row: dict[str, Any] = {"status": "ok" if res.ok else ("diverged" if res.diverged else "failed"),
                            "message": res.message or ""}
@@ -249,13 +260,14 @@ def plot_study(df: Any, path: Path) -> None:
 
 
 # -- Table 5-III -------------------------------------------------------------------------------
-def table_5_iii(sets: Sequence[str] = ()) -> dict[str, dict[str, Any]]:
-    """The uncontrolled run and the three ``ioc-*-35ms`` scenarios, as :func:`efficiency_metrics`."""
-    base = baseline_peaks("uncontrolled", baseline_overrides(sets))
+def table_5_iii(sets: Sequence[str] = (), fmus: str = "pythonfmu") -> dict[str, dict[str, Any]]:
+    """The uncontrolled run and the three ``ioc-*-35ms`` scenarios, as :func:`efficiency_metrics`,
+    on the ``fmus`` build."""
+    base = baseline_peaks("uncontrolled", baseline_overrides(sets), fmus)
     out: dict[str, dict[str, Any]] = {"uncontrolled": {f"peak:frame.{k}": v
                                                        for k, v in base.items()}}
     for alg, scn in ALGORITHMS.items():
-        out[alg] = efficiency_metrics(scn, sets, base)
+        out[alg] = efficiency_metrics(scn, sets, base, fmus)
     return out
 
 
