@@ -77,6 +77,13 @@ class _Stop(Exception):
         self.status = status
 
 
+#: the ME calls FMI 2 and FMI 3 share, by their name after ``fmi2`` / ``fmi3``
+_SHARED = {"get_x": "GetContinuousStates", "set_x": "SetContinuousStates",
+           "nominals": "GetNominalsOfContinuousStates", "get_z": "GetEventIndicators",
+           "enter_event": "EnterEventMode", "enter_ct": "EnterContinuousTimeMode",
+           "set_time": "SetTime", "completed": "CompletedIntegratorStep"}
+
+
 class MeStepper:
     """The ME stepping shared by FMI 2 and FMI 3; the subclasses bind the calls
     (``_set_time``, ``_set_x``, ``_get_x``, ``_get_dx``, ``_get_z``, ``_nominals``: raw C
@@ -294,6 +301,21 @@ class MeStepper:
         last[:] = view
         return self._set_real(c, vrs, n, buf)
 
+    def _bind_me(self, flag: type) -> None:
+        """Bind the ME calls both versions share (:data:`_SHARED`, and the derivatives), by
+        their names in ``FN``; ``flag``: the C type of the version's Boolean."""
+        dll, C, P, fn = self.fmu.dll, c_void_p, c_void_p, self.FN  # type: ignore[attr-defined]
+        self._set_time = bind(dll, fn["set_time"], [C, c_double])
+        self._set_x = bind(dll, fn["set_x"], [C, P, c_size_t])
+        self._get_x = bind(dll, fn["get_x"], [C, P, c_size_t])
+        self._get_dx = bind(dll, fn["get_dx"], [C, P, c_size_t])
+        self._get_z = bind(dll, fn["get_z"], [C, P, c_size_t])
+        self._nominals = bind(dll, fn["nominals"], [C, P, c_size_t])
+        self._enter_event = bind(dll, fn["enter_event"], [C])
+        self._enter_ct = bind(dll, fn["enter_ct"], [C])
+        self._completed_fn = bind(dll, fn["completed"], [C, flag, P, P])
+        self._flags = (flag(), flag())
+
     def _completed(self) -> tuple[int, bool, bool]:
         a, b = self._flags
         st = self._completed_fn(self.c, 1, byref(a), byref(b))
@@ -389,32 +411,20 @@ class Me2(MeStepper, Instance2):
     FMPY = FMU2Model
     CALLS = {"get": "fmi2GetReal", "set": "fmi2SetReal",
              "step": "the model exchange step (CVode)"}
-    FN = {"get_x": "fmi2GetContinuousStates", "set_x": "fmi2SetContinuousStates",
-          "nominals": "fmi2GetNominalsOfContinuousStates", "get_z": "fmi2GetEventIndicators",
-          "update": "fmi2NewDiscreteStates", "enter_event": "fmi2EnterEventMode",
-          "enter_ct": "fmi2EnterContinuousTimeMode", "set_time": "fmi2SetTime",
-          "completed": "fmi2CompletedIntegratorStep"}
+    FN = {**{k: f"fmi2{v}" for k, v in _SHARED.items()}, "update": "fmi2NewDiscreteStates",
+          "get_dx": "fmi2GetDerivatives"}
 
     def __init__(self, name: str, archive: Archive) -> None:
         Instance2.__init__(self, name, archive)
         self._me_setup()
 
     def _bind(self, f: dict[str, Any]) -> None:
-        dll, C, P = self.fmu.dll, c_void_p, c_void_p
         self.get_real = f["fmi2GetReal"]
         self._raw_set = f["fmi2SetReal"]
-        self._set_time = bind(dll, "fmi2SetTime", [C, c_double])
-        self._set_x = bind(dll, "fmi2SetContinuousStates", [C, P, c_size_t])
-        self._get_x = bind(dll, "fmi2GetContinuousStates", [C, P, c_size_t])
-        self._get_dx = bind(dll, "fmi2GetDerivatives", [C, P, c_size_t])
-        self._get_z = bind(dll, "fmi2GetEventIndicators", [C, P, c_size_t])
-        self._nominals = bind(dll, "fmi2GetNominalsOfContinuousStates", [C, P, c_size_t])
-        self._enter_event = bind(dll, "fmi2EnterEventMode", [C])
-        self._enter_ct = bind(dll, "fmi2EnterContinuousTimeMode", [C])
-        self._new_discrete = bind(dll, "fmi2NewDiscreteStates", [C, POINTER(fmi2EventInfo)])
-        self._completed_fn = bind(dll, "fmi2CompletedIntegratorStep", [C, c_int, P, P])
+        self._bind_me(c_int)
+        self._new_discrete = bind(self.fmu.dll, self.FN["update"],
+                                  [c_void_p, POINTER(fmi2EventInfo)])
         self._info = fmi2EventInfo()
-        self._flags = (c_int(), c_int())
         self.do_step = self.me_step
 
     def _set_real(self, c: Any, vrs: Any, n: int, buf: Any) -> int:
@@ -435,11 +445,8 @@ class Me3(MeStepper, Instance3):
     FMPY = FMU3Model
     CALLS = {"get": "fmi3GetFloat64", "set": "fmi3SetFloat64",
              "step": "the model exchange step (CVode)"}
-    FN = {"get_x": "fmi3GetContinuousStates", "set_x": "fmi3SetContinuousStates",
-          "nominals": "fmi3GetNominalsOfContinuousStates", "get_z": "fmi3GetEventIndicators",
-          "update": "fmi3UpdateDiscreteStates", "enter_event": "fmi3EnterEventMode",
-          "enter_ct": "fmi3EnterContinuousTimeMode", "set_time": "fmi3SetTime",
-          "completed": "fmi3CompletedIntegratorStep"}
+    FN = {**{k: f"fmi3{v}" for k, v in _SHARED.items()}, "update": "fmi3UpdateDiscreteStates",
+          "get_dx": "fmi3GetContinuousStateDerivatives"}
 
     def __init__(self, name: str, archive: Archive) -> None:
         Instance3.__init__(self, name, archive)
@@ -450,22 +457,12 @@ class Me3(MeStepper, Instance3):
             loggingOn=True, logMessage=lambda env, st, cat, msg: self._log(st, msg)))
 
     def _bind(self, f: dict[str, Any]) -> None:
-        dll, C, P = self.fmu.dll, c_void_p, c_void_p
         self._get, self._set = f["fmi3GetFloat64"], f["fmi3SetFloat64"]
-        self._set_time = bind(dll, "fmi3SetTime", [C, c_double])
-        self._set_x = bind(dll, "fmi3SetContinuousStates", [C, P, c_size_t])
-        self._get_x = bind(dll, "fmi3GetContinuousStates", [C, P, c_size_t])
-        self._get_dx = bind(dll, "fmi3GetContinuousStateDerivatives", [C, P, c_size_t])
-        self._get_z = bind(dll, "fmi3GetEventIndicators", [C, P, c_size_t])
-        self._nominals = bind(dll, "fmi3GetNominalsOfContinuousStates", [C, P, c_size_t])
-        self._enter_event = bind(dll, "fmi3EnterEventMode", [C])
-        self._enter_ct = bind(dll, "fmi3EnterContinuousTimeMode", [C])
-        self._update_fn = bind(dll, "fmi3UpdateDiscreteStates", [C, P, P, P, P, P, P])
-        self._completed_fn = bind(dll, "fmi3CompletedIntegratorStep", [C, c_bool, P, P])
+        self._bind_me(c_bool)
+        self._update_fn = bind(self.fmu.dll, self.FN["update"], [c_void_p] * 7)
         self._b = [c_bool() for _ in range(5)]
         self._tn = c_double()
         self._ev_refs = (*[byref(b) for b in self._b], byref(self._tn))
-        self._flags = (c_bool(), c_bool())
 
     def _set_real(self, c: Any, vrs: Any, n: int, buf: Any) -> int:
         return Instance3.set_real(self, c, vrs, n, buf)
