@@ -395,6 +395,37 @@ def fig_demo(r: Run, expected: str, note: str, path: Path) -> tuple[str, str]:
     return path.name, verdict
 
 
+def _figures(out: Path, by: dict[str, Run], demos: list[Run], wn: list[Run]
+             ) -> tuple[dict[str, str], str, str, str, str, list[str]]:
+    """The report's figures of the runs (``by``: the El Centro runs by name; the stability
+    demonstrations; the white-noise runs): (file names by key, the two FRF figures and their
+    tables, the demonstrations' rows)."""
+    classical = [by["uncontrolled"], by["lqr-3modes-35ms"], by["lqr-1mode-filter-88ms"]]
+    ioc = [by["uncontrolled"], by["ioc-open-35ms"], by["ioc-open-closed-35ms"],
+           by["ioc-closed-35ms"]]
+    figs = {
+        "acc_classical": fig_histories(classical, "a", (8, 9, 10), "floor absolute accelerations, "
+                                       "classical closed-loop algorithms", out / "fig5_08-10.png"),
+        "disp_classical": fig_histories(classical, "x", (19, 20, 21), "floor relative "
+                                        "displacements, classical algorithms",
+                                        out / "fig5_19-21.png"),
+        "disp_ioc": fig_histories(ioc, "x", (12, 13, 14), "floor relative displacements, "
+                                  "instantaneous optimal algorithms", out / "fig5_12-14.png"),
+        "force_ioc": fig_forces(ioc[1:], 18, "instantaneous optimal algorithms",
+                                out / "fig5_18.png"),
+        "force_classical": fig_forces(classical[1:], 22, "classical algorithms",
+                                      out / "fig5_22.png"),
+    }
+    frf_c, frf_c_tab = fig_frfs(wn[:3], (5, 6, 7), out / "fig5_05-07.png")
+    frf_i, frf_i_tab = fig_frfs([wn[0], wn[3]], (15, 16, 17), out / "fig5_15-17.png")
+    demo_md = []
+    for k, (r, (_, _, _, expected)) in enumerate(zip(demos, DEMOS, strict=True)):
+        name, verdict = fig_demo(r, expected, "", out / f"demo_{k + 1}.png")
+        demo_md.append(f"| {r.label} | `{r.name}` | {verdict} | {expected} |")
+        figs[f"demo_{k + 1}"] = name
+    return figs, frf_c, frf_c_tab, frf_i, frf_i_tab, demo_md
+
+
 # -- output -------------------------------------------------------------------------------------
 def _html(md: str, folder: Path) -> str:
     """The report's markdown subset (headings, paragraphs, tables, images) as HTML."""
@@ -453,7 +484,7 @@ def run_json(r: Run) -> dict[str, Any]:
 CHECK_SCENARIO, CHECK_STOP, CHECK_TOL = "ioc-closed-35ms", 5.0, 1e-12
 
 
-def builds_agree(scenario: str = CHECK_SCENARIO, stop: float = CHECK_STOP
+def self_check_pair(scenario: str = CHECK_SCENARIO, stop: float = CHECK_STOP
                  ) -> tuple[sc.Scenario, sc.Scenario]:
     """The two scenarios of the self-check, ``scenario`` for ``stop`` s on the pythonfmu and
     on the native FMUs, made ready now (native FMUs and description files written, the
@@ -547,7 +578,7 @@ def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
 
     ``fmus``: the FMU build every run and the study use (``pythonfmu`` or ``native``: each
     run a description file on the native FMUs, docs/native.md). With native FMUs the report
-    checks itself: :func:`builds_agree` on one controlled scenario must stay within
+    checks itself: :func:`self_check_pair` on one controlled scenario must stay within
     ``CHECK_TOL`` of each peak (report.json ``pythonfmu_native_max_rel_diff``), else
     MdofError.
 
@@ -576,7 +607,7 @@ def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
         say(f"{name}: {phases[name]:.1f} s")
 
     agree = None
-    check = builds_agree() if fmus == "native" else None
+    check = self_check_pair() if fmus == "native" else None
     if fmus == "native":  # every run's native FMUs made here, before the tasks start
         from orchestrator.cosim.resolve import as_native
 
@@ -612,31 +643,7 @@ def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
         modal_md, modal = modal_table()
         lqr_md, lqr = lqr_tables()
         by = {r.name: r for r in ec}
-        classical = [by["uncontrolled"], by["lqr-3modes-35ms"], by["lqr-1mode-filter-88ms"]]
-        ioc = [by["uncontrolled"], by["ioc-open-35ms"], by["ioc-open-closed-35ms"],
-               by["ioc-closed-35ms"]]
-        figs = {
-            "acc_classical": fig_histories(classical, "a", (8, 9, 10), "floor absolute accelerations, "
-                                           "classical closed-loop algorithms", out / "fig5_08-10.png"),
-            "disp_classical": fig_histories(classical, "x", (19, 20, 21), "floor relative "
-                                            "displacements, classical algorithms",
-                                            out / "fig5_19-21.png"),
-            "disp_ioc": fig_histories(ioc, "x", (12, 13, 14), "floor relative displacements, "
-                                      "instantaneous optimal algorithms", out / "fig5_12-14.png"),
-            "force_ioc": fig_forces(ioc[1:], 18, "instantaneous optimal algorithms",
-                                    out / "fig5_18.png"),
-            "force_classical": fig_forces(classical[1:], 22, "classical algorithms",
-                                          out / "fig5_22.png"),
-        }
-        frf_c, frf_c_tab = fig_frfs(wn[:3], (5, 6, 7), out / "fig5_05-07.png")
-        frf_i, frf_i_tab = fig_frfs([wn[0], wn[3]], (15, 16, 17), out / "fig5_15-17.png")
-        demo_md = []
-        for k, (r, (_, _, _, expected)) in enumerate(zip(demos, DEMOS, strict=True)):
-            name, verdict = fig_demo(r, expected, "", out / f"demo_{k + 1}.png")
-            demo_md.append(f"| {r.label} | `{r.name}` | {verdict} | {expected} |")
-            figs[f"demo_{k + 1}"] = name
-
-
+        figs, frf_c, frf_c_tab, frf_i, frf_i_tab, demo_md = _figures(out, by, demos, wn)
         delayed = design_report(3, delay=0.035)
         against = measurement.compare(by, calibrated, csi)
         csi_md = measurement.csi_markdown(against, measurement.lqr_damping())
@@ -653,61 +660,61 @@ def _build_report(out: Path, workers: int, progress: bool, stop: float | None,
                                 f"{agree:.3g} of a peak in {CHECK_SCENARIO} (limit "
                                 f"{CHECK_TOL:g}): report not written")
         phase("stability and robustness sections and self-check (what was left of them)")
-        md = [
-            "# NCEER-88-0025 reproduced: active tendon control of a 3-story frame",
-            "",
-            "Generated by `mdof run` (mdof-active-control). Every run is a co-simulation of the "
-            "package's FMI 2.0 FMUs under the report's exact 35 ms / 88 ms loop delays; all values "
-            "are the model's, next to the report's in parentheses or in their own column. SI "
-            "internally; tables in the report's units (in, lb, s, g).",
-            "",
-            "## Table 5-I: modal properties of the model structure",
-            "", modal_md, "",
-            "## Table 5-II: classical optimal control (Q = [[K,0],[0,0]], R = 20 kc)",
-            "", lqr_md, "",
-            f"Under the exact sampled loop with a 35 ms delay (3 modes): compensated damping "
-            f"{', '.join(f'{d:.2f}' for d in delayed['achieved_damping_pct'])} % (stable: "
-            f"{delayed['stable']}); uncompensated "
-            f"{', '.join(f'{d:.2f}' for d in delayed['uncompensated_damping_pct'])} % (stable: "
-            f"{delayed['uncompensated_stable']}).",
-            "",
-            "## Table 5-III: peak responses under El Centro 25 %",
-            "Peaks model (report); reductions in % against the model's own uncontrolled run. The "
-            "report's values exist for the uncontrolled and the three instantaneous algorithms.",
-            "", peaks_table(ec), "",
-            "Efficiencies (mean reductions) and peak tendon force in % of the 6250 lb weight:",
-            "", efficiency_table(ec), "",
-            "## Model against measurement",
-            "", measurement.markdown(against), "",
-            csi_md, "",
-            f"![Actuator FRFs from the command: applied force and tendon tension, kinematic and "
-            f"hydraulic]({figs['actuator_frf']})", "",
-            "## Figures",
-            f"![Figs. 5-8 to 5-10: floor accelerations, classical algorithms]({figs['acc_classical']})",
-            f"![Figs. 5-19 to 5-21: floor relative displacements, classical algorithms]"
-            f"({figs['disp_classical']})",
-            f"![Figs. 5-12 to 5-14: floor relative displacements, instantaneous algorithms]"
-            f"({figs['disp_ioc']})",
-            f"![Fig. 5-18: control forces, instantaneous algorithms]({figs['force_ioc']})",
-            f"![Fig. 5-22: control forces, classical algorithms]({figs['force_classical']})",
-            f"![Figs. 5-5 to 5-7: acceleration FRFs, classical algorithms]({frf_c})",
-            "", frf_c_tab, "",
-            f"![Figs. 5-15 to 5-17: acceleration FRFs, instantaneous open-closed-loop]({frf_i})",
-            "", frf_i_tab, "",
-            "![Fig. 5-11: efficiency against Q/R and beta](fig5_11.png)",
-            "",
-            stability_md,
-            robust_md,
-            "## Stability demonstrations",
-            "| demonstration | scenario | verdict (this model) | report |", "|---|---|---|---|",
-            *demo_md, "",
-            *[f"![{DEMOS[k][2]}]({figs[f'demo_{k + 1}']})" for k in range(len(DEMOS))],
-            "",
-            f"Wall time {time.perf_counter() - t0:.0f} s for {len(jobs)} runs and "
-            f"{len(points)} study points on the {fmus} FMUs"
-            + ("." if agree is None else f"; the native FMUs agree with the pythonfmu FMUs within "
-               f"{agree:.1e} of each peak ({CHECK_SCENARIO}, {CHECK_STOP:g} s)."),
-        ]
+    md = [
+        "# NCEER-88-0025 reproduced: active tendon control of a 3-story frame",
+        "",
+        "Generated by `mdof run` (mdof-active-control). Every run is a co-simulation of the "
+        "package's FMI 2.0 FMUs under the report's exact 35 ms / 88 ms loop delays; all values "
+        "are the model's, next to the report's in parentheses or in their own column. SI "
+        "internally; tables in the report's units (in, lb, s, g).",
+        "",
+        "## Table 5-I: modal properties of the model structure",
+        "", modal_md, "",
+        "## Table 5-II: classical optimal control (Q = [[K,0],[0,0]], R = 20 kc)",
+        "", lqr_md, "",
+        f"Under the exact sampled loop with a 35 ms delay (3 modes): compensated damping "
+        f"{', '.join(f'{d:.2f}' for d in delayed['achieved_damping_pct'])} % (stable: "
+        f"{delayed['stable']}); uncompensated "
+        f"{', '.join(f'{d:.2f}' for d in delayed['uncompensated_damping_pct'])} % (stable: "
+        f"{delayed['uncompensated_stable']}).",
+        "",
+        "## Table 5-III: peak responses under El Centro 25 %",
+        "Peaks model (report); reductions in % against the model's own uncontrolled run. The "
+        "report's values exist for the uncontrolled and the three instantaneous algorithms.",
+        "", peaks_table(ec), "",
+        "Efficiencies (mean reductions) and peak tendon force in % of the 6250 lb weight:",
+        "", efficiency_table(ec), "",
+        "## Model against measurement",
+        "", measurement.markdown(against), "",
+        csi_md, "",
+        f"![Actuator FRFs from the command: applied force and tendon tension, kinematic and "
+        f"hydraulic]({figs['actuator_frf']})", "",
+        "## Figures",
+        f"![Figs. 5-8 to 5-10: floor accelerations, classical algorithms]({figs['acc_classical']})",
+        f"![Figs. 5-19 to 5-21: floor relative displacements, classical algorithms]"
+        f"({figs['disp_classical']})",
+        f"![Figs. 5-12 to 5-14: floor relative displacements, instantaneous algorithms]"
+        f"({figs['disp_ioc']})",
+        f"![Fig. 5-18: control forces, instantaneous algorithms]({figs['force_ioc']})",
+        f"![Fig. 5-22: control forces, classical algorithms]({figs['force_classical']})",
+        f"![Figs. 5-5 to 5-7: acceleration FRFs, classical algorithms]({frf_c})",
+        "", frf_c_tab, "",
+        f"![Figs. 5-15 to 5-17: acceleration FRFs, instantaneous open-closed-loop]({frf_i})",
+        "", frf_i_tab, "",
+        "![Fig. 5-11: efficiency against Q/R and beta](fig5_11.png)",
+        "",
+        stability_md,
+        robust_md,
+        "## Stability demonstrations",
+        "| demonstration | scenario | verdict (this model) | report |", "|---|---|---|---|",
+        *demo_md, "",
+        *[f"![{DEMOS[k][2]}]({figs[f'demo_{k + 1}']})" for k in range(len(DEMOS))],
+        "",
+        f"Wall time {time.perf_counter() - t0:.0f} s for {len(jobs)} runs and "
+        f"{len(points)} study points on the {fmus} FMUs"
+        + ("." if agree is None else f"; the native FMUs agree with the pythonfmu FMUs within "
+           f"{agree:.1e} of each peak ({CHECK_SCENARIO}, {CHECK_STOP:g} s)."),
+    ]
     text = "\n".join(md) + "\n"
     write_text(out / "report.md", text)
     write_text(out / "report.html", _html(text, out))
