@@ -1,8 +1,9 @@
 """Every built FMU in hosts without Python: a gcc-compiled C FMI 2 host, and libcosim.
 
 The C host (tests/c_host/fmi2_host.c) links no Python and runs in a clean environment
-(``env -i PATH=/usr/bin:/bin``). Its results must equal those of the Python host (fmpy, in this
-process) for the same input sequences, bit for bit up to float formatting; the Frame's two
+(``env -i PATH=/usr/bin:/bin`` and this process's ``OPENBLAS_*``, so that both pick one BLAS
+kernel). Its results must equal those of the Python host (fmpy, in this process) for the same
+input sequences, bit for bit up to float formatting; the Frame's two
 instances must also obey superposition (the frame is linear and starts at rest). How the FMUs
 get there: docs/hosts.md.
 """
@@ -25,11 +26,11 @@ from orchestrator.export import shim as cshim
 from orchestrator.export.models import all_cores
 
 from .fmi2_drive import SCALES, input_value, python_host_run, spec
-from .util import runnable_models
+from .util import clean_env_argv, runnable_models
 
 HOST_SRC = Path(__file__).parent / "c_host" / "fmi2_host.c"
 STEPS, H = 1000, 1e-3
-CLEAN_ENV = ["env", "-i", "PATH=/usr/bin:/bin"]
+CLEAN_ENV = clean_env_argv()
 MODELS = runnable_models(all_cores())
 #: real parameters set before initialization (a non-zero gain; sensor noise, which must
 #: reproduce from its seed in both hosts)

@@ -35,7 +35,7 @@ from orchestrator.host.archive import load as load_archive
 from orchestrator.host.fmi3 import Instance3
 from structure_fmu.structure import K_SI
 
-from .util import model_params
+from .util import clean_env, model_params
 
 CORES = all_cores()
 MODELS = model_params(CORES)
@@ -137,8 +137,9 @@ def c_host3(tmp_path_factory) -> Path:
     return exe
 
 
-#: a host without Python: no LD_PRELOAD, no PYTHON* variables (the FMI 3 shim loads libpython)
-CLEAN_ENV = {"PATH": "/usr/bin:/bin"}
+#: a host without Python: no LD_PRELOAD, no PYTHON* variables (the FMI 3 shim loads libpython);
+#: this process's OPENBLAS_* kept, so the FMU's numpy picks the master's BLAS kernel
+CLEAN_ENV = clean_env()
 
 
 def _master_run(path: Path, in_names: list[str], amps: list[float], out_names: list[str]

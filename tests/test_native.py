@@ -32,11 +32,13 @@ from orchestrator.errors import MdofError
 from orchestrator.export import native
 from orchestrator.export.models import all_cores
 
+from .util import clean_env_argv
+
 #: every core with a native FMU (NonlinearFrame has none: tests/test_nonlinear_frame.py)
 MODELS = [c.MODEL for c in all_cores() if not c.NOT_NATIVE]
 HOST_SRC = Path(__file__).parent / "c_host" / "native_host.c"
 HEADERS = native.fmi_headers()
-CLEAN_ENV = ["env", "-i", "PATH=/usr/bin:/bin"]
+CLEAN_ENV = clean_env_argv()
 TOL = 1e-9
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")

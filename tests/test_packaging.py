@@ -46,3 +46,20 @@ def test_wheel_in_a_fresh_venv_builds_and_runs(tmp_path):
          work)
     assert json.loads((work / "n" / "summary.json").read_text())["engine"] == "c"
     assert len((work / "n" / "results.csv").read_text().splitlines()) == 1 + 501
+
+
+def test_ci_installs_the_readme_packages_then_runs_exactly_readme_b():
+    """``.ci/run`` is the README's system-package install, then exactly its command (b): the
+    packages of the README's table are the ones CI installs, so a user who follows the README
+    has every tool the suite would otherwise skip a test for."""
+    import re
+
+    readme = (ROOT / "README.md").read_text()
+    ci = (ROOT / ".ci" / "run").read_text()
+    b = re.search(r"# \(b\)[^\n]*\n(.+)\n", readme).group(1).strip()
+    assert ci.strip().splitlines()[-1].strip() == b
+    section = readme.split("**System packages**", 1)[1].split("```bash", 1)[0]
+    table = set(re.findall(r"^\| `([a-z0-9.+-]+)` \|", section, re.M))
+    install = re.search(r"apt-get install -y -q (.+?)(?<!\\)\n", ci, re.S).group(1)
+    assert set(install.replace("\\", " ").split()) == table
+    assert {"gcc-mingw-w64-x86-64", "wine", "libtbb12"} <= table

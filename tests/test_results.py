@@ -55,14 +55,16 @@ def test_displacement_png(run_dir):
 
 def test_progress_bar_on_a_terminal(tmp_path):
     """Runs longer than 2 s draw a progress bar when stderr is a terminal (none otherwise,
-    as the fixture above checks)."""
+    as the fixture above checks). Paced at 10x real time, the 30 s run takes 3 s on any
+    machine (unpaced, a fast one ran 60 s of it in 2.26 s: too short to show the bar)."""
     import os
     import pty
 
     master, slave = pty.openpty()
     try:
         r = subprocess.run([sys.executable, "-m", "orchestrator", "run",
-                            "lqr-3modes-35ms-whitenoise", "--set", "experiment.stop=60",
+                            "lqr-3modes-35ms-whitenoise", "--set", "experiment.stop=30",
+                            "--realtime", "10",
                             "--out", str(tmp_path / "o")], stdout=subprocess.PIPE,
                            stderr=slave, timeout=300)
         os.close(slave)

@@ -2,7 +2,48 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
+
+#: what a child process must share with this one for OpenBLAS to pick the same kernel: the
+#: variables OpenBLAS reads at load (OPENBLAS_CORETYPE, OPENBLAS_L2_SIZE, thread counts)
+BLAS_PREFIXES = ("OPENBLAS_", "OMP_NUM_THREADS", "GOTO_")
+
+
+def blas_env() -> dict[str, str]:
+    """This process's BLAS variables (:data:`BLAS_PREFIXES`), to pass on to a child."""
+    return {k: v for k, v in os.environ.items() if k.startswith(BLAS_PREFIXES)}
+
+
+def clean_env() -> dict[str, str]:
+    """A host without Python: ``PATH=/usr/bin:/bin`` and nothing else but :func:`blas_env`.
+
+    A pythonfmu FMU in a C host starts its own interpreter, whose numpy loads OpenBLAS
+    afresh: without this process's ``OPENBLAS_*`` it may pick another kernel than the master
+    here and compute other last bits (docs/hosts.md, "Bit identity")."""
+    return {"PATH": "/usr/bin:/bin", **blas_env()}
+
+
+def clean_env_argv() -> list[str]:
+    """:func:`clean_env` as an ``env -i`` prefix of a command line."""
+    return ["env", "-i", *(f"{k}={v}" for k, v in clean_env().items())]
+
+
+def blas_kernel() -> str:
+    """The kernel OpenBLAS chose in this process (numpy's bundled scipy-openblas), or ""."""
+    import ctypes
+
+    libs = Path(np.__file__).parent.parent / "numpy.libs"
+    for lib in sorted(libs.glob("libscipy_openblas*.so")):
+        dll = ctypes.CDLL(str(lib))
+        for name in ("scipy_openblas_get_corename64_", "scipy_openblas_get_corename"):
+            fn = getattr(dll, name, None)
+            if fn is not None:
+                fn.restype = ctypes.c_char_p
+                return fn().decode()
+    return ""
 
 
 def steady_state_fit(t: np.ndarray, y: np.ndarray, f: float) -> complex:
