@@ -56,7 +56,9 @@ def test_displacement_png(run_dir):
 def test_progress_bar_on_a_terminal(tmp_path):
     """Runs longer than 2 s draw a progress bar when stderr is a terminal (none otherwise,
     as the fixture above checks). Paced at 10x real time, the 30 s run takes 3 s on any
-    machine (unpaced, a fast one ran 60 s of it in 2.26 s: too short to show the bar)."""
+    machine (unpaced, a fast one ran 60 s of it in 2.26 s: too short to show the bar); the
+    paced compiled engine writes its chunks on a writer thread, which draws the bar (it drew
+    none before)."""
     import os
     import pty
 

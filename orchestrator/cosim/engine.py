@@ -18,6 +18,7 @@ import ctypes
 import logging
 import os
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -310,10 +311,12 @@ class Engine:
                 "master_s": wall - calls, "writer_waits": int(self.e.writer_waits)}
 
     # -- the writer thread of a paced run ------------------------------------------------
-    def start_writer(self, rec: Any) -> None:
+    def start_writer(self, rec: Any, progress: Callable[[int], None] | None = None) -> None:
         """Write full chunks off the stepping thread: C hands a full buffer over and steps on
         in the other one; this thread flushes it through ``rec`` (holding the GIL, which the
-        stepping thread does not need with native FMUs) and gives it back."""
+        stepping thread does not need with native FMUs) and gives it back, then reports the
+        steps written so far to ``progress`` (the stepping thread never returns per chunk
+        in a paced run, so the progress bar is drawn from here)."""
         lib = self.lib
         sync = self.sync = lib.mdof_sync_new()
         if not sync:
@@ -323,7 +326,7 @@ class Engine:
         bufs = self.chunks
 
         def loop() -> None:
-            b = 0
+            b = done = 0
             try:
                 while True:
                     n = lib.mdof_chunk_wait(sync, b)
@@ -333,6 +336,9 @@ class Engine:
                     rec.flush(n)
                     lib.mdof_chunk_release(sync, b)
                     b ^= 1
+                    done += n
+                    if progress is not None:
+                        progress(done)
             except BaseException as exc:  # noqa: B036 (raised in the stepping thread)
                 self.writer_error = exc
                 lib.mdof_chunk_abort(sync)

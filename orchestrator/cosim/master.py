@@ -12,7 +12,7 @@ import logging
 import os
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -353,7 +353,8 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
     k = 0
     ci = 0  # rows in the chunk
     vtake = vals.take  # the bound method: np.take's Python wrapper costs a microsecond a call
-    ceng = _c_engine(engine, s, plan, stores, ring, rec, t0, h, n_steps, hook_k, pacer, profile)
+    ceng = _c_engine(engine, s, plan, stores, ring, rec, t0, h, n_steps, hook_k, pacer, profile,
+                     bar.update)
     stopped: dict[Instance, _StepError] = {}  # asked to end the run at the end of a step
     final_k = n_steps  # the last communication point
     try:
@@ -477,9 +478,11 @@ def _realtime_summary(pacer: Pacer | None, eng: Engine | None) -> dict | None:
 
 def _c_engine(engine: str | None, s: sc.Scenario, plan: Plan, stores: dict[str, np.ndarray],
               ring: np.ndarray, rec: Recorder, t0: float, h: float, n_steps: int, hook_k: int,
-              pacer: Pacer | None, profile: bool) -> Engine | None:
+              pacer: Pacer | None, profile: bool,
+              progress: Callable[[int], None] | None = None) -> Engine | None:
     """The compiled engine for this run, or None for the Python loop: ``engine="python"``, a
-    plan the engine cannot run (String, Binary) or no C compiler, each said in one line."""
+    plan the engine cannot run (String, Binary) or no C compiler, each said in one line.
+    ``progress(k)``: called by a paced run's writer thread after each chunk it wrote."""
     engine = engine or os.environ.get("MDOF_ENGINE") or DEFAULT_ENGINE
     if engine not in ("c", "python"):
         raise MdofError(f"engine must be 'c' or 'python' (--engine, MDOF_ENGINE), got "
@@ -501,7 +504,7 @@ def _c_engine(engine: str | None, s: sc.Scenario, plan: Plan, stores: dict[str, 
     eng = Engine(lib, plan.actions, steppers, stores, sch, ring, chunks, t0, h, n_steps,
                  hook_k, pacer, profile)
     if pacer is not None:
-        eng.start_writer(rec)
+        eng.start_writer(rec, progress)
     return eng
 
 
