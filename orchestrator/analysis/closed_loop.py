@@ -42,7 +42,7 @@ from fmu_kit.description import (
     linearize_periodic,
 )
 from orchestrator.cosim import scenario as sc
-from orchestrator.cosim.resolve import check_parameter_names, core_of
+from orchestrator.cosim.resolve import FILE_PARAMETER, Origin, check_parameter_names, core_of, origin_of
 from orchestrator.errors import MdofError
 
 #: stable means a spectral radius below this
@@ -144,6 +144,18 @@ def missing_requirements(s: sc.Scenario) -> list[str]:
     return list(dict.fromkeys(need))
 
 
+def _check_fixed(where: str, origin: Origin, given: dict[str, Any]) -> None:
+    """MdofError for a parameter the scenario sets to another value than the one a native
+    FMU's description fixes (the FMU refuses it at run time: there is no such loop)."""
+    for k in sorted(origin.fixed & set(given)):
+        v, want = given[k], origin.values[k]
+        same = (Path(str(v)).name == str(want)) if isinstance(want, str) else (
+            not isinstance(v, str) and float(v) == float(want))
+        if not same:
+            raise MdofError(f"{where}: {k} = {v!r}, but its native description fixes {k} at "
+                            f"{want!r}; re-export it at that value: {origin.reexport}")
+
+
 def make_parts(s: sc.Scenario) -> dict[str, Part]:
     """Every component of ``s`` linearized at its step (scenario order).
 
@@ -156,16 +168,24 @@ def make_parts(s: sc.Scenario) -> dict[str, Part]:
     check_parameter_names(s)
     parts: dict[str, Part] = {}
     for name, comp in s.components.items():
-        cls = core_of(comp.fmu, s.base_dir)
-        if cls is None:
-            raise MdofError(f"{s.name}: component {name} ({comp.fmu}) has no description: it is "
-                            "not built from this project's cores (a foreign FMU), so its "
-                            "equations are unknown; mdof analyze composes described components "
-                            "only")
+        where = f"{s.name}: component {name} ({comp.fmu})"
+        try:
+            origin = origin_of(comp.fmu, s.base_dir, comp.parameters)
+        except MdofError as exc:
+            raise type(exc)(f"{where} has no description: {exc}; mdof analyze composes "
+                            "described components only") from None
+        cls = origin.core
         types = {p.name: p.type for p in cls.ports()}
+        given = {k: v for k, v in comp.parameters.items() if k != FILE_PARAMETER}
+        _check_fixed(where, origin, given)
         params = {k: _typed(types.get(k, "Real"), v, s.base_dir)
-                  for k, v in comp.parameters.items()}
+                  for k, v in {**origin.values, **given}.items()}
         hc = comp.step_multiple * s.step
+        if origin.native and not math.isclose(origin.h, hc, rel_tol=1e-12):
+            raise MdofError(f"{where}: its native description is discretized for h = "
+                            f"{origin.h:g} s, the component steps every {hc:g} s; mdof "
+                            f"analyze composes a native FMU at its own step (re-export: "
+                            f"{origin.reexport})")
         try:
             core = cls(params, start_time=s.start)
             desc = core.describe(hc, s.stop)

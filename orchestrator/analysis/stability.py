@@ -34,6 +34,7 @@ from orchestrator.analysis.closed_loop import (
     make_parts,
 )
 from orchestrator.cosim import scenario as sc
+from orchestrator.cosim.resolve import Undescribed
 from orchestrator.errors import MdofError
 from orchestrator.files import write_json
 
@@ -650,8 +651,10 @@ def preflight(s: sc.Scenario) -> dict[str, Any]:
         parts = make_parts(s)
         cl = compose(s, parts)
         lm = loop_modes(cl, parts)
-    except MdofError as exc:
-        return {"stable": None, "reason": str(exc), "warning": None}
+    except MdofError as exc:  # a stale or damaged FMU of ours is named, not passed over
+        return {"stable": None, "reason": str(exc), "warning": (
+            f"mdof: warning: no stability prediction: {exc}"
+            if isinstance(exc, Undescribed) else None)}
     origin, rate = lm.least_decaying()
     out = {"stable": lm.stable, "spectral_radius": lm.spectral_radius,
            "least_decaying": {"origin": origin, "rate_per_s": rate}, "small_signal": cl.small_signal,

@@ -17,7 +17,9 @@ The only module of the co-simulation layer that reaches :mod:`orchestrator.expor
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from orchestrator import paths
 from orchestrator.cosim.scenario import Scenario
@@ -138,29 +140,115 @@ def _me_default(model: str, fmi3_build: bool) -> Path:
     return built
 
 
-def core_of(ref: str, base: Path | None = None):
-    """The core class a scenario's ``fmu`` entry is built from, or None for a foreign FMU.
+class Undescribed(MdofError):
+    """An FMU of this source tree whose description cannot be trusted: a native FMU made by
+    another version of the source (stale), or edited or damaged since it was built."""
 
-    A model name (``Frame``, ``fmi3:Frame``, ``native:Frame``) names its core; a path to a ``.fmu`` counts as
-    ours only when its modelDescription names a model of this source tree and carries the GUID
-    (FMI 2) or instantiation token (FMI 3) the current source gives that model: anything else
-    (another tool's FMU, a stale or edited build) has no description to compose.
+
+FOREIGN = ("it is not built from this project's cores (a foreign FMU), so its equations are "
+           "unknown")
+
+
+@dataclass(frozen=True)
+class Origin:
+    """What a scenario component's FMU is made from (:func:`origin_of`).
+
+    Attributes
+    ----------
+    core : type
+        Its core class.
+    values : dict
+        The parameter values it runs where the scenario sets none; empty: the core's defaults
+        (a pythonfmu or ME build, ``native:MODEL``).
+    fixed : frozenset
+        The parameters it accepts at those values only (a native FMU's description).
+    h : float or None
+        The step a native FMU's description is discretized for (None: any step).
+    reexport : str
+        What rebuilds it (native).
     """
+
+    core: type
+    values: dict[str, Any] = field(default_factory=dict)
+    fixed: frozenset[str] = frozenset()
+    h: float | None = None
+    reexport: str = ""
+
+    @property
+    def native(self) -> bool:
+        return self.h is not None
+
+
+def origin_of(ref: str, base: Path | None = None, parameters: dict | None = None) -> Origin:
+    """The core a scenario's ``fmu`` entry is made from, and the parameter values it runs.
+
+    A model name names its core (``Frame``, ``fmi3:Frame``, ``me:Frame``: the core's defaults;
+    ``native:Frame``: the defaults at the core's default step). An FMU file is ours and
+    described when its modelDescription names a model of this source tree and either carries
+    the GUID (FMI 2) or instantiation token (FMI 3) the current source gives that model's
+    pythonfmu or ME build, or it is a native FMU of it (:func:`orchestrator.export.native.
+    carried`: its description intact, its content hash its token, the code that made it the
+    current source's) whatever build made it (``mdof build --native``, a scenario's or design
+    point's, FMI 2 or 3); then its values are its description's, or those of the file its
+    parameter ``description_file`` (in ``parameters``) names.
+
+    Raises
+    ------
+    MdofError
+        A foreign FMU (``Undescribed``: a stale or damaged native FMU of ours), in a clause
+        that names why.
+    """
+    from orchestrator.export import native
+
     cores = {c.MODEL: c for c in all_cores()}
+    parameters = parameters or {}
     if Path(ref).suffix.lower() != ".fmu" and "/" not in ref:
-        return cores.get(model_of(ref) or "")
+        core = cores.get(model_of(ref) or "")
+        if core is None:
+            raise MdofError(FOREIGN)
+        if not ref.startswith((NATIVE_PREFIX, NATIVE3_PREFIX)):
+            return Origin(core)
+        if FILE_PARAMETER not in parameters:
+            return Origin(core, h=float(core.DEFAULT_EXPERIMENT[2]), reexport=native.REEXPORT)
     path = resolve_fmu(ref, base)
     core = cores.get(md_attribute(path, "modelName") or "")
     if core is None:
-        return None
+        raise MdofError(FOREIGN)
     for attr, contents in (("guid", fmi2.fmu_contents), ("instantiationToken", fmi3.fmu3_contents)):
         tag = md_attribute(path, attr)
         if tag is not None:
             try:
-                return core if tag in (contents(core)[0], _me_tag(core, attr)) else None
+                if tag in (contents(core)[0], _me_tag(core, attr)):
+                    return Origin(core)
             except MdofError:
-                return None
-    return None
+                raise MdofError(FOREIGN) from None
+    try:
+        own = native.carried(path, core.MODEL)
+    except MdofError as exc:
+        raise Undescribed(f"it is {exc}") from None
+    if own is None:
+        raise MdofError(f"{FOREIGN} (it carries neither the GUID this source gives {core.MODEL} "
+                        "nor a native description: another tool's, a stale or an edited build)")
+    if FILE_PARAMETER in parameters:
+        file = str(parameters[FILE_PARAMETER])
+        if Path(file).is_absolute():
+            try:
+                own = native.point_stated(Path(file), own.token, core.MODEL)
+            except MdofError as exc:
+                raise Undescribed(str(exc)) from None
+        elif file != native.DEFAULT_FILE:
+            raise Undescribed(f"{FILE_PARAMETER} {file!r}: not its own description and not an "
+                              "absolute path")
+    return Origin(core, dict(own.values), own.fixed, own.h, own.reexport)
+
+
+def core_of(ref: str, base: Path | None = None):
+    """The core class a scenario's ``fmu`` entry is built from, or None for an FMU that is not
+    ours and described (:func:`origin_of`: a foreign FMU, a stale or damaged native one)."""
+    try:
+        return origin_of(ref, base).core
+    except MdofError:
+        return None
 
 
 def _me_tag(core, attr: str) -> str | None:
@@ -279,10 +367,14 @@ def unknown_parameters(s: Scenario) -> list[tuple[str, str, str, list[str]]]:
     component built from this tree's cores that its core does not have."""
     out = []
     for name, comp in s.components.items():
-        cls = core_of(comp.fmu, s.base_dir)
-        if cls is None:
+        try:
+            origin = origin_of(comp.fmu, s.base_dir)
+        except MdofError:
             continue
+        cls = origin.core
         have = [p.name for p in cls.ports() if p.causality == "parameter"]
+        if origin.native:  # a native FMU's own parameter: the description it runs
+            have.append(FILE_PARAMETER)
         out += [(name, cls.MODEL, k, have) for k in comp.parameters if k not in have]
     return out
 
@@ -311,7 +403,7 @@ def check_core_parameters(s: Scenario) -> None:
         types = {p.name: p.type for p in cls.ports()}
         params = {k: float(v) if types.get(k) == "Real" and isinstance(v, int | float)
                   and not isinstance(v, bool) else v
-                  for k, v in _resolved(s, cls, comp.parameters).items()}
+                  for k, v in _resolved(s, cls, comp.parameters).items() if k != FILE_PARAMETER}
         try:
             cls(params, start_time=s.start)
         except (KeyError, TypeError, ValueError) as exc:

@@ -16,7 +16,9 @@ from __future__ import annotations
 import functools
 import hashlib
 import math
+import re
 import zlib
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -126,3 +128,85 @@ def _port(ex: Any, p: Any, all_fixed: bool) -> str:
     shown = quoted(str(value)) if p.type == "String" else hexfloat(float(value))
     return (f"port {quoted(p.name)} {CAUSALITY[p.causality]} {TYPES[p.type]} {sig} {flags} "
             f"{shown}\n")
+
+
+# -- what a description file states (read back: mdof analyze of a native FMU) ----------------
+_HEAD = re.compile(r'mdof-description (\d+)\nmodel ("(?:[^"\\]|\\.)*")\ntoken ("(?:[^"\\]|\\.)*")\n'
+                   r'reexport ("(?:[^"\\]|\\.)*")\nexperiment (\S+) (\S+) (\S+)\n')
+_PORT = re.compile(r'^port ("(?:[^"\\]|\\.)*") (\d+) (\d+) (-?\d+) (\d+) (.*)$', re.M)
+_END = re.compile(r"end ([0-9a-f]{8})\n\Z")
+
+
+@dataclass(frozen=True)
+class Stated:
+    """What a description file states about itself (:func:`stated`).
+
+    Attributes
+    ----------
+    model, token, reexport : str
+        Its model, the GUID / token of the FMU it is for, the re-export hint.
+    h, start, stop : float
+        The step it is discretized for and its experiment.
+    values : dict
+        Every parameter's value (typed by its port; a file as its file name).
+    fixed : frozenset
+        The parameters it accepts at that value only.
+    """
+
+    model: str
+    token: str
+    reexport: str
+    h: float
+    start: float
+    stop: float
+    values: dict[str, Any]
+    fixed: frozenset[str]
+
+
+def _unquoted(s: str) -> str:
+    return re.sub(r"\\(.)", lambda m: "\n" if m.group(1) == "n" else m.group(1), s[1:-1])
+
+
+def _typed(typ: int, text: str) -> Any:
+    if typ == TYPES["String"]:
+        return _unquoted(text)
+    v = float.fromhex(text) if text not in ("inf", "-inf", "nan") else float(text)
+    return int(v) if typ == TYPES["Integer"] else bool(v) if typ == TYPES["Boolean"] else v
+
+
+def stated(text: str) -> Stated:
+    """The header and parameter values of a description file (:func:`description_text`).
+
+    Raises
+    ------
+    ValueError
+        Not a whole description file of this format (its CRC-32 does not match its text).
+    """
+    end = _END.search(text)
+    head = _HEAD.match(text)
+    if end is None or head is None or int(head.group(1)) != FORMAT:
+        raise ValueError("not a description file of format "
+                         f"{FORMAT} (its header or its 'end' line is missing)")
+    body = text[:end.start()]
+    if zlib.crc32(body.encode()) & 0xFFFFFFFF != int(end.group(1), 16):
+        raise ValueError("its CRC-32 does not match its text (edited or cut short)")
+    values, fixed = {}, set()
+    for m in _PORT.finditer(body):
+        if int(m.group(2)) != CAUSALITY["parameter"]:
+            continue
+        name = _unquoted(m.group(1))
+        values[name] = _typed(int(m.group(3)), m.group(6))
+        if int(m.group(5)) & FIXED:
+            fixed.add(name)
+    h, start, stop = (float.fromhex(head.group(i)) for i in (5, 6, 7))
+    return Stated(_unquoted(head.group(2)), _unquoted(head.group(3)), _unquoted(head.group(4)),
+                  h, start, stop, values, frozenset(fixed))
+
+
+def with_token(text: str, token: str) -> str:
+    """The description file ``text`` made for the FMU of GUID / token ``token`` instead (its
+    token line and CRC): how the FMU's content hash is recomputed."""
+    body = text[:_END.search(text).start()]
+    body = re.sub(r'^token "(?:[^"\\]|\\.)*"$', lambda _: f"token {quoted(token)}", body,
+                  count=1, flags=re.M)
+    return body + f"end {zlib.crc32(body.encode()) & 0xFFFFFFFF:08x}\n"

@@ -32,6 +32,7 @@ import hashlib
 import io
 import math
 import os
+import re
 import shutil
 import tempfile
 import warnings
@@ -60,10 +61,17 @@ from fmu_kit.fmi3_vars import fmi3_variables
 from fmu_kit.ports import Core
 from orchestrator import ccompile, paths
 from orchestrator.errors import MdofError
-from orchestrator.export import fmi2, fmi3
-from orchestrator.export.description_file import DEFAULT_FILE, description_text, interface
+from orchestrator.export import description_file, fmi2, fmi3
+from orchestrator.export.description_file import (
+    DEFAULT_FILE,
+    Stated,
+    description_text,
+    interface,
+    stated,
+    with_token,
+)
 from orchestrator.export.model_description import content_guid
-from orchestrator.export.models import select_cores
+from orchestrator.export.models import all_cores, select_cores
 from orchestrator.files import write_text
 from orchestrator.host.archive import write_archive
 from orchestrator.version import __version__
@@ -80,6 +88,7 @@ SET, NEG, RATIO = 1, 2, 3
 FIXED, NO_ZERO, NO_NEGATIVE = 1, 2, 4
 REFERENCE = "documentation/reference.csv"
 KEY_MEMBER = "documentation/export.txt"
+CODE_LINE = "code "  # KEY_MEMBER's line of the digest of the code that made the FMU
 
 
 def native_dir() -> Path:
@@ -674,7 +683,8 @@ def native_contents(ex: Export, version: int, full: bool = True) -> tuple[str, d
     if full:
         files[REFERENCE] = twin_reference(ex)
     files[KEY_MEMBER] = (f"export key {export_key(ex.core, ex.params, ex.h, ex.start, ex.stop, full)}"
-                         f"\nre-export: {ex.reexport}\n").encode()
+                         f"\nre-export: {ex.reexport}\n"
+                         f"{CODE_LINE}{_code_digest(ex.core.__module__).hex()}\n").encode()
     placeholder = {**files, DESCRIPTION: description_text(ex, "{token}").encode()}
     token = content_guid(md(ex, "{token}"), placeholder)
     files[DESCRIPTION] = description_text(ex, token).encode()
@@ -758,7 +768,8 @@ def _code_digest(module: str) -> bytes:
             d.update(rel.encode() + b"\0" + f.read_bytes())
         for f in sorted(SOURCES.iterdir()):
             d.update(f.name.encode() + b"\0" + f.read_bytes())
-        d.update(Path(__file__).read_bytes())
+        for f in (Path(__file__), Path(description_file.__file__)):  # the builder, the writer
+            d.update(f.read_bytes())
         _CODE[module] = d.digest()
     return _CODE[module]
 
@@ -897,3 +908,88 @@ def point_file(fmu: Path, core: type[Core], params: dict[str, Any], h: float, st
     path.parent.mkdir(parents=True, exist_ok=True)
     write_text(path, text)
     return path
+
+
+# -- what a native FMU is made of (mdof analyze, docs/analysis.md) ----------------------------
+_CARRIED: dict[tuple[str, int, int], tuple[Stated | None, str]] = {}
+
+
+def carried(fmu: Path, model: str) -> Stated | None:
+    """What a native FMU of ``model`` made by this source tree runs unless told otherwise: its
+    own description's statement (:class:`~orchestrator.export.description_file.Stated`; its
+    ``token`` is the FMU's); None when ``fmu`` is no native FMU (no export note or
+    description).
+
+    Ours and described means: its description is whole (CRC-32), names ``model`` and the
+    FMU's token, and the content hash of the archive (modelDescription and every member but
+    the binaries, :func:`~orchestrator.export.model_description.content_guid`) is that token
+    (nothing edited since it was built); and its export note carries the digest of the code
+    that made it, equal to the current source's (:func:`_code_digest`: the core's sources, the
+    runtime, this builder).
+
+    Raises
+    ------
+    MdofError
+        A native FMU that is damaged or edited, or stale (made by another version of this
+        source), in one line with what re-exports it.
+    """
+    st = fmu.stat()
+    memo = (str(fmu), st.st_mtime_ns, st.st_size)
+    if memo not in _CARRIED:
+        _CARRIED[memo] = _check_native(fmu, model)
+    got, problem = _CARRIED[memo]
+    if problem:
+        raise MdofError(problem)
+    return got
+
+
+def _check_native(fmu: Path, model: str) -> tuple[Stated | None, str]:
+    """(statement, "") of a sound native FMU, (None, "") of no native FMU, (None, why) of an
+    unsound one (:func:`carried`)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            names = set(z.namelist())
+            if KEY_MEMBER not in names or DESCRIPTION not in names:
+                return None, ""
+            files = {n: z.read(n) for n in names if not n.startswith("binaries/")}
+    except (OSError, zipfile.BadZipFile):
+        return None, ""
+    md = files.pop("modelDescription.xml", b"")
+    text = files[DESCRIPTION].decode("utf-8", "replace")
+    what = f"a native {model} FMU"
+    try:
+        own = stated(text)
+    except ValueError as exc:
+        return None, f"{what} whose description is damaged: {exc}; rebuild it: {REEXPORT}"
+    rebuild = f"rebuild it: {own.reexport}"
+    tag = re.search(rb'\b(?:guid|instantiationToken)="([^"]+)"', md)
+    token = tag.group(1).decode() if tag else ""
+    files[DESCRIPTION] = with_token(text, "{token}").encode()
+    if own.model != model or own.token != token or not token or content_guid(
+            md.replace(token.encode(), b"{token}"), files) != token:
+        return None, (f"{what} whose description does not match its token (edited or "
+                      f"damaged after it was built); {rebuild}")
+    note = files[KEY_MEMBER].decode("utf-8", "replace").splitlines()
+    code = next((ln[len(CODE_LINE):] for ln in note if ln.startswith(CODE_LINE)), None)
+    core = {c.MODEL: c for c in all_cores()}.get(model)
+    if core is None or code != _code_digest(core.__module__).hex():
+        return None, (f"{what} made by another version of this source (stale: its equations "
+                      f"may not be the current {model}'s); {rebuild}")
+    return own, ""
+
+
+def point_stated(path: Path, token: str, model: str) -> Stated:
+    """The statement of the description file ``path`` a native FMU of GUID / token ``token``
+    runs (``description_file``); MdofError when it is damaged or made for another FMU."""
+    from orchestrator.files import read_text
+
+    try:
+        own = stated(read_text(path, FILE_PARAMETER))
+    except ValueError as exc:
+        raise MdofError(f"{FILE_PARAMETER} {path}: {exc}") from None
+    if own.model != model or own.token != token:
+        raise MdofError(f"{FILE_PARAMETER} {path}: made for another FMU (model {own.model}, "
+                        f"token {own.token}), not for this {model} FMU")
+    return own
