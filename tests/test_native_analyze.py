@@ -181,6 +181,11 @@ def test_stale_edited_and_mismatched_native_fmus_are_named(fmu_dir, tmp_path, mo
         "description_file": other.components["controller"].parameters["description_file"]}
     with pytest.raises(MdofError, match="made for another FMU"):
         make_parts(bad)
+    bad.components["frame"].parameters = {"description_file": "other.txt"}
+    with pytest.raises(MdofError, match="other.txt: no such file in the FMU's resources"):
+        make_parts(bad)
+    bad.components["frame"].parameters = {"description_file": "description.txt"}
+    assert make_parts(bad)["frame"].params == make_parts(s)["frame"].params
 
     # a fixed parameter set to another value: the FMU would refuse it, so does analyze
     bad = copy.deepcopy(other)

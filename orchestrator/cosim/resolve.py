@@ -230,15 +230,10 @@ def origin_of(ref: str, base: Path | None = None, parameters: dict | None = None
         raise MdofError(f"{FOREIGN} (it carries neither the GUID this source gives {core.MODEL} "
                         "nor a native description: another tool's, a stale or an edited build)")
     if FILE_PARAMETER in parameters:
-        file = str(parameters[FILE_PARAMETER])
-        if Path(file).is_absolute():
-            try:
-                own = native.point_stated(Path(file), own.token, core.MODEL)
-            except MdofError as exc:
-                raise Undescribed(str(exc)) from None
-        elif file != native.DEFAULT_FILE:
-            raise Undescribed(f"{FILE_PARAMETER} {file!r}: not its own description and not an "
-                              "absolute path")
+        try:
+            own = native.point_stated(path, str(parameters[FILE_PARAMETER]), own)
+        except MdofError as exc:
+            raise Undescribed(str(exc)) from None
     return Origin(core, dict(own.values), own.fixed, own.h, own.reexport)
 
 

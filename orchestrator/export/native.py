@@ -980,16 +980,29 @@ def _check_native(fmu: Path, model: str) -> tuple[Stated | None, str]:
     return own, ""
 
 
-def point_stated(path: Path, token: str, model: str) -> Stated:
-    """The statement of the description file ``path`` a native FMU of GUID / token ``token``
-    runs (``description_file``); MdofError when it is damaged or made for another FMU."""
+def point_stated(fmu: Path, file: str, own: Stated) -> Stated:
+    """The statement of the description ``file`` (``description_file``: an absolute path, or
+    a file of the resources folder of ``fmu``, whose own description is ``own``) the native
+    FMU runs; MdofError when it is missing, damaged or made for another FMU."""
+    import zipfile
+
     from orchestrator.files import read_text
 
+    where = f"{FILE_PARAMETER} {file}"
+    if file == DEFAULT_FILE:
+        return own
     try:
-        own = stated(read_text(path, FILE_PARAMETER))
+        if Path(file).is_absolute():
+            text = read_text(file, FILE_PARAMETER)
+        else:
+            with zipfile.ZipFile(fmu) as z:
+                text = z.read(f"resources/{file}").decode("utf-8", "replace")
+        got = stated(text)
+    except KeyError:
+        raise MdofError(f"{where}: no such file in the FMU's resources folder") from None
     except ValueError as exc:
-        raise MdofError(f"{FILE_PARAMETER} {path}: {exc}") from None
-    if own.model != model or own.token != token:
-        raise MdofError(f"{FILE_PARAMETER} {path}: made for another FMU (model {own.model}, "
-                        f"token {own.token}), not for this {model} FMU")
-    return own
+        raise MdofError(f"{where}: {exc}") from None
+    if got.model != own.model or got.token != own.token:
+        raise MdofError(f"{where}: made for another FMU (model {got.model}, token "
+                        f"{got.token}), not for this {own.model} FMU")
+    return got
