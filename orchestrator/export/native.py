@@ -32,7 +32,6 @@ import hashlib
 import io
 import math
 import os
-import re
 import shutil
 import tempfile
 import warnings
@@ -73,7 +72,7 @@ from orchestrator.export.description_file import (
 from orchestrator.export.model_description import content_guid
 from orchestrator.export.models import all_cores, select_cores
 from orchestrator.files import write_text
-from orchestrator.host.archive import write_archive
+from orchestrator.host.archive import md_attribute, write_archive
 from orchestrator.version import __version__
 
 SOURCES = Path(__file__).resolve().parent / "native"
@@ -621,8 +620,6 @@ def twin_reference(ex: Export) -> bytes:
     cached = _cache_dir() / f"reference-{ex.model}-{key}.csv"
     if cached.is_file():
         return cached.read_bytes()
-    from orchestrator.host.archive import md_attribute
-
     if md_attribute(twin, "guid") != guid:
         fmi2.build_fmu(ex.core, paths.fmu_dir())
     inst = Instance2(f"twin_{ex.model}", load(twin))
@@ -885,8 +882,6 @@ _TOKENS: dict[tuple[str, int, int], str] = {}
 
 def _token(fmu: Path) -> str:
     """The GUID / instantiation token of a native FMU (read once per version of the file)."""
-    from orchestrator.host.archive import md_attribute
-
     st = fmu.stat()
     key = (str(fmu), st.st_mtime_ns, st.st_size)
     if key not in _TOKENS:
@@ -964,8 +959,7 @@ def _check_native(fmu: Path, model: str) -> tuple[Stated | None, str]:
     except ValueError as exc:
         return None, f"{what} whose description is damaged: {exc}; rebuild it: {REEXPORT}"
     rebuild = f"rebuild it: {own.reexport}"
-    tag = re.search(rb'\b(?:guid|instantiationToken)="([^"]+)"', md)
-    token = tag.group(1).decode() if tag else ""
+    token = md_attribute(fmu, "guid") or md_attribute(fmu, "instantiationToken") or ""
     files[DESCRIPTION] = with_token(text, "{token}").encode()
     if own.model != model or own.token != token or not token or content_guid(
             md.replace(token.encode(), b"{token}"), files) != token:
