@@ -60,12 +60,19 @@ from fmu_kit.fmi3_vars import fmi3_variables
 from fmu_kit.ports import Core
 from orchestrator import ccompile, paths
 from orchestrator.errors import MdofError
-from orchestrator.export import fmi2, fmi3
-from orchestrator.export.description_file import DEFAULT_FILE, description_text, interface
+from orchestrator.export import description_file, fmi2, fmi3
+from orchestrator.export.description_file import (
+    DEFAULT_FILE,
+    Stated,
+    description_text,
+    interface,
+    stated,
+    with_token,
+)
 from orchestrator.export.model_description import content_guid
-from orchestrator.export.models import select_cores
+from orchestrator.export.models import all_cores, select_cores
 from orchestrator.files import write_text
-from orchestrator.host.archive import write_archive
+from orchestrator.host.archive import md_attribute, write_archive
 from orchestrator.version import __version__
 
 SOURCES = Path(__file__).resolve().parent / "native"
@@ -80,6 +87,7 @@ SET, NEG, RATIO = 1, 2, 3
 FIXED, NO_ZERO, NO_NEGATIVE = 1, 2, 4
 REFERENCE = "documentation/reference.csv"
 KEY_MEMBER = "documentation/export.txt"
+CODE_LINE = "code "  # KEY_MEMBER's line of the digest of the code that made the FMU
 
 
 def native_dir() -> Path:
@@ -612,8 +620,6 @@ def twin_reference(ex: Export) -> bytes:
     cached = _cache_dir() / f"reference-{ex.model}-{key}.csv"
     if cached.is_file():
         return cached.read_bytes()
-    from orchestrator.host.archive import md_attribute
-
     if md_attribute(twin, "guid") != guid:
         fmi2.build_fmu(ex.core, paths.fmu_dir())
     inst = Instance2(f"twin_{ex.model}", load(twin))
@@ -674,7 +680,8 @@ def native_contents(ex: Export, version: int, full: bool = True) -> tuple[str, d
     if full:
         files[REFERENCE] = twin_reference(ex)
     files[KEY_MEMBER] = (f"export key {export_key(ex.core, ex.params, ex.h, ex.start, ex.stop, full)}"
-                         f"\nre-export: {ex.reexport}\n").encode()
+                         f"\nre-export: {ex.reexport}\n"
+                         f"{CODE_LINE}{_code_digest(ex.core.__module__).hex()}\n").encode()
     placeholder = {**files, DESCRIPTION: description_text(ex, "{token}").encode()}
     token = content_guid(md(ex, "{token}"), placeholder)
     files[DESCRIPTION] = description_text(ex, token).encode()
@@ -758,7 +765,8 @@ def _code_digest(module: str) -> bytes:
             d.update(rel.encode() + b"\0" + f.read_bytes())
         for f in sorted(SOURCES.iterdir()):
             d.update(f.name.encode() + b"\0" + f.read_bytes())
-        d.update(Path(__file__).read_bytes())
+        for f in (Path(__file__), Path(description_file.__file__)):  # the builder, the writer
+            d.update(f.read_bytes())
         _CODE[module] = d.digest()
     return _CODE[module]
 
@@ -874,8 +882,6 @@ _TOKENS: dict[tuple[str, int, int], str] = {}
 
 def _token(fmu: Path) -> str:
     """The GUID / instantiation token of a native FMU (read once per version of the file)."""
-    from orchestrator.host.archive import md_attribute
-
     st = fmu.stat()
     key = (str(fmu), st.st_mtime_ns, st.st_size)
     if key not in _TOKENS:
@@ -897,3 +903,100 @@ def point_file(fmu: Path, core: type[Core], params: dict[str, Any], h: float, st
     path.parent.mkdir(parents=True, exist_ok=True)
     write_text(path, text)
     return path
+
+
+# -- what a native FMU is made of (mdof analyze, docs/analysis.md) ----------------------------
+_CARRIED: dict[tuple[str, int, int], tuple[Stated | None, str]] = {}
+
+
+def carried(fmu: Path, model: str) -> Stated | None:
+    """What a native FMU of ``model`` made by this source tree runs unless told otherwise: its
+    own description's statement (:class:`~orchestrator.export.description_file.Stated`; its
+    ``token`` is the FMU's); None when ``fmu`` is no native FMU (no export note or
+    description).
+
+    Ours and described means: its description is whole (CRC-32), names ``model`` and the
+    FMU's token, and the content hash of the archive (modelDescription and every member but
+    the binaries, :func:`~orchestrator.export.model_description.content_guid`) is that token
+    (nothing edited since it was built); and its export note carries the digest of the code
+    that made it, equal to the current source's (:func:`_code_digest`: the core's sources, the
+    runtime, this builder).
+
+    Raises
+    ------
+    MdofError
+        A native FMU that is damaged or edited, or stale (made by another version of this
+        source), in one line with what re-exports it.
+    """
+    st = fmu.stat()
+    memo = (str(fmu), st.st_mtime_ns, st.st_size)
+    if memo not in _CARRIED:
+        _CARRIED[memo] = _check_native(fmu, model)
+    got, problem = _CARRIED[memo]
+    if problem:
+        raise MdofError(problem)
+    return got
+
+
+def _check_native(fmu: Path, model: str) -> tuple[Stated | None, str]:
+    """(statement, "") of a sound native FMU, (None, "") of no native FMU, (None, why) of an
+    unsound one (:func:`carried`)."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            names = set(z.namelist())
+            if KEY_MEMBER not in names or DESCRIPTION not in names:
+                return None, ""
+            files = {n: z.read(n) for n in names if not n.startswith("binaries/")}
+    except (OSError, zipfile.BadZipFile):
+        return None, ""
+    md = files.pop("modelDescription.xml", b"")
+    text = files[DESCRIPTION].decode("utf-8", "replace")
+    what = f"a native {model} FMU"
+    try:
+        own = stated(text)
+    except ValueError as exc:
+        return None, f"{what} whose description is damaged: {exc}; rebuild it: {REEXPORT}"
+    rebuild = f"rebuild it: {own.reexport}"
+    token = md_attribute(fmu, "guid") or md_attribute(fmu, "instantiationToken") or ""
+    files[DESCRIPTION] = with_token(text, "{token}").encode()
+    if own.model != model or own.token != token or not token or content_guid(
+            md.replace(token.encode(), b"{token}"), files) != token:
+        return None, (f"{what} whose description does not match its token (edited or "
+                      f"damaged after it was built); {rebuild}")
+    note = files[KEY_MEMBER].decode("utf-8", "replace").splitlines()
+    code = next((ln[len(CODE_LINE):] for ln in note if ln.startswith(CODE_LINE)), None)
+    core = {c.MODEL: c for c in all_cores()}.get(model)
+    if core is None or code != _code_digest(core.__module__).hex():
+        return None, (f"{what} made by another version of this source (stale: its equations "
+                      f"may not be the current {model}'s); {rebuild}")
+    return own, ""
+
+
+def point_stated(fmu: Path, file: str, own: Stated) -> Stated:
+    """The statement of the description ``file`` (``description_file``: an absolute path, or
+    a file of the resources folder of ``fmu``, whose own description is ``own``) the native
+    FMU runs; MdofError when it is missing, damaged or made for another FMU."""
+    import zipfile
+
+    from orchestrator.files import read_text
+
+    where = f"{FILE_PARAMETER} {file}"
+    if file == DEFAULT_FILE:
+        return own
+    try:
+        if Path(file).is_absolute():
+            text = read_text(file, FILE_PARAMETER)
+        else:
+            with zipfile.ZipFile(fmu) as z:
+                text = z.read(f"resources/{file}").decode("utf-8", "replace")
+        got = stated(text)
+    except KeyError:
+        raise MdofError(f"{where}: no such file in the FMU's resources folder") from None
+    except ValueError as exc:
+        raise MdofError(f"{where}: {exc}") from None
+    if got.model != own.model or got.token != own.token:
+        raise MdofError(f"{where}: made for another FMU (model {got.model}, token "
+                        f"{got.token}), not for this {own.model} FMU")
+    return got
