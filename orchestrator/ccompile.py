@@ -41,6 +41,20 @@ def c_compiler() -> str | None:
     return shutil.which("gcc") or shutil.which("cc")
 
 
+class CompileError(MdofError):
+    """A compiler call that failed; ``first`` is the compiler's first error line."""
+
+    def __init__(self, message: str, first: str) -> None:
+        super().__init__(message)
+        self.first = first
+
+
+def first_error(stderr: str) -> str:
+    """The first line of a compiler's output that says ``error`` (else its first line)."""
+    lines = [ln.strip() for ln in stderr.splitlines() if ln.strip()]
+    return next((ln for ln in lines if "error" in ln.lower()), lines[0] if lines else "no output")
+
+
 def _log_call(cmd: list[str]) -> None:
     log = os.environ.get("MDOF_COMPILE_LOG")
     if log:
@@ -75,7 +89,8 @@ def shared_library(sources: dict[str, bytes], main: str, cc: str, flags: Iterabl
     Returns
     -------
     Path
-        The cached library; MdofError with the compiler's message if compiling fails.
+        The cached library; CompileError (an MdofError) with the compiler's message if compiling
+        fails.
     """
     flags, includes, libs = list(flags), [str(i) for i in includes], list(libs)
     key = hashlib.sha256("\0".join([cc, *flags, main, *libs]).encode())
@@ -96,9 +111,11 @@ def shared_library(sources: dict[str, bytes], main: str, cc: str, flags: Iterabl
         try:
             proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
         except OSError as exc:
-            raise MdofError(f"compiling {main}: cannot run {cc}: {exc.strerror or exc}") from None
+            why = f"cannot run {cc}: {exc.strerror or exc}"
+            raise CompileError(f"compiling {main}: {why}", why) from None
         if proc.returncode != 0:
-            raise MdofError(f"compiling {main} failed: {proc.stderr.strip()[-2000:]}")
+            raise CompileError(f"compiling {main} failed: {proc.stderr.strip()[-2000:]}",
+                               first_error(proc.stderr))
         fd, tmp_out = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=ext)
         os.close(fd)
         shutil.copyfile(Path(tmp) / f"lib{ext}", tmp_out)

@@ -261,13 +261,14 @@ def _host_args(fmu: Path, where: Path, platform: str = "linux") -> list[str]:
 
 
 def _host_lines(out: str) -> dict[tuple[str, str], list[float]]:
-    """(FMU folder/binary, instance) -> final outputs."""
+    """(FMU folder/binary, instance) -> final outputs (the host prints them with %a)."""
     res = {}
     for line in out.splitlines():
         parts = line.split()
         if len(parts) >= 2 and parts[1] in ("a", "b"):
             p = Path(parts[0].replace("\\", "/"))
-            res[(f"{p.parents[2].parent.name}/{p.stem}", parts[1])] = [float(x) for x in parts[2:]]
+            res[(f"{p.parents[2].parent.name}/{p.stem}", parts[1])] = [
+                float.fromhex(x) for x in parts[2:]]
     return res
 
 
@@ -442,7 +443,7 @@ WINE = shutil.which("wine64") or shutil.which("wine")
                            "gcc-mingw-w64-x86-64 wine64)")
 def test_win64_under_wine(built, tmp_path):
     """The win64 binaries, driven by the same host built with mingw, under wine: every FMU,
-    FMI 2 and 3, equal to the linux64 results."""
+    FMI 2 and 3, bit for bit the linux64 results (printed with %a: docs/hosts.md)."""
     exe = tmp_path / "native_host.exe"
     subprocess.run([native.MINGW, "-O1", "-Wall", "-o", str(exe), str(HOST_SRC), "-I",
                     str(HEADERS)], check=True)
@@ -464,7 +465,7 @@ def test_win64_under_wine(built, tmp_path):
     lx = {(k[0][1:], k[1]): v for k, v in _host_lines(pl.stdout).items()}
     assert w.keys() == lx.keys() and len(w) == 4 * len(MODELS)
     for k in lx:
-        assert np.allclose(w[k], lx[k], rtol=1e-12, atol=0), k
+        assert np.array_equal(np.array(w[k]).view(np.uint64), np.array(lx[k]).view(np.uint64)), k
 
 
 def test_native_ssp_portable_in_fmpy_and_libcosim(built, tmp_path, monkeypatch):

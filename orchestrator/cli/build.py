@@ -119,8 +119,8 @@ def _build(p: argparse.ArgumentParser):
                 raise MdofError(str(exc.args[0])) from None
             for f in out:
                 print(f"built {f}")
-            print(f"{len(out)} native Model Exchange FMUs in {time.perf_counter() - t0:.1f} s "
-                  "(docs/native.md, Model Exchange)")
+            print(f"{len(out)} native Model Exchange FMUs in {time.perf_counter() - t0:.1f} s"
+                  f"{_left_out()} (docs/native.md, Model Exchange)")
             return 0
         if a.scenario:
             out = _build_native_scenario(a.scenario, a.sets, a.dest)
@@ -133,11 +133,20 @@ def _build(p: argparse.ArgumentParser):
                 raise MdofError(str(exc.args[0])) from None
         for f in out:
             print(f"built {f}")
-        print(f"{len(out)} native FMUs in {time.perf_counter() - t0:.1f} s; they need only libc "
-              "and libm (docs/native.md); in a scenario name them native:MODEL")
+        print(f"{len(out)} native FMUs in {time.perf_counter() - t0:.1f} s{_left_out()}; they "
+              "need only libc and libm (docs/native.md); in a scenario name them native:MODEL")
         return 0
 
     return run
+
+
+def _left_out() -> str:
+    """The cross platforms whose compile failed (warned above), for the closing line."""
+    from orchestrator.export.native import cross_failures, host_target
+
+    failed = cross_failures()
+    return (f" ({host_target().fmi2} binaries only: the {', '.join(failed)} compile failed, "
+            "warning above)") if failed else ""
 
 
 def _build_native_scenario(scenario: str, sets: list[str], dest: str | None) -> list[Path]:

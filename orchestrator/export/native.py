@@ -32,8 +32,11 @@ import hashlib
 import io
 import math
 import os
+import platform
 import shutil
+import sys
 import tempfile
+import threading
 import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -72,8 +75,10 @@ SOURCES = Path(__file__).resolve().parent / "native"
 RUNTIME = ("mdof_runtime.h", "mdof_runtime.c", "mdof_data.c")
 FILE_PARAMETER = "description_file"
 DESCRIPTION = f"resources/{DEFAULT_FILE}"
-FLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2", "-fPIC", "-shared",
-         "-fvisibility=default")
+# -ffp-contract=off: no fused multiply-add on any target or compiler (clang contracts by
+# default), so a binary computes the bits of the C source on every host (docs/native.md)
+FLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2", "-ffp-contract=off",
+         "-fPIC", "-shared", "-fvisibility=default")
 MINGW = "x86_64-w64-mingw32-gcc"
 CODES = {Lti: 1, Clamp: 2, Table: 3, Sequence: 4, DelayLine: 5, Trip: 6, Sampled: 7}
 SET, NEG, RATIO = 1, 2, 3
@@ -574,28 +579,114 @@ def _cache_dir() -> Path:
     return ccompile.cache_dir() / "native"
 
 
-def compilers() -> dict[str, str]:
-    """platform folder (FMI 2 name) -> C compiler found on this machine."""
+@dataclass(frozen=True)
+class Target:
+    """A platform the runtime is compiled for: its FMI 2 folder, FMI 3 platform tuple and
+    library extension; ``cross``: built by a cross compiler, left out when that fails."""
+
+    fmi2: str
+    fmi3: str
+    ext: str
+    cross: bool = False
+
+    def folder(self, version: int) -> str:
+        return self.fmi2 if version == 2 else self.fmi3
+
+
+WIN64 = Target("win64", "x86_64-windows", ".dll", cross=True)
+#: platform.machine() -> FMI 3 architecture (FMI 3.0, 2.5.1.4.1), where the runtime is built
+ARCHES = {"x86_64": "x86_64", "amd64": "x86_64", "aarch64": "aarch64", "arm64": "aarch64",
+          "riscv64": "riscv64"}
+
+
+def host_target() -> Target:
+    """This machine's binaries (docs/native.md, "Platforms"): FMI 3 ``<arch>-linux``; FMI 2
+    ``linux64`` on x86_64 (FMI 2 defines linux64 as 64-bit x86) and the FMI 3 tuple on another
+    architecture (FMI 2.0.4, 2.3: "for any other platforms the platform tuples defined in FMI
+    3.0 should be used"). MdofError in one line on a system or architecture without a name."""
+    machine = platform.machine()
+    arch = ARCHES.get(machine.lower())
+    if not sys.platform.startswith("linux") or arch is None:
+        raise MdofError(f"--native: no FMI platform name for this machine ({sys.platform}, "
+                        f"{machine or 'unknown architecture'}): the native build runs on "
+                        f"Linux on {', '.join(sorted(set(ARCHES.values())))}")
+    tup = f"{arch}-linux"
+    return Target("linux64" if arch == "x86_64" else tup, tup, ".so")
+
+
+_FAILED: dict[Target, str] = {}  # cross targets whose compile failed in this process
+_LOCK = threading.Lock()
+
+
+def compilers() -> dict[Target, str]:
+    """Target -> C compiler found on this machine: this machine's (``$CC``, gcc, cc), and
+    win64 where mingw-w64 is installed and has not failed in this process."""
     out = {}
     cc = ccompile.c_compiler()
     if cc:
-        out["linux64"] = cc
+        out[host_target()] = cc
     mingw = shutil.which(MINGW)
-    if mingw:
-        out["win64"] = mingw
+    if mingw and WIN64 not in _FAILED:
+        out[WIN64] = mingw
     return out
 
 
-def compile_sources(sources: dict[str, bytes], main: str, platform: str, cc: str) -> bytes:
+def target_flags(target: Target) -> list[str]:
+    """The compiler flags of ``target``'s shared library."""
+    if not target.cross:
+        return list(FLAGS)
+    return [f for f in FLAGS if f != "-fPIC"] + ["-static-libgcc"]
+
+
+def compile_sources(sources: dict[str, bytes], main: str, target: Target, cc: str) -> bytes:
     """Compile ``main`` (with the other ``sources`` beside it) to a shared library; cached by the
     hash of the sources, compiler, flags and FMI headers."""
-    ext = ".dll" if platform == "win64" else ".so"
-    flags = [*FLAGS] if platform == "linux64" else [f for f in FLAGS if f != "-fPIC"] + [
-        "-static-libgcc"]
     headers = [h.read_bytes() for h in sorted(fmi_headers().glob("fmi[23]*.h"))]
-    lib = ccompile.shared_library(sources, main, cc, flags, "native", ext=ext,
-                                  includes=[fmi_headers()], libs=["-lm"], key_extra=headers)
+    lib = ccompile.shared_library(sources, main, cc, target_flags(target), "native",
+                                  ext=target.ext, includes=[fmi_headers()], libs=["-lm"],
+                                  key_extra=headers)
     return lib.read_bytes()
+
+
+def _compiled(sources: dict[str, bytes], main: str, target: Target, cc: str) -> bytes | None:
+    """:func:`compile_sources`; for a cross target that fails: None, and one warning per
+    process naming the target and the compiler's first error (this machine's FMUs are still
+    written). This machine's compile failing raises."""
+    try:
+        return compile_sources(sources, main, target, cc)
+    except ccompile.CompileError as exc:
+        if not target.cross:
+            raise
+        with _LOCK:
+            first = target not in _FAILED
+            _FAILED.setdefault(target, exc.first)
+        if first:
+            print(f"mdof: warning: {target.fmi2}: {Path(cc).name} failed on {main}: {exc.first}; "
+                  f"the FMUs are written with their {host_target().fmi2} binaries only",
+                  file=sys.stderr)
+        return None
+
+
+def cross_failures() -> dict[str, str]:
+    """FMI 2 platform name -> first error line of each cross compile that failed here."""
+    return {t.fmi2: first for t, first in _FAILED.items()}
+
+
+def binaries(sources: dict[str, bytes], main: str, model: str, version: int,
+             cross: bool = True) -> dict[str, bytes]:
+    """The members ``binaries/<folder>/<model><ext>`` of ``main`` compiled for every target
+    of :func:`compilers` (``cross``: also the cross targets); MdofError without this machine's
+    binary."""
+    files = {}
+    for target, cc in compilers().items():
+        if target.cross and not cross:
+            continue
+        lib = _compiled(sources, main, target, cc)
+        if lib is not None:
+            files[f"binaries/{target.folder(version)}/{model}{target.ext}"] = lib
+    if not any(k.startswith(f"binaries/{host_target().folder(version)}/") for k in files):
+        raise MdofError("--native needs a C compiler (gcc or $CC)")
+    return files
 
 
 # -- the reference result, by the pythonfmu twin ---------------------------------------------
@@ -678,15 +769,7 @@ def native_contents(ex: Export, version: int, full: bool = True) -> tuple[str, d
     placeholder = {**files, DESCRIPTION: description_text(ex, "{token}").encode()}
     token = content_guid(md(ex, "{token}"), placeholder)
     files[DESCRIPTION] = description_text(ex, token).encode()
-    plat = {"linux64": "x86_64-linux", "win64": "x86_64-windows"}
-    for platform, cc in compilers().items():
-        if platform != "linux64" and not full:
-            continue
-        lib = compile_sources(src, main, platform, cc)
-        folder = platform if version == 2 else plat[platform]
-        files[f"binaries/{folder}/{ex.model}{'.dll' if platform == 'win64' else '.so'}"] = lib
-    if not any(k.startswith(("binaries/linux64/", "binaries/x86_64-linux/")) for k in files):
-        raise MdofError("--native needs a C compiler (gcc or $CC)")
+    files.update(binaries(src, main, ex.model, version, cross=full))
     files["modelDescription.xml"] = md(ex, token)
     return token, files
 
@@ -703,14 +786,15 @@ REEXPORT = "mdof build --native --scenario SCENARIO (or mdof run --native)"
 
 def compile_runtimes(full: bool = True) -> None:
     """Compile the generic runtime for FMI 2 and 3 on every platform with a compiler (in
-    parallel; cached, so only the first build compiles)."""
+    parallel; cached, so only the first build compiles); a failing cross compile is left out
+    with a warning (:func:`_compiled`), before the models' processes fork."""
     from concurrent.futures import ThreadPoolExecutor
 
     src = _runtime_sources()
-    jobs = [(v, platform, cc) for v in (2, 3) for platform, cc in compilers().items()
-            if full or platform == "linux64"]
+    jobs = [(v, target, cc) for v in (2, 3) for target, cc in compilers().items()
+            if full or not target.cross]
     with ThreadPoolExecutor(max(1, min(len(jobs), os.cpu_count() or 1))) as pool:
-        list(pool.map(lambda j: compile_sources(
+        list(pool.map(lambda j: _compiled(
             {**src, f"fmi{j[0]}.c": (SOURCES / f"fmi{j[0]}.c").read_bytes()},
             f"fmi{j[0]}.c", j[1], j[2]), jobs))
 
@@ -795,18 +879,35 @@ def _key_of(fmu: Path) -> str | None:
         return None
 
 
+def _current(fmu: Path, key: str, model: str, version: int, full: bool) -> bool:
+    """Whether ``fmu`` holds the export ``key`` and a binary for every target with a compiler
+    (so a win64 binary left out by a failing cross compile is built once the compiler works)."""
+    import zipfile
+
+    if _key_of(fmu) != key:
+        return False
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            names = set(z.namelist())
+    except (OSError, zipfile.BadZipFile):
+        return False
+    return all(f"binaries/{t.folder(version)}/{model}{t.ext}" in names
+               for t in compilers() if full or not t.cross)
+
+
 def ensure_native(core: type[Core], params: dict[str, Any] | None, h: float | None,
                   start: float | None, stop: float | None, out2: Path, out3: Path,
                   reexport: str | None = None, full: bool = True) -> tuple[Path, Path]:
     """The FMI 2 and FMI 3 native FMUs ``out2`` / ``out3`` of ``core`` at these parameters,
-    built unless they exist with the same export key."""
+    built unless they exist with the same export key and every binary there is a compiler
+    for."""
     t0, t1, h0 = core.DEFAULT_EXPERIMENT
     h, start, stop = (float(h0 if h is None else h), float(t0 if start is None else start),
                       float(t1 if stop is None else stop))
     values = {p.name: p.start for p in core.ports() if p.causality == "parameter"}
     values.update(params or {})
     key = export_key(core, values, h, start, stop, full)
-    if _key_of(out2) == key and _key_of(out3) == key:
+    if _current(out2, key, core.MODEL, 2, full) and _current(out3, key, core.MODEL, 3, full):
         return out2, out3
     ex = make_export(core, params, h, start, stop, reexport)
     return (write_archive(native_contents(ex, 2, full)[1], out2),

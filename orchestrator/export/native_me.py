@@ -23,7 +23,7 @@ from fmu_kit.ports import Core
 from orchestrator.errors import MdofError
 from orchestrator.export.model_description import common_elements, content_guid
 from orchestrator.export.models import select_cores
-from orchestrator.export.native import SOURCES, compile_sources, compilers, native_dir
+from orchestrator.export.native import SOURCES, binaries, native_dir
 from orchestrator.host.archive import write_archive
 from orchestrator.version import __version__
 
@@ -223,22 +223,22 @@ def me_token(core: type[Core], k: Continuous, version: int) -> str:
     return _sources(core, k, version)[1]
 
 
-def me_contents(core: type[Core], k: Continuous, version: int) -> dict[str, bytes]:
-    """The archive members of the FMI ``version`` ME FMU of ``core``."""
+def me_sources(core: type[Core], k: Continuous, version: int) -> tuple[dict[str, bytes], str]:
+    """(the C sources of the FMI ``version`` ME FMU of ``core``, data included; its token)."""
     ports = {p.name: p for p in core.ports()}
     u0 = np.array([float(ports[n].start or 0.0) for n in k.inputs])
-    main = f"me_fmi{version}.c"
-    md = md2 if version == 2 else md3
     src, token = _sources(core, k, version)
     src["me_data.h"] = me_data(k, core.MODEL, token, u0).encode()
+    return src, token
+
+
+def me_contents(core: type[Core], k: Continuous, version: int) -> dict[str, bytes]:
+    """The archive members of the FMI ``version`` ME FMU of ``core``."""
+    main = f"me_fmi{version}.c"
+    md = md2 if version == 2 else md3
+    src, token = me_sources(core, k, version)
     files = {f"sources/{n}": v for n, v in src.items()}
-    plat = {"linux64": "x86_64-linux", "win64": "x86_64-windows"}
-    for platform, cc in compilers().items():
-        lib = compile_sources(src, main, platform, cc)
-        folder = platform if version == 2 else plat[platform]
-        files[f"binaries/{folder}/{core.MODEL}{'.dll' if platform == 'win64' else '.so'}"] = lib
-    if not any(f.startswith("binaries/") for f in files):
-        raise MdofError("--native --me needs a C compiler (gcc or $CC)")
+    files.update(binaries(src, main, core.MODEL, version))
     files["modelDescription.xml"] = md(core, k, token)
     return files
 

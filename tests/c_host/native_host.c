@@ -5,7 +5,12 @@
  * or non-zero naming the failure; on Linux also fails when libpython is mapped. Builds with
  * gcc (dlopen) and x86_64-w64-mingw32-gcc (LoadLibrary).
  * usage: native_host STEPS H  VERSION BINARY TOKEN IN_VRS OUT_VRS  [VERSION ...]
- *        VRS: vr:count,vr:count or - */
+ *        VRS: vr:count,vr:count or -
+ * The outputs are printed with %a (hexadecimal, every bit); under mingw through its C99 printf
+ * (msvcrt's has no %a). */
+#ifdef _WIN32
+#define __USE_MINGW_ANSI_STDIO 1
+#endif
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -136,7 +141,7 @@ static int run2(const char *bin, const char *token, vlist *in, vlist *out, long 
     fs(c[0], &st); fs(c[0], &st2);
     for (j = 0; j < 2; j++) {
         printf("%s %c", bin, j ? 'b' : 'a');
-        for (i = 0; i < out->total; i++) printf(" %.17g", y[j][i]);
+        for (i = 0; i < out->total; i++) printf(" %a", y[j][i]);
         printf("\n");
         term(c[j]);
         freei(c[j]);
@@ -210,7 +215,7 @@ static int run3(const char *bin, const char *token, vlist *in, vlist *out, long 
     fs(c[0], &st); fs(c[0], &st2);
     for (j = 0; j < 2; j++) {
         printf("%s %c", bin, j ? 'b' : 'a');
-        for (i = 0; i < out->total; i++) printf(" %.17g", y[j][i]);
+        for (i = 0; i < out->total; i++) printf(" %a", y[j][i]);
         printf("\n");
         term(c[j]);
         freei(c[j]);

@@ -3,8 +3,11 @@
  * doubles only as C99 hexadecimal floats (exact, no locale), every index checked against the
  * sizes it points into, and a CRC-32 of the whole text at the end. Any deviation is an error
  * naming the line; nothing is guessed. Included by fmi2.c / fmi3.c: everything is static. */
+#include <inttypes.h>
+#include <limits.h>
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -66,26 +69,30 @@ static int mdof_expect(mdof_reader *r, const char *keyword) {
     return 0;
 }
 
-static int mdof_int(mdof_reader *r, int *v, long lo, long hi, const char *what) {
+/* a decimal integer in [lo, hi] into *v. The digits are accumulated in an int and checked
+ * before each multiply, so no input overflows whatever the width of long (32 bits on win64,
+ * LLP64); a value beyond the range, however long, is refused by its text. */
+static int mdof_int(mdof_reader *r, int *v, int lo, int hi, const char *what) {
     char w[32], *p = w;
-    long x = 0;
-    int neg = 0;
+    int x = 0, neg = 0, big = 0, d;
     if (mdof_word(r, w, sizeof w, what)) return -1;
     if (*p == '-') { neg = 1; p++; }
     if (!*p) { mdof_fail(r, "%s: '%s' is not an integer", what, w); return -1; }
     for (; *p; p++) {
-        if (*p < '0' || *p > '9' || x > 100000000000L) {
+        if (*p < '0' || *p > '9') {
             mdof_fail(r, "%s: '%s' is not an integer", what, w);
             return -1;
         }
-        x = 10 * x + (*p - '0');
+        d = *p - '0';
+        if (x > (INT_MAX - d) / 10) big = 1; /* 10 * x + d would exceed INT_MAX */
+        else x = 10 * x + d;
     }
     if (neg) x = -x;
-    if (x < lo || x > hi) {
-        mdof_fail(r, "%s: %ld is outside %ld .. %ld", what, x, lo, hi);
+    if (big || x < lo || x > hi) {
+        mdof_fail(r, "%s: %s is outside %d .. %d", what, w, lo, hi);
         return -1;
     }
-    *v = (int)x;
+    *v = x;
     return 0;
 }
 
@@ -101,7 +108,7 @@ static int mdof_hexfloat(const char *w, double *out) {
     const char *p = w;
     unsigned long long mant = 0;
     int neg = 0, digits = 0, frac = 0, ed = 0, esign = 1, d;
-    long e = 0;
+    int32_t e = 0; /* at most 5 digits */
     if (*p == '-') { neg = 1; p++; }
     if (strcmp(p, "inf") == 0) { *out = neg ? -INFINITY : INFINITY; return 0; }
     if (strcmp(p, "nan") == 0 && !neg) { *out = NAN; return 0; }
@@ -177,18 +184,17 @@ static void *mdof_alloc(mdof_reader *r, int n, size_t size) {
 }
 
 /* CRC-32 (IEEE 802.3, zlib's) of data[0..n) */
-static unsigned long mdof_crc32(const char *data, size_t n) {
-    unsigned long table[256], crc = 0xFFFFFFFFUL;
-    unsigned long c;
+static uint32_t mdof_crc32(const char *data, size_t n) {
+    uint32_t table[256], crc = 0xFFFFFFFFu, c;
     size_t i;
     int k;
     for (i = 0; i < 256; i++) {
-        c = (unsigned long)i;
-        for (k = 0; k < 8; k++) c = c & 1 ? 0xEDB88320UL ^ (c >> 1) : c >> 1;
+        c = (uint32_t)i;
+        for (k = 0; k < 8; k++) c = c & 1 ? 0xEDB88320u ^ (c >> 1) : c >> 1;
         table[i] = c;
     }
     for (i = 0; i < n; i++) crc = table[(crc ^ (unsigned char)data[i]) & 0xFF] ^ (crc >> 8);
-    return (crc ^ 0xFFFFFFFFUL) & 0xFFFFFFFFUL;
+    return crc ^ 0xFFFFFFFFu;
 }
 
 static void mdof_model_free(mdof_model *m) {
@@ -207,10 +213,14 @@ static void mdof_model_free(mdof_model *m) {
 }
 
 /* ---- checks: every index within what it points into ----------------------------------- */
+/* Sizes are products of two counts (each at most MDOF_MAX_COUNT, 1e8): 64 bits hold them
+ * exactly, whatever the width of long. */
 
-static int mdof_range(mdof_reader *r, const char *what, int b, long off, long n, long size) {
+static int mdof_range(mdof_reader *r, const char *what, int b, int64_t off, int64_t n,
+                      int64_t size) {
     if (off < 0 || n < 0 || off + n > size) {
-        mdof_fail(r, "block %d: %s [%ld, %ld) outside [0, %ld)", b, what, off, off + n, size);
+        mdof_fail(r, "block %d: %s [%" PRId64 ", %" PRId64 ") outside [0, %" PRId64 ")", b, what,
+                  off, off + n, size);
         return -1;
     }
     return 0;
@@ -229,7 +239,7 @@ static int mdof_signals(mdof_reader *r, const mdof_model *m, int b, int off, int
 
 static int mdof_check_block(mdof_reader *r, mdof_model *m, int b, int inner) {
     const mdof_block *k = &m->blocks[b];
-    long np = m->n_pool, nb = m->n_big, ns = m->n_states, n = k->n;
+    int64_t np = m->n_pool, nb = m->n_big, ns = m->n_states, n = k->n;
     int i;
     if (mdof_signals(r, m, b, k->in, k->n_in) || mdof_signals(r, m, b, k->out, k->n_out)) return -1;
     if (inner && k->type != MDOF_LTI && k->type != MDOF_CLAMP) {
@@ -240,8 +250,8 @@ static int mdof_check_block(mdof_reader *r, mdof_model *m, int b, int inner) {
     case MDOF_LTI:
         if (n < 0 || mdof_range(r, "A", b, k->p[0], n * n, np)
             || mdof_range(r, "B", b, k->p[1], n * k->n_in, np)
-            || mdof_range(r, "C", b, k->p[2], (long)k->n_out * n, np)
-            || mdof_range(r, "D", b, k->p[3], (long)k->n_out * k->n_in, np)
+            || mdof_range(r, "C", b, k->p[2], (int64_t)k->n_out * n, np)
+            || mdof_range(r, "D", b, k->p[3], (int64_t)k->n_out * k->n_in, np)
             || mdof_range(r, "x0", b, k->p[4], n, np) || mdof_range(r, "states", b, k->s, n, ns))
             return -1;
         if (n > m->n_scratch) m->n_scratch = (int)n;
@@ -288,7 +298,7 @@ static int mdof_check_block(mdof_reader *r, mdof_model *m, int b, int inner) {
                              "follow the top-level ones", b), -1;
         if (mdof_range(r, "period", b, k->p[0], 1, np) || mdof_range(r, "start", b, k->p[1], 1, np)
             || mdof_range(r, "y0", b, k->p[2], k->n_out, np)
-            || mdof_range(r, "states", b, k->s, 1 + (long)k->n_out, ns)
+            || mdof_range(r, "states", b, k->s, 1 + (int64_t)k->n_out, ns)
             || mdof_signals(r, m, b, k->in2, k->n_in) || mdof_signals(r, m, b, k->out2, k->n_out))
             return -1;
         for (i = k->first; i < k->first + n; i++)
@@ -351,7 +361,7 @@ static mdof_model *mdof_parse(const char *text, size_t n, char *err, size_t errl
     int version, i, *counts[10];
     const char *end_at;
     char w[16];
-    unsigned long crc;
+    uint32_t crc;
     r.s = r.start = text; r.end = text + n; r.line = 1; r.err = err; r.errlen = errlen;
     r.failed = 0;
     if (!m) { snprintf(err, errlen, "out of memory"); return NULL; }
@@ -428,7 +438,7 @@ static mdof_model *mdof_parse(const char *text, size_t n, char *err, size_t errl
     crc = mdof_crc32(text, (size_t)(end_at - text));
     {
         char want[16];
-        snprintf(want, sizeof want, "%08lx", crc);
+        snprintf(want, sizeof want, "%08" PRIx32, crc);
         if (strcmp(w, want) != 0) {
             mdof_fail(&r, "checksum %s, the text gives %s: the file is damaged or was edited", w, want);
             goto fail;

@@ -532,7 +532,9 @@ static int mdof_get_value(mdof_inst *in, int i, double *v) {
 static int mdof_step(mdof_inst *in, double t, double H) {
     const mdof_model *m = in->m;
     double h = m->h, r = H / h;
-    long n = (long)floor(r + 0.5), i;
+    /* the substep count, in 64 bits whatever the width of long; a ratio beyond 2^53 (or NaN)
+     * gives 0, refused below: converting an out-of-range double is undefined behaviour */
+    int64_t n = r >= 0.5 && r < 9007199254740992.0 ? (int64_t)floor(r + 0.5) : 0, i;
     int bi;
     if (in->phase != 2) {
         mdof_log(in, MDOF_ERROR, "%s: doStep %s", m->identifier,

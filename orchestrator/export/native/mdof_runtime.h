@@ -7,6 +7,7 @@
 #define MDOF_RUNTIME_H
 
 #include <stddef.h>
+#include <stdint.h>
 
 enum { MDOF_LTI = 1, MDOF_CLAMP, MDOF_TABLE, MDOF_SEQUENCE, MDOF_DELAY, MDOF_TRIP, MDOF_SAMPLED };
 enum { MDOF_PARAMETER = 1, MDOF_CALCULATED, MDOF_INPUT, MDOF_OUTPUT };
@@ -78,7 +79,7 @@ typedef struct {
     mdof_rule *rules;
     int n_vars3;
     mdof_var3 *vars3;
-    unsigned long crc;            /* CRC-32 of the file: its identity in an FMU state */
+    uint32_t crc;                 /* CRC-32 of the file: its identity in an FMU state */
 } mdof_model;
 
 typedef void (*mdof_logger)(void *env, int status, const char *message);

@@ -13,6 +13,7 @@
 #define MDOF_ME_LTI_H
 
 #include <stddef.h>
+#include <stdint.h>
 #include <string.h>
 
 #include "me_data.h"
@@ -57,7 +58,8 @@ static void me_defaults(me_model *m) {
 /* 1: a state (settable before initialization), 2: an input (settable but after
  * termination), 3: calculated; 0: no such value reference */
 static int me_kind(unsigned vr) {
-    long v = (long)vr; /* signed: ME_NX may be 0 */
+    int64_t v = (int64_t)vr; /* signed (ME_NX may be 0) and wider than any vr: a 32-bit
+                              * long (win64) would make a vr >= 2^31 negative, a state */
     if (v < ME_NX) return 1;
     if (v < 2 * ME_NX) return 3;
     if (v < 2 * ME_NX + ME_NU) return 2;
