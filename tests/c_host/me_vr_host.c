@@ -5,15 +5,7 @@
  * usage: me_vr_host BINARY GUID VR [VR ...]. Builds with gcc (dlopen) and mingw. */
 #include <stdio.h>
 #include <stdlib.h>
-#ifdef _WIN32
-#include <windows.h>
-#define LOAD(p) (void *)LoadLibraryA(p)
-#define SYM(h, n) (void *)GetProcAddress((HMODULE)(h), n)
-#else
-#include <dlfcn.h>
-#define LOAD(p) dlopen(p, RTLD_NOW | RTLD_LOCAL)
-#define SYM(h, n) dlsym(h, n)
-#endif
+#include "load_library.h"
 #include "fmi2Functions.h"
 
 static void logger(fmi2ComponentEnvironment e, fmi2String n, fmi2Status s, fmi2String c,

@@ -15,15 +15,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#ifdef _WIN32
-#include <windows.h>
-#define LOAD(p) (void *)LoadLibraryA(p)
-#define SYM(h, n) (void *)GetProcAddress((HMODULE)(h), n)
-#else
-#include <dlfcn.h>
-#define LOAD(p) dlopen(p, RTLD_NOW | RTLD_LOCAL)
-#define SYM(h, n) dlsym(h, n)
-#endif
+#include "load_library.h"
 #include "fmi2Functions.h"
 #include "fmi3FunctionTypes.h"
 
