@@ -210,7 +210,7 @@ def test_integers_beyond_32_bits_get_the_same_answer_on_linux64_and_win64(wine_h
 
 
 @needs_wine
-def test_me_value_references_beyond_2_31_are_refused_on_win64(tmp_path):
+def test_me_value_references_beyond_2_31_are_refused_on_win64(wine_hosts, tmp_path):
     """A 32-bit long turned vr >= 2^31 into a negative index: a state, written out of bounds."""
     host = Path(__file__).parent / "c_host" / "me_vr_host.c"
     lin, exe = tmp_path / "me_vr_host", tmp_path / "me_vr_host.exe"
@@ -222,7 +222,7 @@ def test_me_value_references_beyond_2_31_are_refused_on_win64(tmp_path):
     md = fmpy.read_model_description(str(f2))
     d = Path(fmpy.extract(str(f2), unzipdir=str(tmp_path / "x")))
     vrs = ["0", "2147483648", "2147483649", "4294967295"]
-    env = {**os.environ, "WINEDEBUG": "-all", "WINEPREFIX": str(tmp_path / "wineprefix")}
+    env = wine_hosts[2]
     out = []
     for cmd, lib, e in (([str(lin)], "linux64/Butterworth.so", None),
                         ([WINE, str(exe)], "win64/Butterworth.dll", env)):

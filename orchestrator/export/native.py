@@ -21,8 +21,9 @@ Anything else needs the Python design step: a new description.
 The interface (names, causality, units, descriptions, value references, FMI 3 arrays) is the
 pythonfmu twin's modelDescription with the exported parameter values as start values, plus
 ``description_file``. A full build (``mdof build --native``) carries the sources, the win64
-binary where mingw is installed and a reference result of its default experiment computed by
-the twin.
+binary where mingw is installed (left out, with a warning, when it fails to compile) and a
+reference result of its default experiment computed by the twin. This machine's binaries are
+named by its architecture (:func:`host_target`).
 """
 
 from __future__ import annotations
