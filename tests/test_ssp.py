@@ -1,4 +1,4 @@
-"""SSP 1.0 export: archive contents, and the exported scenario run by fmpy and by libcosim.
+"""SSP 1.0 export: archive contents, and the exported scenario run by fmpy, libcosim and ecos.
 
 The reference is our master running the very FMU files of the archive. fmpy's
 ``simulate_ssp`` and libcosim step Jacobi-wise; docs/ssp.md derives what that means for a
@@ -6,7 +6,8 @@ connection whose source output has no direct feedthrough (every connection of ``
 the input over the step from t_k is the source's output at t_k, as in our master, and fmpy
 labels the row holding the values at t_(k+1) with t_k. The tests show that this accounting is
 exact (to 1e-6 of each signal's peak; in fact ~1e-12) and that the other candidate, a one-step
-delay on the connection, is not.
+delay on the connection, is not. With feedthrough (``lqr-3modes-35ms``) libcosim and ecos are
+our master with a Jacobi schedule (every output read before any input is set).
 """
 
 from __future__ import annotations
@@ -25,8 +26,9 @@ from orchestrator.cosim import scenario as sc
 from orchestrator.cosim.master import run
 from orchestrator.cosim.resolve import as_fmi3
 from orchestrator.errors import MdofError
-from orchestrator.interop.ssp import export_ssp, fmpy_parameter_set, plan_export
+from orchestrator.interop.ssp import PARAMETER_SET, export_ssp, fmpy_parameter_set, plan_export
 from structure_fmu.ground import GroundMotionCore
+from structure_fmu.structure import Structure
 
 pytestmark = pytest.mark.usefixtures("private_fmu_dir")
 
@@ -85,6 +87,30 @@ def _libcosim(ssp: Path, variables: list[str], stop: float) -> dict[str, np.ndar
         assert times == [k * round(H * 1e9) for k in range(len(steps))]  # integer ns: exact grid
         out[name] = np.array(vals)
     return out
+
+
+def _ecos(ssp: Path, variables: list[str], stop: float) -> dict[str, np.ndarray]:
+    """ecos (ecospy) on the archive, the exported parameter set applied by its name: sample k
+    is the value after k steps (sample 0 after initialization); ``"time"`` is ecos's own
+    clock (a float sum of h)."""
+    try:
+        from ecospy import EcosLib, EcosSimulation
+    except (ImportError, OSError) as exc:  # OSError: its library needs libtbb12 (Debian)
+        pytest.skip(f"ecospy cannot be imported ({exc}): pip install -e '.[test]', and "
+                    "apt-get install libtbb12")
+    EcosLib.set_log_level("warn")
+    ids = [(v, v.replace(".", "::", 1)) for v in variables]  # ecos names comp::variable
+    out: dict[str, list[float]] = {v: [] for v in ["time", *variables]}
+    with EcosSimulation(ssp_path=str(ssp), step_size=H) as sim:
+        assert sim.init(parameter_set=PARAMETER_SET)
+        for k in range(round(stop / H) + 1):
+            if k:
+                sim.step()
+            out["time"].append(sim.get_time())
+            for v, i in ids:
+                out[v].append(sim.get_real(i))
+        sim.terminate()
+    return {v: np.array(a) for v, a in out.items()}
 
 
 @pytest.fixture(scope="module")
@@ -152,6 +178,101 @@ def test_libcosim_from_ssp_file_matches_the_master(uncontrolled):
     assert _rel(got["frame.x[1]"][1:], ref["frame.x[1]"][:m - 1]) > 1e-3  # not shifted
     # the peaks are the master's (Table 5-III's uncontrolled row is checked in test_master)
     assert abs(np.abs(got["frame.x[3]"]).max() / np.abs(ref["frame.x[3]"]).max() - 1) < TOL
+
+
+def test_every_importer_applies_the_parameter_bindings(tmp_path):
+    # ground.scale = 0.5 through the real export; the scale-1 reference is the record itself
+    stop = 5.0  # El Centro's peak is at 2.04 s
+    ex = export_ssp("uncontrolled", tmp_path / "half.ssp", ["ground.scale=0.5",
+                                                             f"experiment.stop={stop}"])
+    with zipfile.ZipFile(ex.path) as z:
+        ssvs = [n for n in z.namelist() if n.endswith(".ssv")]
+    assert ssvs and all(read_ssv(str(ex.path), resource=n).name == PARAMETER_SET for n in ssvs)
+    core = GroundMotionCore({"scale": 1.0})
+    peak1 = max(abs(core.value(k * H)) for k in range(round(stop / H) + 1))
+    res = simulate_ssp(str(ex.path), stop_time=stop, step_size=H,
+                       parameter_set=fmpy_parameter_set(ex.path))
+    peaks = {"fmpy": np.abs(res["ground.ag"]).max(),
+             "libcosim": np.abs(_libcosim(ex.path, ["ground.ag"], stop)["ground.ag"]).max(),
+             "ecos": np.abs(_ecos(ex.path, ["ground.ag"], stop)["ground.ag"]).max()}
+    ratios = {k: p / peak1 for k, p in peaks.items()}
+    assert all(abs(r / 0.5 - 1) < 1e-9 for r in ratios.values()), ratios
+
+
+#: the components of lqr-3modes-35ms whose outputs are static functions of their inputs (no
+#: state): in a Jacobi host each one's output at t_k is computed from its inputs of the step
+#: before, a one-step delay on each of its inputs
+STATIC = ("sensors", "controller", "tendon")
+
+
+@pytest.fixture(scope="module")
+def lqr(tmp_path_factory, private_fmu_dir):
+    """``lqr-3modes-35ms`` (5 s) exported and run by libcosim, ecos and fmpy, and by our master
+    on the archive's FMUs: as it is, and with the one-step lags of a Jacobi host as delays."""
+    d = tmp_path_factory.mktemp("lqr")
+    overrides = ["experiment.stop=5"]
+    ex = export_ssp("lqr-3modes-35ms", d / "lqr.ssp", overrides)
+    unzipped = _extract(ex.path, d / "unzipped")
+    s = sc.load("lqr-3modes-35ms", overrides)
+    lags = [f"delay.{c.dst}.{c.dst_var}={c.delay + H:.6g}" for c in s.connections
+            if c.dst in STATIC]
+    assert "delay.tendon.stroke_cmd=0.036" in lags and len(lags) == 17
+    gauss_seidel = _master_on_archive(s, ex, unzipped)
+    lagged = _master_on_archive(sc.load("lqr-3modes-35ms", overrides + lags), ex, unzipped)
+    outs = [c for c in lagged if c != "time"]
+    fm = simulate_ssp(str(ex.path), stop_time=5.0, step_size=H,
+                      parameter_set=fmpy_parameter_set(ex.path))
+    return (ex, gauss_seidel, lagged, _libcosim(ex.path, outs, 5.0), _ecos(ex.path, outs, 5.0),
+            {v: fm[v] for v in outs})
+
+
+def _diffs(a: dict, b: dict, names, shift: int = 0) -> dict[str, float]:
+    """Per output: max |a[k] - b[k + shift]| relative to the peak of b."""
+    out = {}
+    for v in names:
+        n = min(len(a[v]), len(b[v]) - shift)
+        out[v] = _rel(a[v][:n], b[v][shift:shift + n])
+    return out
+
+
+def test_lqr_in_libcosim_and_ecos_is_mdof_run_with_the_jacobi_lags(lqr):
+    ex, gs, lagged, lc, ec, fm = lqr
+    outs = [c for c in lagged if c != "time"]
+    feed = {f"{c.name}.{u.variable.name}" for c in ex.components for u in c.md.outputs
+            if u.dependencies}
+    static = [v for v in outs if v.split(".")[0] in STATIC]
+    assert set(static) <= feed and "frame.a[1]" in feed
+    # a Jacobi host reports Frame's a[1] (state and force F[1]) with the force of the step
+    # before, and Sensors passes that on one step later: da[k] = (F[k] - F[k-1]) / m1
+    a1, s1 = "frame.a[1]", "sensors.acceleration[1]"
+    n = len(lagged[a1])
+    da = np.r_[0.0, np.diff(lagged["tendon.F"])] / Structure().M[0, 0]
+    # libcosim (integer-nanosecond time): mdof run with the lags, every output
+    assert max(_diffs(lc, lagged, [v for v in outs if v not in (a1, s1)]).values()) < 1e-12
+    assert _rel(lc[a1], lagged[a1][:len(lc[a1])] - da[:len(lc[a1])]) < 1e-12
+    assert _rel(lc[s1][1:], lc[a1][:-1]) < 1e-12 and lc[s1][0] == 0.0
+    # fmpy: libcosim, with its row k holding the values at t_(k+1) (as for uncontrolled)
+    assert max(_diffs(fm, lc, outs, shift=1).values()) < 1e-10
+    # ecos: its clock is a float sum of h, and GroundMotion reads its record there
+    ag = np.array([GroundMotionCore({"scale": 0.25}).value(t) for t in ec["time"]])
+    assert np.array_equal(ec["ground.ag"], ag)
+    assert ec["time"][-1] != 5.0 and abs(ec["time"][-1] - 5.0) < 1e-13
+    # after a step ecos transfers the outputs, sets the inputs and reads every output again: a
+    # feedthrough output is reported with the inputs of the coming step. The Frame's outputs
+    # (a[1] included) equal mdof run with the lags, the static components' one sample later
+    others = [v for v in outs if v not in static]
+    assert max(_diffs(ec, lagged, others).values()) < 1e-10
+    assert max(_diffs(ec, lagged, [v for v in static if v != s1], shift=1).values()) < 1e-10
+    assert _rel(ec[s1][:n - 1], lc[a1][:n - 1]) < 1e-10
+    assert max(_diffs(ec, lagged, static).values()) > 1e-3  # not without the shift
+    # what remains against mdof run is the coupling: Gauss-Seidel along the feedthrough
+    # chain frame.x -> sensors -> controller -> (35 ms) -> tendon -> frame.F counts the loop
+    # delay exactly, where Jacobi adds one step per static component (38 ms); 4-9 % in 5 s
+    coupling = _diffs(lagged, gs, outs)
+    assert coupling["ground.ag"] == 0.0
+    assert 0.03 < coupling["frame.x[1]"] < 0.06 and 0.02 < min(
+        v for k, v in coupling.items() if k != "ground.ag") and max(coupling.values()) < 0.1
+    assert max(_diffs(lc, gs, outs).values()) < 0.1
 
 
 def test_a_delayed_connection_is_realised_by_a_delay_fmu(tmp_path):

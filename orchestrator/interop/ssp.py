@@ -9,14 +9,16 @@ The archive holds
   OSP annotation that libcosim reads, its fixed step ``h``;
 * ``resources/<component>.ssv``: the component's parameter values that differ from the FMU's
   start values (parameter sets, the component's own parameters and ``--set`` overrides, as the
-  master applies them), bound to the component by a ``ParameterBinding``.
+  master applies them), bound to the component by a ``ParameterBinding``; every one is a
+  parameter set named :data:`PARAMETER_SET`, so an importer that applies one named set
+  (ecos) gets all of them.
 
 A connection with a transport delay is **realised**, not refused: it becomes a ``Delay``
 component (:class:`structure_fmu.delay.DelayCore`, built like every FMU) between source and
 destination, with ``delay`` = the connection's delay and ``y0`` = the destination input's
 start value, which is exactly the master's delayed connection (docs/ssp.md). A component's
 ``step_multiple`` becomes an OSP ``StepSizeHint`` (libcosim honours it, fmpy steps everything
-at h). Semantics in hosts that step Jacobi-wise (fmpy, libcosim): see docs/ssp.md.
+at h). Semantics in hosts that step Jacobi-wise (fmpy, libcosim, ecos): see docs/ssp.md.
 """
 
 from __future__ import annotations
@@ -46,6 +48,10 @@ for _p, _u in NS.items():
 
 FMU_MIME = "application/x-fmu-sharedlibrary"
 DELAY_MODEL = "Delay"
+#: the name of every component's ``ssv:ParameterSet``: one set for the whole system, because
+#: importers that select sets by name apply exactly one (ecos: ``init(parameter_set=...)``,
+#: none by default); ``initialValues`` is the name ecos's own examples use
+PARAMETER_SET = "initialValues"
 
 
 def _q(tag: str) -> str:
@@ -201,9 +207,9 @@ def plan_export(s: sc.Scenario, native: bool = False
         else:
             conns.append((c.src, c.src_var, c.dst, c.dst_var))
     if feedthrough:
-        warnings.append("in a Jacobi host (fmpy, libcosim) each of these connections lags one "
-                        "step more than in mdof's master, because its source output has direct "
-                        "feedthrough: " + "; ".join(feedthrough))
+        warnings.append("in a Jacobi host (fmpy, libcosim, ecos) each of these connections lags "
+                        "one step more than in mdof's master, because its source output has "
+                        "direct feedthrough: " + "; ".join(feedthrough))
     if any(c.step_multiple != 1 for c in comps):
         warnings.append("step multiples are written as OSP StepSizeHint annotations: libcosim "
                         "honours them, fmpy's simulate_ssp steps every component at h")
@@ -296,7 +302,7 @@ def _ssv_member(comp: SspComponent) -> str:
 
 def _ssv(comp: SspComponent) -> bytes:
     types = {v.name: v.type for v in comp.md.modelVariables}
-    root = Element(_q("ssv:ParameterSet"), {"version": "1.0", "name": comp.name})
+    root = Element(_q("ssv:ParameterSet"), {"version": "1.0", "name": PARAMETER_SET})
     params = SubElement(root, _q("ssv:Parameters"))
     for name, value in comp.parameters.items():
         p = SubElement(params, _q("ssv:Parameter"), {"name": name})
