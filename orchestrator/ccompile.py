@@ -25,6 +25,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from orchestrator.errors import MdofError
+from orchestrator.files import replacing
 
 
 def cache_dir() -> Path:
@@ -99,8 +100,6 @@ def shared_library(sources: dict[str, bytes], main: str, cc: str, flags: Iterabl
             raise MdofError(f"compiling {main}: cannot run {cc}: {exc.strerror or exc}") from None
         if proc.returncode != 0:
             raise MdofError(f"compiling {main} failed: {proc.stderr.strip()[-2000:]}")
-        fd, tmp_out = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=ext)
-        os.close(fd)
-        shutil.copyfile(Path(tmp) / f"lib{ext}", tmp_out)
-        os.replace(tmp_out, out)
+        with replacing(out) as tmp_out:
+            shutil.copyfile(Path(tmp) / f"lib{ext}", tmp_out)
     return out

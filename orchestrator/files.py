@@ -4,7 +4,9 @@
   text, a byte-order mark skipped (spreadsheets and editors write one); a file that is missing,
   a folder, unreadable or not UTF-8 is a one-line :class:`~orchestrator.errors.MdofError`.
 * :func:`read_toml`: the same, parsed as TOML.
-* :func:`write_text`: written under a temporary name, then renamed.
+* :func:`replacing`: the one way a file is written atomically (a fresh temporary name beside
+  it, renamed onto it), with the mode any new file gets (0o666 less the umask);
+  :func:`write_text` and every archive, compiled library and cached result go through it.
 * :func:`json_text` / :func:`write_json`: strict JSON, what every JSON file and ``--json``
   output of the tool goes through. JSON has no NaN and no Infinity: a non-finite number is
   written as null and listed, by its JSON Pointer, under the top-level key :data:`NON_FINITE`
@@ -17,8 +19,10 @@ import errno
 import json
 import math
 import os
-import threading
+import secrets
 import tomllib
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -68,15 +72,35 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise MdofError(f"{path}: TOML syntax error: {exc}") from None
 
 
-def write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (a temporary name of this process and thread,
-    then rename): threads writing the same file each rename a whole one."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.part")
+@contextmanager
+def replacing(path: Path) -> Iterator[Path]:
+    """A new empty file beside ``path`` under a name no other writer has, renamed onto
+    ``path`` when the block ends without an exception, removed when it raises.
+
+    Processes and threads writing the same file each rename a whole one. The file is created
+    with mode 0o666 less the umask, as ``open`` creates one (0o644 under umask 022), not 0o600
+    as ``tempfile.mkstemp`` does: the mode is what ``path`` keeps. OSError propagates.
+    """
+    while True:
+        tmp = path.with_name(f".{path.name[:40]}.{secrets.token_hex(6)}.part")
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+            break
+        except FileExistsError:
+            continue
     try:
-        tmp.write_text(text)
+        yield tmp
         os.replace(tmp, path)
-    except OSError as exc:
+    finally:
         tmp.unlink(missing_ok=True)
+
+
+def write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (:func:`replacing`)."""
+    try:
+        with replacing(path) as tmp:
+            tmp.write_text(text)
+    except OSError as exc:
         raise MdofError(f"cannot write {path}: {why(exc)}") from None
 
 

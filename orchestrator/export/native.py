@@ -33,7 +33,6 @@ import io
 import math
 import os
 import shutil
-import tempfile
 import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -64,7 +63,7 @@ from orchestrator.export import fmi2, fmi3
 from orchestrator.export.description_file import DEFAULT_FILE, description_text, interface
 from orchestrator.export.model_description import content_guid
 from orchestrator.export.models import select_cores
-from orchestrator.files import write_text
+from orchestrator.files import replacing, write_text
 from orchestrator.host.archive import write_archive
 from orchestrator.version import __version__
 
@@ -645,10 +644,8 @@ def twin_reference(ex: Export) -> bytes:
         inst.free()
     data = text.getvalue().encode()
     cached.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=cached.parent, suffix=".csv")
-    os.close(fd)
-    Path(tmp).write_bytes(data)
-    os.replace(tmp, cached)
+    with replacing(cached) as tmp:
+        tmp.write_bytes(data)
     return data
 
 

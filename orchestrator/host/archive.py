@@ -20,6 +20,7 @@ from typing import Any
 from fmpy import extract, read_model_description
 
 from orchestrator.errors import MdofError
+from orchestrator.files import replacing, why
 
 
 def scrub_sys_path() -> None:
@@ -171,25 +172,17 @@ def write_archive(files: dict[str, bytes], out: Path, stored: tuple[str, ...] = 
     existing = next((p for p in out.parents if p.exists()), None)
     if existing is not None and not existing.is_dir():
         raise MdofError(f"cannot write {out}: {existing} is a file, not a folder")
-    tmp = None
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem[:40]}.", suffix=".tmp")
-        os.close(fd)
-        tmp = Path(tmp_name)  # unique: concurrent builds each replace the file atomically
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        with replacing(out) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
             for arc in sorted(files):
                 info = zipfile.ZipInfo(arc, ZIP_DATE)
                 info.compress_type = (zipfile.ZIP_STORED if stored and arc.endswith(stored)
                                       else zipfile.ZIP_DEFLATED)
                 info.external_attr = 0o644 << 16
                 z.writestr(info, files[arc])
-        tmp.replace(out)
     except OSError as exc:
-        raise MdofError(f"cannot write {out}: {exc.strerror or exc}") from None
-    finally:
-        if tmp is not None and tmp.exists():
-            tmp.unlink()
+        raise MdofError(f"cannot write {out}: {why(exc)}") from None
     return out
 
 
