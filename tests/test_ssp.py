@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -101,7 +102,9 @@ def _ecos(ssp: Path, variables: list[str], stop: float) -> dict[str, np.ndarray]
     EcosLib.set_log_level("warn")
     ids = [(v, v.replace(".", "::", 1)) for v in variables]  # ecos names comp::variable
     out: dict[str, list[float]] = {v: [] for v in ["time", *variables]}
-    with EcosSimulation(ssp_path=str(ssp), step_size=H) as sim:
+    # ecos unzips an .ssp into a temporary folder it never removes; it takes a folder as well
+    with tempfile.TemporaryDirectory() as unzipped, \
+            EcosSimulation(ssp_path=str(_extract(ssp, Path(unzipped))), step_size=H) as sim:
         assert sim.init(parameter_set=PARAMETER_SET)
         for k in range(round(stop / H) + 1):
             if k:
