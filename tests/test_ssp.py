@@ -330,6 +330,7 @@ def test_cli_export_ssp(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     assert "2 components (ground, frame), 1 connections" in p.stdout
+    assert "parameters of ground bound as the parameter set 'initialValues'" in p.stdout
     assert read_ssv(str(out), resource="resources/ground.ssv").parameters[0].value == "0.5"
     bad = subprocess.run([sys.executable, "-m", "orchestrator", "export-ssp", "no-such",
                           "-o", str(tmp_path / "y.ssp")], capture_output=True, text=True,

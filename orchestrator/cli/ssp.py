@@ -23,11 +23,15 @@ def _export_ssp(p: argparse.ArgumentParser):
                         "refused")
 
     def run(a):
-        from orchestrator.interop.ssp import export_ssp
+        from orchestrator.interop.ssp import PARAMETER_SET, export_ssp
 
         ex = export_ssp(a.scenario, a.out, a.sets, a.native, libcosim=a.libcosim)
         print(f"wrote {ex.path}: {len(ex.components)} components "
               f"({', '.join(c.name for c in ex.components)}), {len(ex.connections)} connections")
+        bound = [c.name for c in ex.components if c.parameters]
+        if bound:  # ecos applies a set only by its name
+            print(f"  parameters of {', '.join(bound)} bound as the parameter set "
+                  f"{PARAMETER_SET!r} (ecos: --parameterSet {PARAMETER_SET})")
         for d in ex.delays:
             print(f"  delayed connection realised by the Delay component {d}")
         for w in ex.warnings:
