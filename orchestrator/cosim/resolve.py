@@ -32,7 +32,9 @@ NATIVE3_PREFIX = "native3:"
 FILE_PARAMETER = "description_file"  # a native FMU's description (export.native)
 BUILDS = ("pythonfmu", "native")
 ME_PREFIX, ME3_PREFIX = "me:", "me3:"
-_FRESH: set[tuple[str, str]] = set()  # (standard, model) checked against the source already
+#: the build files checked against the source already, by path: the FMU folder can change in a
+#: process (MDOF_FMU_DIR), and a file checked in one folder says nothing of another
+_FRESH: set[Path] = set()
 
 
 def _built(model: str, fmi3_build: bool) -> Path | None:
@@ -46,12 +48,11 @@ def _built(model: str, fmi3_build: bool) -> Path | None:
     else:
         dest, attr, contents, build = paths.fmu_dir(), "guid", fmi2.fmu_contents, fmi2.build_fmu
     built = dest / f"{model}.fmu"
-    key = ("fmi3" if fmi3_build else "fmi2", model)
-    if key not in _FRESH:
+    if built.absolute() not in _FRESH or not built.is_file():
         tag, _ = contents(core)
         if not built.is_file() or md_attribute(built, attr) != tag:
             build(core, dest)
-        _FRESH.add(key)
+        _FRESH.add(built.absolute())
     return built
 
 
@@ -127,14 +128,13 @@ def _me_default(model: str, fmi3_build: bool) -> Path:
                         f"build of {model!r}; the models with one: {', '.join(known)}")
     dest = native_me.me_dir()
     built = dest / "fmi3" / f"{model}.fmu" if fmi3_build else dest / f"{model}.fmu"
-    key = ("me3" if fmi3_build else "me", model)
-    if key not in _FRESH:
+    if built.absolute() not in _FRESH or not built.is_file():
         k = native_me.continuous_of(core)
         attr = "instantiationToken" if fmi3_build else "guid"
         want = native_me.me_token(core, k, 3 if fmi3_build else 2)
         if not built.is_file() or md_attribute(built, attr) != want:
             native_me.build_me(core, None, dest)
-        _FRESH.add(key)
+        _FRESH.add(built.absolute())
     return built
 
 
