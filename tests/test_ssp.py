@@ -183,23 +183,28 @@ def test_libcosim_from_ssp_file_matches_the_master(uncontrolled):
     assert abs(np.abs(got["frame.x[3]"]).max() / np.abs(ref["frame.x[3]"]).max() - 1) < TOL
 
 
-def test_every_importer_applies_the_parameter_bindings(tmp_path):
-    # ground.scale = 0.5 through the real export; the scale-1 reference is the record itself
+@pytest.fixture(scope="module")
+def half(tmp_path_factory, private_fmu_dir):
+    """``uncontrolled`` (5 s) exported with ``ground.scale = 0.5`` through the real export."""
+    return export_ssp("uncontrolled", tmp_path_factory.mktemp("half") / "half.ssp",
+                      ["ground.scale=0.5", "experiment.stop=5"]).path
+
+
+@pytest.mark.parametrize("importer", ["fmpy", "libcosim", "ecos"])
+def test_every_importer_applies_the_parameter_bindings(half, importer):
     stop = 5.0  # El Centro's peak is at 2.04 s
-    ex = export_ssp("uncontrolled", tmp_path / "half.ssp", ["ground.scale=0.5",
-                                                             f"experiment.stop={stop}"])
-    with zipfile.ZipFile(ex.path) as z:
+    with zipfile.ZipFile(half) as z:
         ssvs = [n for n in z.namelist() if n.endswith(".ssv")]
-    assert ssvs and all(read_ssv(str(ex.path), resource=n).name == PARAMETER_SET for n in ssvs)
+    assert ssvs and all(read_ssv(str(half), resource=n).name == PARAMETER_SET for n in ssvs)
+    if importer == "fmpy":  # with the project's binding reader
+        ag = simulate_ssp(str(half), stop_time=stop, step_size=H,
+                          parameter_set=fmpy_parameter_set(half))["ground.ag"]
+    else:
+        ag = (_libcosim if importer == "libcosim" else _ecos)(half, ["ground.ag"], stop)["ground.ag"]
+    # the scale-1 reference is the record itself
     core = GroundMotionCore({"scale": 1.0})
     peak1 = max(abs(core.value(k * H)) for k in range(round(stop / H) + 1))
-    res = simulate_ssp(str(ex.path), stop_time=stop, step_size=H,
-                       parameter_set=fmpy_parameter_set(ex.path))
-    peaks = {"fmpy": np.abs(res["ground.ag"]).max(),
-             "libcosim": np.abs(_libcosim(ex.path, ["ground.ag"], stop)["ground.ag"]).max(),
-             "ecos": np.abs(_ecos(ex.path, ["ground.ag"], stop)["ground.ag"]).max()}
-    ratios = {k: p / peak1 for k, p in peaks.items()}
-    assert all(abs(r / 0.5 - 1) < 1e-9 for r in ratios.values()), ratios
+    assert abs(np.abs(ag).max() / peak1 / 0.5 - 1) < 1e-9
 
 
 #: the components of lqr-3modes-35ms whose outputs are static functions of their inputs (no
@@ -210,8 +215,8 @@ STATIC = ("sensors", "controller", "tendon")
 
 @pytest.fixture(scope="module")
 def lqr(tmp_path_factory, private_fmu_dir):
-    """``lqr-3modes-35ms`` (5 s) exported and run by libcosim, ecos and fmpy, and by our master
-    on the archive's FMUs: as it is, and with the one-step lags of a Jacobi host as delays."""
+    """``lqr-3modes-35ms`` (5 s) exported and run by libcosim and fmpy, and by our master on
+    the archive's FMUs: as it is, and with the one-step lags of a Jacobi host as delays."""
     d = tmp_path_factory.mktemp("lqr")
     overrides = ["experiment.stop=5"]
     ex = export_ssp("lqr-3modes-35ms", d / "lqr.ssp", overrides)
@@ -225,8 +230,7 @@ def lqr(tmp_path_factory, private_fmu_dir):
     outs = [c for c in lagged if c != "time"]
     fm = simulate_ssp(str(ex.path), stop_time=5.0, step_size=H,
                       parameter_set=fmpy_parameter_set(ex.path))
-    return (ex, gauss_seidel, lagged, _libcosim(ex.path, outs, 5.0), _ecos(ex.path, outs, 5.0),
-            {v: fm[v] for v in outs})
+    return ex, gauss_seidel, lagged, _libcosim(ex.path, outs, 5.0), {v: fm[v] for v in outs}
 
 
 def _diffs(a: dict, b: dict, names, shift: int = 0) -> dict[str, float]:
@@ -238,44 +242,54 @@ def _diffs(a: dict, b: dict, names, shift: int = 0) -> dict[str, float]:
     return out
 
 
-def test_lqr_in_libcosim_and_ecos_is_mdof_run_with_the_jacobi_lags(lqr):
-    ex, gs, lagged, lc, ec, fm = lqr
+A1, S1 = "frame.a[1]", "sensors.acceleration[1]"
+
+
+def test_lqr_in_libcosim_and_fmpy_is_mdof_run_with_the_jacobi_lags(lqr):
+    ex, gs, lagged, lc, fm = lqr
     outs = [c for c in lagged if c != "time"]
     feed = {f"{c.name}.{u.variable.name}" for c in ex.components for u in c.md.outputs
             if u.dependencies}
-    static = [v for v in outs if v.split(".")[0] in STATIC]
-    assert set(static) <= feed and "frame.a[1]" in feed
-    # a Jacobi host reports Frame's a[1] (state and force F[1]) with the force of the step
-    # before, and Sensors passes that on one step later: da[k] = (F[k] - F[k-1]) / m1
-    a1, s1 = "frame.a[1]", "sensors.acceleration[1]"
-    n = len(lagged[a1])
+    assert {v for v in outs if v.split(".")[0] in STATIC} <= feed and A1 in feed
+    # libcosim (integer-nanosecond time): mdof run with the lags, every output but Frame's
+    # a[1] (state and force F[1]): a Jacobi host reports it with the force of the step before,
+    # and Sensors passes that on one step later: da[k] = (F[k] - F[k-1]) / m1
+    assert max(_diffs(lc, lagged, [v for v in outs if v not in (A1, S1)]).values()) < 1e-12
+    n = len(lc[A1])
     da = np.r_[0.0, np.diff(lagged["tendon.F"])] / Structure().M[0, 0]
-    # libcosim (integer-nanosecond time): mdof run with the lags, every output
-    assert max(_diffs(lc, lagged, [v for v in outs if v not in (a1, s1)]).values()) < 1e-12
-    assert _rel(lc[a1], lagged[a1][:len(lc[a1])] - da[:len(lc[a1])]) < 1e-12
-    assert _rel(lc[s1][1:], lc[a1][:-1]) < 1e-12 and lc[s1][0] == 0.0
+    assert _rel(lc[A1], lagged[A1][:n] - da[:n]) < 1e-12
+    assert _rel(lc[S1][1:], lc[A1][:-1]) < 1e-12 and lc[S1][0] == 0.0
     # fmpy: libcosim, with its row k holding the values at t_(k+1) (as for uncontrolled)
     assert max(_diffs(fm, lc, outs, shift=1).values()) < 1e-10
-    # ecos: its clock is a float sum of h, and GroundMotion reads its record there
-    ag = np.array([GroundMotionCore({"scale": 0.25}).value(t) for t in ec["time"]])
-    assert np.array_equal(ec["ground.ag"], ag)
-    assert ec["time"][-1] != 5.0 and abs(ec["time"][-1] - 5.0) < 1e-13
-    # after a step ecos transfers the outputs, sets the inputs and reads every output again: a
-    # feedthrough output is reported with the inputs of the coming step. The Frame's outputs
-    # (a[1] included) equal mdof run with the lags, the static components' one sample later
-    others = [v for v in outs if v not in static]
-    assert max(_diffs(ec, lagged, others).values()) < 1e-10
-    assert max(_diffs(ec, lagged, [v for v in static if v != s1], shift=1).values()) < 1e-10
-    assert _rel(ec[s1][:n - 1], lc[a1][:n - 1]) < 1e-10
-    assert max(_diffs(ec, lagged, static).values()) > 1e-3  # not without the shift
     # what remains against mdof run is the coupling: Gauss-Seidel along the feedthrough
     # chain frame.x -> sensors -> controller -> (35 ms) -> tendon -> frame.F counts the loop
-    # delay exactly, where Jacobi adds one step per static component (38 ms); 4-9 % in 5 s
+    # delay exactly, where Jacobi adds one step per static component (38 ms); 2-10 % in 5 s
     coupling = _diffs(lagged, gs, outs)
     assert coupling["ground.ag"] == 0.0
     assert 0.03 < coupling["frame.x[1]"] < 0.06 and 0.02 < min(
         v for k, v in coupling.items() if k != "ground.ag") and max(coupling.values()) < 0.1
     assert max(_diffs(lc, gs, outs).values()) < 0.1
+
+
+def test_lqr_in_ecos_is_mdof_run_with_the_jacobi_lags(lqr):
+    ex, gs, lagged, lc, _ = lqr
+    outs = [c for c in lagged if c != "time"]
+    ec = _ecos(ex.path, outs, 5.0)
+    # ecos's clock is a float sum of h, and GroundMotion reads its record there
+    ag = np.array([GroundMotionCore({"scale": 0.25}).value(t) for t in ec["time"]])
+    assert np.array_equal(ec["ground.ag"], ag)
+    assert ec["time"][-1] != 5.0 and abs(ec["time"][-1] - 5.0) < 1e-13
+    # after a step ecos transfers the outputs, sets the inputs and reads every output again: a
+    # feedthrough output is reported with the inputs of the coming step. The Frame's outputs
+    # (a[1] included) equal mdof run with the lags, the static components' one sample later,
+    # and its sensors.acceleration[1] is the a[1] a Jacobi host reads (libcosim's)
+    static = [v for v in outs if v.split(".")[0] in STATIC]
+    assert max(_diffs(ec, lagged, [v for v in outs if v not in static]).values()) < 1e-10
+    assert max(_diffs(ec, lagged, [v for v in static if v != S1], shift=1).values()) < 1e-10
+    n = len(lc[A1])
+    assert _rel(ec[S1][:n], lc[A1]) < 1e-10
+    assert max(_diffs(ec, lagged, static).values()) > 1e-3  # not without the shift
+    assert 0.03 < _diffs(ec, gs, ["frame.x[1]"])["frame.x[1]"] < 0.06  # the coupling
 
 
 def test_a_delayed_connection_is_realised_by_a_delay_fmu(tmp_path):
