@@ -1,4 +1,4 @@
-"""SSP 1.0 export: archive contents, and the exported scenario run by fmpy and by libcosim.
+"""SSP 1.0 export: archive contents, and the exported scenario run by fmpy, libcosim and ecos.
 
 The reference is our master running the very FMU files of the archive. fmpy's
 ``simulate_ssp`` and libcosim step Jacobi-wise; docs/ssp.md derives what that means for a
@@ -6,13 +6,15 @@ connection whose source output has no direct feedthrough (every connection of ``
 the input over the step from t_k is the source's output at t_k, as in our master, and fmpy
 labels the row holding the values at t_(k+1) with t_k. The tests show that this accounting is
 exact (to 1e-6 of each signal's peak; in fact ~1e-12) and that the other candidate, a one-step
-delay on the connection, is not.
+delay on the connection, is not. With feedthrough (``lqr-3modes-35ms``) libcosim and ecos are
+our master with a Jacobi schedule (every output read before any input is set).
 """
 
 from __future__ import annotations
 
 import subprocess
 import sys
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -25,8 +27,9 @@ from orchestrator.cosim import scenario as sc
 from orchestrator.cosim.master import run
 from orchestrator.cosim.resolve import as_fmi3
 from orchestrator.errors import MdofError
-from orchestrator.interop.ssp import export_ssp, fmpy_parameter_set, plan_export
+from orchestrator.interop.ssp import PARAMETER_SET, export_ssp, fmpy_parameter_set, plan_export
 from structure_fmu.ground import GroundMotionCore
+from structure_fmu.structure import Structure
 
 pytestmark = pytest.mark.usefixtures("private_fmu_dir")
 
@@ -85,6 +88,32 @@ def _libcosim(ssp: Path, variables: list[str], stop: float) -> dict[str, np.ndar
         assert times == [k * round(H * 1e9) for k in range(len(steps))]  # integer ns: exact grid
         out[name] = np.array(vals)
     return out
+
+
+def _ecos(ssp: Path, variables: list[str], stop: float) -> dict[str, np.ndarray]:
+    """ecos (ecospy) on the archive, the exported parameter set applied by its name: sample k
+    is the value after k steps (sample 0 after initialization); ``"time"`` is ecos's own
+    clock (a float sum of h)."""
+    try:
+        from ecospy import EcosLib, EcosSimulation
+    except (ImportError, OSError) as exc:  # OSError: its library needs libtbb12 (Debian)
+        pytest.skip(f"ecospy cannot be imported ({exc}): pip install -e '.[test]', and "
+                    "apt-get install libtbb12")
+    EcosLib.set_log_level("warn")
+    ids = [(v, v.replace(".", "::", 1)) for v in variables]  # ecos names comp::variable
+    out: dict[str, list[float]] = {v: [] for v in ["time", *variables]}
+    # ecos unzips an .ssp into a temporary folder it never removes; it takes a folder as well
+    with tempfile.TemporaryDirectory() as unzipped, \
+            EcosSimulation(ssp_path=str(_extract(ssp, Path(unzipped))), step_size=H) as sim:
+        assert sim.init(parameter_set=PARAMETER_SET)
+        for k in range(round(stop / H) + 1):
+            if k:
+                sim.step()
+            out["time"].append(sim.get_time())
+            for v, i in ids:
+                out[v].append(sim.get_real(i))
+        sim.terminate()
+    return {v: np.array(a) for v, a in out.items()}
 
 
 @pytest.fixture(scope="module")
@@ -154,6 +183,115 @@ def test_libcosim_from_ssp_file_matches_the_master(uncontrolled):
     assert abs(np.abs(got["frame.x[3]"]).max() / np.abs(ref["frame.x[3]"]).max() - 1) < TOL
 
 
+@pytest.fixture(scope="module")
+def half(tmp_path_factory, private_fmu_dir):
+    """``uncontrolled`` (5 s) exported with ``ground.scale = 0.5`` through the real export."""
+    return export_ssp("uncontrolled", tmp_path_factory.mktemp("half") / "half.ssp",
+                      ["ground.scale=0.5", "experiment.stop=5"]).path
+
+
+@pytest.mark.parametrize("importer", ["fmpy", "libcosim", "ecos"])
+def test_every_importer_applies_the_parameter_bindings(half, importer):
+    stop = 5.0  # El Centro's peak is at 2.04 s
+    with zipfile.ZipFile(half) as z:
+        ssvs = [n for n in z.namelist() if n.endswith(".ssv")]
+    assert ssvs and all(read_ssv(str(half), resource=n).name == PARAMETER_SET for n in ssvs)
+    if importer == "fmpy":  # with the project's binding reader
+        ag = simulate_ssp(str(half), stop_time=stop, step_size=H,
+                          parameter_set=fmpy_parameter_set(half))["ground.ag"]
+    else:
+        ag = (_libcosim if importer == "libcosim" else _ecos)(half, ["ground.ag"], stop)["ground.ag"]
+    # the scale-1 reference is the record itself
+    core = GroundMotionCore({"scale": 1.0})
+    peak1 = max(abs(core.value(k * H)) for k in range(round(stop / H) + 1))
+    assert abs(np.abs(ag).max() / peak1 / 0.5 - 1) < 1e-9
+
+
+#: the components of lqr-3modes-35ms whose outputs are static functions of their inputs (no
+#: state): in a Jacobi host each one's output at t_k is computed from its inputs of the step
+#: before, a one-step delay on each of its inputs
+STATIC = ("sensors", "controller", "tendon")
+
+
+@pytest.fixture(scope="module")
+def lqr(tmp_path_factory, private_fmu_dir):
+    """``lqr-3modes-35ms`` (5 s) exported and run by libcosim and fmpy, and by our master on
+    the archive's FMUs: as it is, and with the one-step lags of a Jacobi host as delays."""
+    d = tmp_path_factory.mktemp("lqr")
+    overrides = ["experiment.stop=5"]
+    ex = export_ssp("lqr-3modes-35ms", d / "lqr.ssp", overrides)
+    unzipped = _extract(ex.path, d / "unzipped")
+    s = sc.load("lqr-3modes-35ms", overrides)
+    lags = [f"delay.{c.dst}.{c.dst_var}={c.delay + H:.6g}" for c in s.connections
+            if c.dst in STATIC]
+    assert "delay.tendon.stroke_cmd=0.036" in lags and len(lags) == 17
+    gauss_seidel = _master_on_archive(s, ex, unzipped)
+    lagged = _master_on_archive(sc.load("lqr-3modes-35ms", overrides + lags), ex, unzipped)
+    outs = [c for c in lagged if c != "time"]
+    fm = simulate_ssp(str(ex.path), stop_time=5.0, step_size=H,
+                      parameter_set=fmpy_parameter_set(ex.path))
+    return ex, gauss_seidel, lagged, _libcosim(ex.path, outs, 5.0), {v: fm[v] for v in outs}
+
+
+def _diffs(a: dict, b: dict, names, shift: int = 0) -> dict[str, float]:
+    """Per output: max |a[k] - b[k + shift]| relative to the peak of b."""
+    out = {}
+    for v in names:
+        n = min(len(a[v]), len(b[v]) - shift)
+        out[v] = _rel(a[v][:n], b[v][shift:shift + n])
+    return out
+
+
+A1, S1 = "frame.a[1]", "sensors.acceleration[1]"
+
+
+def test_lqr_in_libcosim_and_fmpy_is_mdof_run_with_the_jacobi_lags(lqr):
+    ex, gs, lagged, lc, fm = lqr
+    outs = [c for c in lagged if c != "time"]
+    feed = {f"{c.name}.{u.variable.name}" for c in ex.components for u in c.md.outputs
+            if u.dependencies}
+    assert {v for v in outs if v.split(".")[0] in STATIC} <= feed and A1 in feed
+    # libcosim (integer-nanosecond time): mdof run with the lags, every output but Frame's
+    # a[1] (state and force F[1]): a Jacobi host reports it with the force of the step before,
+    # and Sensors passes that on one step later: da[k] = (F[k] - F[k-1]) / m1
+    assert max(_diffs(lc, lagged, [v for v in outs if v not in (A1, S1)]).values()) < 1e-12
+    n = len(lc[A1])
+    da = np.r_[0.0, np.diff(lagged["tendon.F"])] / Structure().M[0, 0]
+    assert _rel(lc[A1], lagged[A1][:n] - da[:n]) < 1e-12
+    assert _rel(lc[S1][1:], lc[A1][:-1]) < 1e-12 and lc[S1][0] == 0.0
+    # fmpy: libcosim, with its row k holding the values at t_(k+1) (as for uncontrolled)
+    assert max(_diffs(fm, lc, outs, shift=1).values()) < 1e-10
+    # what remains against mdof run is the coupling: Gauss-Seidel along the feedthrough
+    # chain frame.x -> sensors -> controller -> (35 ms) -> tendon -> frame.F counts the loop
+    # delay exactly, where Jacobi adds one step per static component (38 ms); 2-10 % in 5 s
+    coupling = _diffs(lagged, gs, outs)
+    assert coupling["ground.ag"] == 0.0
+    assert 0.03 < coupling["frame.x[1]"] < 0.06 and 0.02 < min(
+        v for k, v in coupling.items() if k != "ground.ag") and max(coupling.values()) < 0.1
+    assert max(_diffs(lc, gs, outs).values()) < 0.1
+
+
+def test_lqr_in_ecos_is_mdof_run_with_the_jacobi_lags(lqr):
+    ex, gs, lagged, lc, _ = lqr
+    outs = [c for c in lagged if c != "time"]
+    ec = _ecos(ex.path, outs, 5.0)
+    # ecos's clock is a float sum of h, and GroundMotion reads its record there
+    ag = np.array([GroundMotionCore({"scale": 0.25}).value(t) for t in ec["time"]])
+    assert np.array_equal(ec["ground.ag"], ag)
+    assert ec["time"][-1] != 5.0 and abs(ec["time"][-1] - 5.0) < 1e-13
+    # after a step ecos transfers the outputs, sets the inputs and reads every output again: a
+    # feedthrough output is reported with the inputs of the coming step. The Frame's outputs
+    # (a[1] included) equal mdof run with the lags, the static components' one sample later,
+    # and its sensors.acceleration[1] is the a[1] a Jacobi host reads (libcosim's)
+    static = [v for v in outs if v.split(".")[0] in STATIC]
+    assert max(_diffs(ec, lagged, [v for v in outs if v not in static]).values()) < 1e-10
+    assert max(_diffs(ec, lagged, [v for v in static if v != S1], shift=1).values()) < 1e-10
+    n = len(lc[A1])
+    assert _rel(ec[S1][:n], lc[A1]) < 1e-10
+    assert max(_diffs(ec, lagged, static).values()) > 1e-3  # not without the shift
+    assert 0.03 < _diffs(ec, gs, ["frame.x[1]"])["frame.x[1]"] < 0.06  # the coupling
+
+
 def test_a_delayed_connection_is_realised_by_a_delay_fmu(tmp_path):
     overrides = ["delay.frame.ag=0.035", "experiment.stop=3"]
     ex = export_ssp("uncontrolled", tmp_path / "d.ssp", overrides)
@@ -206,6 +344,7 @@ def test_cli_export_ssp(tmp_path):
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     assert "2 components (ground, frame), 1 connections" in p.stdout
+    assert "parameters of ground bound as the parameter set 'initialValues'" in p.stdout
     assert read_ssv(str(out), resource="resources/ground.ssv").parameters[0].value == "0.5"
     bad = subprocess.run([sys.executable, "-m", "orchestrator", "export-ssp", "no-such",
                           "-o", str(tmp_path / "y.ssp")], capture_output=True, text=True,

@@ -36,7 +36,6 @@ import os
 import platform
 import shutil
 import sys
-import tempfile
 import threading
 import warnings
 from collections.abc import Iterable
@@ -75,7 +74,7 @@ from orchestrator.export.description_file import (
 )
 from orchestrator.export.model_description import content_guid
 from orchestrator.export.models import all_cores, select_cores
-from orchestrator.files import write_text
+from orchestrator.files import replacing, write_text
 from orchestrator.host.archive import md_attribute, write_archive
 from orchestrator.version import __version__
 
@@ -743,10 +742,8 @@ def twin_reference(ex: Export) -> bytes:
         inst.free()
     data = text.getvalue().encode()
     cached.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=cached.parent, suffix=".csv")
-    os.close(fd)
-    Path(tmp).write_bytes(data)
-    os.replace(tmp, cached)
+    with replacing(cached) as tmp:
+        tmp.write_bytes(data)
     return data
 
 
