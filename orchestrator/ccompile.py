@@ -7,16 +7,23 @@ engine, so it sits at the base of the layout beside ``errors`` and ``paths``.
   ``~/.cache/mdof``);
 * :func:`c_compiler`: ``$CC``, else ``gcc`` or ``cc`` on PATH, else None;
 * :func:`shared_library`: compiles sources into a shared library once per hash of the sources,
-  compiler, flags and extra key material, then returns the cached file. The library is written
-  under a temporary name and renamed, so concurrent builds each see a complete file.
+  compiler, flags and extra key material, then returns the cached file, verified
+  (:func:`cached`): a library cut short is compiled again, never loaded.
 
 ``MDOF_COMPILE_LOG=FILE`` appends one line per compiler call actually made (not per cache
 hit) to FILE: tests count compiles with it.
+
+Every cache of the project goes through :func:`cache_folder`, :func:`store` and
+:func:`cached`: a cached file is written under a temporary name and renamed, then its sidecar
+``.<name>.sum`` (size and sha256) the same way; a file is used only when its size and sha256
+equal its sidecar's. A file cut short or edited is made again (and said in one log line), a
+cache folder that cannot be made is a one-line MdofError.
 """
 
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 import shutil
 import subprocess
@@ -24,27 +31,95 @@ import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
+from orchestrator import environment
 from orchestrator.errors import MdofError
+from orchestrator.files import why
+
+log = logging.getLogger("mdof")
 
 
 def cache_dir() -> Path:
     """The root of every cache the project writes (compiled libraries, reference runs)."""
-    base = os.environ.get("MDOF_CACHE_DIR") or os.environ.get("XDG_CACHE_HOME")
+    base = environment.get("MDOF_CACHE_DIR") or environment.get("XDG_CACHE_HOME")
     return Path(base) / "mdof" if base else Path.home() / ".cache" / "mdof"
 
 
+def cache_folder(*parts: str) -> Path:
+    """``cache_dir()/parts``, made if needed; a one-line MdofError when it cannot be (a file
+    in its place, no permission)."""
+    d = cache_dir().joinpath(*parts)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise MdofError(f"cache folder {d}: a file is in its place (remove it, or set "
+                        "MDOF_CACHE_DIR to another folder)") from None
+    except OSError as exc:
+        raise MdofError(f"cache folder {d}: cannot be made: {why(exc)} (set MDOF_CACHE_DIR "
+                        "to another folder)") from None
+    return d
+
+
+def _sum_path(path: Path) -> Path:
+    return path.with_name(f".{path.name}.sum")
+
+
+def _sum(data: bytes) -> str:
+    return f"{len(data)} {hashlib.sha256(data).hexdigest()}\n"
+
+
+def _replace(path: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise MdofError(f"cannot write the cache file {path}: {why(exc)}") from None
+
+
+def store(path: Path, data: bytes) -> Path:
+    """Write the cache file ``path`` and then its sidecar (size, sha256), each atomically:
+    a reader sees a file only with the sidecar that vouches for it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _replace(path, data)
+    _replace(_sum_path(path), _sum(data).encode())
+    return path
+
+
+def cached(path: Path) -> bytes | None:
+    """The bytes of the cache file ``path`` when its size and sha256 equal its sidecar's;
+    None when it is missing, or damaged (cut short, edited, no sidecar: one log line, and the
+    caller makes it again)."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        raise MdofError(f"cache file {path}: cannot read: {why(exc)}") from None
+    try:
+        ok = _sum_path(path).read_text() == _sum(data)
+    except (OSError, UnicodeDecodeError):
+        ok = False
+    if not ok:
+        log.warning("mdof: cache file %s is damaged (its size or sha256 differs from the "
+                    "record): made again", path)
+    return data if ok else None
+
+
 def c_compiler() -> str | None:
-    """``$CC`` if set, else ``gcc`` or ``cc`` found on PATH; None when there is none."""
-    cc = os.environ.get("CC")
+    """``$CC`` if set (checked: :mod:`orchestrator.environment`), else ``gcc`` or ``cc``
+    found on PATH; None when there is none."""
+    cc = environment.get("CC")
     if cc:
-        return shutil.which(cc) or (cc if Path(cc).is_file() else None)
+        return shutil.which(cc) or cc
     return shutil.which("gcc") or shutil.which("cc")
 
 
 def _log_call(cmd: list[str]) -> None:
-    log = os.environ.get("MDOF_COMPILE_LOG")
-    if log:
-        with open(log, "a") as f:
+    path = environment.get("MDOF_COMPILE_LOG")
+    if path:
+        with open(path, "a") as f:
             f.write(" ".join(cmd) + "\n")
 
 
@@ -83,10 +158,9 @@ def shared_library(sources: dict[str, bytes], main: str, cc: str, flags: Iterabl
         key.update(name.encode() + b"\0" + hashlib.sha256(sources[name]).digest())
     for extra in key_extra:
         key.update(hashlib.sha256(extra).digest())
-    out = cache_dir() / sub / f"{stem or Path(main).stem}-{key.hexdigest()[:24]}{ext}"
-    if out.is_file():
+    out = cache_folder(sub) / f"{stem or Path(main).stem}-{key.hexdigest()[:24]}{ext}"
+    if cached(out) is not None:
         return out
-    out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="mdof_cc_") as tmp:
         for name, data in sources.items():
             (Path(tmp) / name).write_bytes(data)
@@ -99,8 +173,5 @@ def shared_library(sources: dict[str, bytes], main: str, cc: str, flags: Iterabl
             raise MdofError(f"compiling {main}: cannot run {cc}: {exc.strerror or exc}") from None
         if proc.returncode != 0:
             raise MdofError(f"compiling {main} failed: {proc.stderr.strip()[-2000:]}")
-        fd, tmp_out = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=ext)
-        os.close(fd)
-        shutil.copyfile(Path(tmp) / f"lib{ext}", tmp_out)
-        os.replace(tmp_out, out)
+        store(out, (Path(tmp) / f"lib{ext}").read_bytes())
     return out

@@ -33,7 +33,6 @@ import io
 import math
 import os
 import shutil
-import tempfile
 import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -64,7 +63,7 @@ from orchestrator.export import fmi2, fmi3
 from orchestrator.export.description_file import DEFAULT_FILE, description_text, interface
 from orchestrator.export.model_description import content_guid
 from orchestrator.export.models import select_cores
-from orchestrator.files import write_text
+from orchestrator.files import content_digest
 from orchestrator.host.archive import write_archive
 from orchestrator.version import __version__
 
@@ -571,7 +570,7 @@ def fmi_headers() -> Path:
 
 
 def _cache_dir() -> Path:
-    return ccompile.cache_dir() / "native"
+    return ccompile.cache_folder("native")
 
 
 def compilers() -> dict[str, str]:
@@ -607,11 +606,13 @@ def twin_reference(ex: Export) -> bytes:
 
     twin = paths.fmu_dir() / f"{ex.model}.fmu"
     guid, _ = fmi2.fmu_contents(ex.core)
-    key = hashlib.sha256(repr((guid, sorted((k, repr(v)) for k, v in ex.params.items()),
-                               ex.h, ex.start, ex.stop)).encode()).hexdigest()[:24]
+    d = hashlib.sha256(repr((guid, ex.h, ex.start, ex.stop)).encode())
+    _digest_params(d, ex.params)  # a file parameter by its content too
+    key = d.hexdigest()[:24]
     cached = _cache_dir() / f"reference-{ex.model}-{key}.csv"
-    if cached.is_file():
-        return cached.read_bytes()
+    got = ccompile.cached(cached)
+    if got is not None:
+        return got
     from orchestrator.host.archive import md_attribute
 
     if md_attribute(twin, "guid") != guid:
@@ -644,11 +645,7 @@ def twin_reference(ex: Export) -> bytes:
     finally:
         inst.free()
     data = text.getvalue().encode()
-    cached.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=cached.parent, suffix=".csv")
-    os.close(fd)
-    Path(tmp).write_bytes(data)
-    os.replace(tmp, cached)
+    ccompile.store(cached, data)
     return data
 
 
@@ -776,13 +773,14 @@ def export_key(core: type[Core], params: dict[str, Any], h: float, start: float,
 
 
 def _digest_params(d: Any, params: dict[str, Any]) -> None:
-    """Each parameter into the hash ``d`` by name and value, a file parameter also by its
-    content."""
+    """Each parameter into the hash ``d`` by name and value, and every String value that
+    names a file (absolute, or relative to the working folder, with or without a slash) also
+    by its content: a cached artifact made from a file is made again when the file changes."""
     for k in sorted(params):
         v = params[k]
         d.update(f"\0{k}={v!r}".encode())
-        if isinstance(v, str) and ("/" in v or "\\" in v) and Path(v).is_file():
-            d.update(hashlib.sha256(Path(v).read_bytes()).digest())
+        if isinstance(v, str) and v and "\n" not in v:
+            d.update(content_digest(v))
 
 
 def _key_of(fmu: Path) -> str | None:
@@ -866,7 +864,7 @@ def point_key(token: str, core: type[Core], params: dict[str, Any], h: float, st
 
 def points_dir() -> Path:
     """Where the design points' description files go: ``<cache>/native/points``."""
-    return _cache_dir() / "points"
+    return ccompile.cache_folder("native", "points")
 
 
 _TOKENS: dict[tuple[str, int, int], str] = {}
@@ -890,10 +888,8 @@ def point_file(fmu: Path, core: type[Core], params: dict[str, Any], h: float, st
     ``description_file``. Written once per point (content-addressed); no compile."""
     token = _token(fmu)
     path = points_dir() / f"{core.MODEL}-{point_key(token, core, params, h, start, stop)}.txt"
-    if path.is_file():
+    if ccompile.cached(path) is not None:
         return path
     text = description_text(point_export(core, params, h, start, stop, reexport), token,
                             all_fixed=True)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_text(path, text)
-    return path
+    return ccompile.store(path, text.encode())

@@ -40,7 +40,7 @@ def _files_dir() -> Path:
 def materialize(sha: str, name: str, blob: bytes) -> Path:
     """The worker-local copy of a file, ``<tmp>/<sha256>/<name>``, written once."""
     path = _files_dir() / sha / name
-    if not path.is_file():
+    if not (path.is_file() and path.stat().st_size == len(blob)):  # a copy cut short: again
         if hashlib.sha256(blob).hexdigest() != sha:
             raise MdofError(f"{name}: the file received does not match its sha256 {sha[:12]}")
         path.parent.mkdir(parents=True, exist_ok=True)

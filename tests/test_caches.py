@@ -1,0 +1,130 @@
+"""Caches keyed by content and verified before use (orchestrator.ccompile: cache_folder, store,
+cached; docs/native.md, "Caches").
+
+* a design point whose file parameter is given by a relative name is described again when the
+  file changes (the key holds the file's content, whatever its name looks like);
+* a cached file cut short or edited (a compiled library, a design point's description file)
+  is made again, never loaded: the next run gives the same numbers as the first;
+* a cache folder that a file stands in the place of is one line, exit 2.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from orchestrator import ccompile
+from orchestrator.cli.main import main
+
+needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="no gcc")
+RUN = ["run", "uncontrolled", "--set", "experiment.stop=0.3"]
+
+
+def _peak(out: Path, column: str) -> float:
+    with open(out / "results.csv") as f:
+        return max(abs(float(r[column])) for r in csv.DictReader(f))
+
+
+def _record(path: Path, amplitude: float) -> None:
+    path.write_text("time,acc\n0,0\n0.1,{a}\n0.2,{b}\n0.3,0\n1,0\n".format(
+        a=amplitude, b=-amplitude / 2))
+
+
+@needs_gcc
+def test_a_record_named_without_a_slash_is_keyed_by_its_content(tmp_path, monkeypatch, fmu_dir,
+                                                                 capsys):
+    """Before: the design point's description file was keyed by the name ``rec.csv`` only, so
+    the edited record ran with the old peaks, exit 0."""
+    monkeypatch.setenv("MDOF_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)
+    rec = tmp_path / "rec.csv"
+    peaks = []
+    for n, amplitude in enumerate((0.1, 0.3)):
+        _record(rec, amplitude)
+        assert main([*RUN, "--native", "--set", "ground.record=rec.csv", "--out", f"o{n}"]) == 0
+        peaks.append(_peak(tmp_path / f"o{n}", "ground.ag"))
+    capsys.readouterr()
+    # the independent reference: the record's peak in g, times g and the scenario's 25 %
+    assert peaks[0] == pytest.approx(0.1 * 9.80665 * 0.25, rel=1e-12)
+    assert peaks[1] == pytest.approx(0.3 * 9.80665 * 0.25, rel=1e-12)
+
+
+def test_store_and_cached_refuse_what_their_record_does_not_vouch_for(tmp_path):
+    f = ccompile.store(tmp_path / "a" / "lib.so", b"0123456789")
+    assert ccompile.cached(f) == b"0123456789"
+    f.write_bytes(b"01234")  # cut short
+    assert ccompile.cached(f) is None
+    f.write_bytes(b"0123456780")  # same size, other bytes
+    assert ccompile.cached(f) is None
+    ccompile.store(f, b"xyz")
+    (tmp_path / "a" / ".lib.so.sum").unlink()  # no record: not trusted
+    assert ccompile.cached(f) is None
+    assert ccompile.cached(tmp_path / "a" / "missing.so") is None
+
+
+def _mdof(args: list[str], env: dict, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "orchestrator", *args], env=env, cwd=cwd,
+                          capture_output=True, text=True, timeout=300)
+
+
+@needs_gcc
+def test_a_compiled_library_cut_short_is_compiled_again(tmp_path, fmu_dir):
+    """Before: the engine library cut short was loaded: SIGBUS, no message, and ``.mdof.lock``
+    and ``.results.csv.part`` left in --out."""
+    log = tmp_path / "compiles.txt"
+    env = {**os.environ, "MDOF_CACHE_DIR": str(tmp_path / "cache"), "MDOF_COMPILE_LOG": str(log)}
+    first = _mdof([*RUN, "--out", "a"], env, tmp_path)
+    assert first.returncode == 0, first.stderr
+    (lib,) = (tmp_path / "cache" / "mdof" / "engine").glob("engine-*.so")
+    size = lib.stat().st_size
+    with open(lib, "r+b") as f:
+        f.truncate(size // 2)
+    again = _mdof([*RUN, "--out", "b"], env, tmp_path)
+    assert again.returncode == 0, (again.returncode, again.stderr)
+    assert "is damaged" in again.stderr and str(lib) in again.stderr
+    assert lib.stat().st_size == size
+    engine = [line for line in log.read_text().splitlines() if line.endswith("engine.c -lm")]
+    assert len(engine) == 2  # compiled once more, not loaded
+    assert sorted(p.name for p in (tmp_path / "b").iterdir()) == sorted(
+        p.name for p in (tmp_path / "a").iterdir())  # no lock, no .part
+    assert (tmp_path / "a" / "results.csv").read_bytes() == (tmp_path / "b" / "results.csv"
+                                                             ).read_bytes()
+
+
+@needs_gcc
+def test_a_design_point_file_cut_short_is_written_again(tmp_path, monkeypatch, fmu_dir, capsys):
+    """Before: the description file cut short was handed to the FMU, which refused it."""
+    monkeypatch.setenv("MDOF_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)
+    assert main([*RUN, "--native", "--out", "a"]) == 0
+    points = sorted((tmp_path / "cache" / "mdof" / "native" / "points").glob("*.txt"))
+    assert points
+    for p in points:
+        with open(p, "r+b") as f:
+            f.truncate(p.stat().st_size // 3)
+    assert main([*RUN, "--native", "--out", "b"]) == 0, capsys.readouterr().err
+    assert (tmp_path / "a" / "results.csv").read_bytes() == (tmp_path / "b" / "results.csv"
+                                                             ).read_bytes()
+
+
+@needs_gcc
+@pytest.mark.parametrize("blocked", ["mdof", "mdof/native", "mdof/native/points"])
+def test_a_file_in_place_of_a_cache_folder_is_one_line(tmp_path, monkeypatch, fmu_dir, capsys,
+                                                       blocked):
+    """Before: NotADirectoryError / FileExistsError, an internal error (exit 3)."""
+    monkeypatch.setenv("MDOF_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)
+    f = tmp_path / "cache" / blocked
+    f.parent.mkdir(parents=True, exist_ok=True)
+    f.write_text("a file, not a folder")
+    code = main([*RUN, "--native", "--out", "o"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2, err
+    assert len(err.splitlines()) == 1 and err.startswith("mdof: error: cache folder "), err
+    assert f"{tmp_path / 'cache'}" in err and "Traceback" not in err
