@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
+
+from orchestrator import environment
 
 PACKAGE = Path(__file__).resolve().parent
 SCENARIOS = PACKAGE / "scenarios"
@@ -11,7 +12,7 @@ SCENARIOS = PACKAGE / "scenarios"
 
 def fmu_dir() -> Path:
     """``$MDOF_FMU_DIR``, else the source checkout's ``fmus/``, else ``./fmus``."""
-    env = os.environ.get("MDOF_FMU_DIR")
+    env = environment.get("MDOF_FMU_DIR")
     if env:
         return Path(env)
     repo = PACKAGE.parent / "fmus"

@@ -32,8 +32,7 @@ def _peak(out: Path, column: str) -> float:
 
 
 def _record(path: Path, amplitude: float) -> None:
-    path.write_text("time,acc\n0,0\n0.1,{a}\n0.2,{b}\n0.3,0\n1,0\n".format(
-        a=amplitude, b=-amplitude / 2))
+    path.write_text(f"time,acc\n0,0\n0.1,{amplitude}\n0.2,{-amplitude / 2}\n0.3,0\n1,0\n")
 
 
 @needs_gcc

@@ -7,6 +7,10 @@ with exit code 2 and one line starting with ``mdof``, no traceback, and no file 
 A new command is covered as soon as it registers: its options' kinds say what a bad value is,
 and each kind's ``example`` builds the valid rest of its command line. An option without a kind
 fails ``test_every_option_has_a_kind``.
+
+The same from the environment registry (orchestrator.environment.REGISTRY): every registered
+variable with each of its bad values, for representative commands (:data:`ENV_COMMANDS`), is
+one line naming it, exit 2, no traceback and no output (``env_cases``).
 """
 
 from __future__ import annotations
@@ -262,3 +266,59 @@ def test_every_help_listed_option_is_walked():
             assert (name, opt) in walked or any(
                 opt in a.option_strings and (name, a.option_strings[0]) in walked
                 for a in sp._actions), (name, opt)
+
+
+# -- environment variables: generated from orchestrator.environment.REGISTRY -------------------
+#: representative commands (each would write output under {out}): a run, a sweep, the
+#: calibration and the IOC study, which before blamed a parameter or a scenario for a bad variable
+ENV_COMMANDS = {
+    "run": ["run", "uncontrolled", "--set", "experiment.stop=0.05", "--out", "{out}"],
+    "sweep": ["sweep", "smoke", "--workers", "0", "--out", "{out}"],
+    "calibrate": ["calibrate", "uncontrolled", "--targets", "table-5-iii-uncontrolled",
+                  "--set", "frame.damping=modal", "--fit", "frame.modal_damping[1]=0.002:0.2",
+                  "--set", "experiment.stop=0.05", "--out", "{out}"],
+    "study": ["study", "ioc", "--table", "--out", "{out}"],
+}
+
+
+def env_cases() -> list[tuple[str, str, str]]:
+    """(command, variable, bad value): every bad value of every registered variable."""
+    from orchestrator.environment import REGISTRY
+
+    return [(cmd, v.name, bad) for v in REGISTRY.values() for bad in v.bad
+            for cmd in ENV_COMMANDS]
+
+
+ENV_CASES = env_cases()
+
+
+def test_every_registered_variable_is_walked():
+    from orchestrator.environment import REGISTRY
+
+    assert {c[1] for c in ENV_CASES} == set(REGISTRY)
+
+
+@pytest.mark.parametrize("cmd, name, value", ENV_CASES,
+                         ids=[f"{c}:{n}={v[-30:]}" for c, n, v in ENV_CASES])
+def test_bad_environment_variable_is_one_line_exit_2(capsys, tmp_path, monkeypatch, files,
+                                                    fmu_dir, cmd, name, value):
+    """Before: a bad MDOF_ENGINE failed every point of a sweep, calibrate and study blamed a
+    parameter or a scenario, ``mdof run`` left a .part file, a bad CC ran silently without a
+    compiler, a file as MDOF_CACHE_DIR was an internal error."""
+    tmp, cwd, out = tmp_path / "tmp", tmp_path / "cwd", tmp_path / "out"
+    tmp.mkdir()
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    monkeypatch.setenv("TMPDIR", str(tmp))
+    monkeypatch.setattr("tempfile.tempdir", str(tmp))
+    before = sorted(p.name for p in files.iterdir())
+    monkeypatch.setenv(name, value.format(files=files))
+    code = main([a.format(out=out) for a in ENV_COMMANDS[cmd]])
+    cap = capsys.readouterr()
+    err = cap.err.strip()
+    assert code == 2, (cmd, name, value, code, err[-500:])
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"mdof: error: environment variable {name}="), err
+    assert "Traceback" not in cap.out + cap.err
+    assert not out.exists() and not list(tmp.iterdir()) and not list(cwd.iterdir())
+    assert sorted(p.name for p in files.iterdir()) == before

@@ -13,7 +13,7 @@ import traceback
 from collections.abc import Callable
 from pathlib import Path
 
-from orchestrator import errors
+from orchestrator import environment, errors
 from orchestrator.cli import analyze, build, calibrate, design, robust, run, ssp, study, sweep
 from orchestrator.cli.registry import COMMANDS
 from orchestrator.cosim import interrupt
@@ -74,6 +74,11 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exc:
         print(exc, file=sys.stderr)
         return errors.BAD_INPUT
+    try:
+        environment.check()  # once, before any output exists
+    except MdofError as exc:
+        print(f"mdof: error: {exc}", file=sys.stderr)
+        return exc.exit_code
     try:
         with interrupt.handled():
             code = int(runners[a.cmd](a) or 0)

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from orchestrator import environment
 from orchestrator.ccompile import c_compiler, shared_library
 from orchestrator.cosim.realtime import SPIN
 from orchestrator.errors import MdofError
@@ -81,7 +82,7 @@ def library() -> ctypes.CDLL | None:
     Python loop runs."""
     if _LIB:
         return _LIB[0]
-    cc = None if os.environ.get("MDOF_ENGINE_CC") == "none" else c_compiler()
+    cc = None if environment.get("MDOF_ENGINE_CC") == "none" else c_compiler()
     if cc is None:
         log.warning("mdof: no C compiler found (set CC or install gcc): the master runs its "
                     "Python loop (--engine python), about 10x slower with native FMUs")

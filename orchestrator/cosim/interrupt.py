@@ -14,7 +14,6 @@ point, announcing ``mdof-test-hook: POINT`` on stderr, until a signal arrives (a
 from __future__ import annotations
 
 import ctypes
-import os
 import signal
 import sys
 import threading
@@ -23,6 +22,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
+from orchestrator import environment
 from orchestrator.errors import Interrupted
 
 _received: list[int] = []
@@ -70,7 +70,7 @@ def signal_name(signum: int) -> str:
 
 def hooked(point: str) -> bool:
     """Whether ``MDOF_TEST_HOOK`` asks for a pause at ``point``."""
-    return os.environ.get("MDOF_TEST_HOOK") == point
+    return environment.get("MDOF_TEST_HOOK") == point
 
 
 def check() -> None:
@@ -98,7 +98,7 @@ def handled() -> Iterator[None]:
 def test_hook(point: str) -> None:
     """Pause here while ``MDOF_TEST_HOOK`` names ``point`` (see the module docstring); while
     the compiled engine's handler is installed (:func:`in_c`), until it received a signal."""
-    if os.environ.get("MDOF_TEST_HOOK") != point:
+    if environment.get("MDOF_TEST_HOOK") != point:
         return
     sys.stderr.write(f"mdof-test-hook: {point}\n")
     sys.stderr.flush()

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import ctypes
 import logging
-import os
 import sys
 import time
 from collections.abc import Iterator
@@ -20,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from orchestrator import environment
 from orchestrator.cosim import interrupt
 from orchestrator.cosim import scenario as sc
 from orchestrator.cosim.engine import (
@@ -480,7 +480,7 @@ def _c_engine(engine: str | None, s: sc.Scenario, plan: Plan, stores: dict[str, 
               pacer: Pacer | None, profile: bool) -> Engine | None:
     """The compiled engine for this run, or None for the Python loop: ``engine="python"``, a
     plan the engine cannot run (String, Binary) or no C compiler, each said in one line."""
-    engine = engine or os.environ.get("MDOF_ENGINE") or DEFAULT_ENGINE
+    engine = engine or environment.get("MDOF_ENGINE") or DEFAULT_ENGINE
     if engine not in ("c", "python"):
         raise MdofError(f"engine must be 'c' or 'python' (--engine, MDOF_ENGINE), got "
                         f"{engine!r}")
@@ -703,6 +703,7 @@ def run(scenario: str | Path | dict | sc.Scenario, overrides: list[str] | None =
     priority : bool
         With ``realtime`` and the C engine: ask for SCHED_FIFO and mlockall.
     """
+    environment.check()  # the library's start: a bad variable before any FMU is loaded
     s = resolved(scenario, overrides)
     if realtime is not None:
         realtime = check_factor(realtime)
