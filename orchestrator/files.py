@@ -1,5 +1,9 @@
 """Files the tool reads and writes, each rule written once.
 
+* :func:`read_bytes`: a file the user gives, read with a bound (:data:`MAX_BYTES`, a regular
+  file only, its header checked first): a huge file, /dev/zero or a FIFO is refused in one
+  line before it is read whole.
+* :func:`content_digest`: the sha256 of a file, streamed: what a cache key holds for a file.
 * :func:`read_text`: a file the user gives (scenario, sweep, parameter set, targets) as UTF-8
   text, a byte-order mark skipped (spreadsheets and editors write one); a file that is missing,
   a folder, unreadable or not UTF-8 is a one-line :class:`~orchestrator.errors.MdofError`.
@@ -14,9 +18,11 @@
 from __future__ import annotations
 
 import errno
+import hashlib
 import json
 import math
 import os
+import stat
 import threading
 import tomllib
 from pathlib import Path
@@ -25,6 +31,9 @@ from typing import Any
 from orchestrator.errors import MdofError
 
 BOM = "\ufeff"
+#: the largest file the user names that the tool reads (scenario, sweep, record, targets,
+#: description file): 64 MiB, 30x El Centro's record as a description file
+MAX_BYTES = 64 * 2**20
 #: the key that lists the values written as null because they were not finite numbers
 NON_FINITE = "non_finite"
 NON_FINITE_NOTE = ("JSON has no NaN or Infinity: these values are not finite numbers and are "
@@ -38,19 +47,57 @@ def why(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
 
-def read_text(path: str | Path, what: str = "") -> str:
-    """The UTF-8 text of ``path`` (a leading byte-order mark dropped); ``what`` prefixes the
-    message (``--targets``) of the MdofError for a file that cannot be read."""
+def read_bytes(path: str | Path, what: str = "", limit: int = MAX_BYTES,
+               head: bytes = b"") -> bytes:
+    """The bytes of the user's file ``path``, read with a bound: a file that is not a regular
+    file (a FIFO, a device such as /dev/zero), is larger than ``limit`` bytes or does not
+    start with ``head`` is refused before it is read whole (one-line MdofError; ``what``
+    prefixes it)."""
     p = Path(path)
     where = f"{what} {p}" if what else str(p)
     try:
-        data = p.read_bytes()
-    except IsADirectoryError:
-        raise MdofError(f"{where}: is a folder, not a file") from None
+        st = p.stat()
+        if stat.S_ISDIR(st.st_mode):
+            raise MdofError(f"{where}: is a folder, not a file")
+        if not stat.S_ISREG(st.st_mode):
+            raise MdofError(f"{where}: not a regular file (a pipe or a device is not read)")
+        if st.st_size > limit:
+            raise MdofError(f"{where}: {st.st_size} bytes, more than the {limit} bytes "
+                            "a file may have here")
+        with open(p, "rb") as f:
+            first = f.read(len(head))
+            if first != head:
+                raise MdofError(f"{where}: not a file of this kind (it does not start with "
+                                f"{head.decode(errors='replace')!r})")
+            data = first + f.read(limit + 1 - len(head))  # a file that grew meanwhile: bounded
     except FileNotFoundError:
         raise MdofError(f"{where}: file not found") from None
     except OSError as exc:
         raise MdofError(f"{where}: cannot read: {why(exc)}") from None
+    if len(data) > limit:
+        raise MdofError(f"{where}: more than the {limit} bytes a file may have here")
+    return data
+
+
+def content_digest(path: str | Path) -> bytes:
+    """The sha256 of the regular file ``path`` (streamed, never held whole), or b"" when
+    ``path`` names no regular file: what a cache key adds for a value that may be a file."""
+    try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            return b""
+        with open(path, "rb") as f:
+            return hashlib.file_digest(f, "sha256").digest()
+    except (OSError, ValueError):
+        return b""
+
+
+def read_text(path: str | Path, what: str = "", limit: int = MAX_BYTES) -> str:
+    """The UTF-8 text of ``path`` (a leading byte-order mark dropped), read with the bound
+    ``limit`` (:func:`read_bytes`); ``what`` prefixes the message (``--targets``) of the
+    MdofError for a file that cannot be read."""
+    p = Path(path)
+    where = f"{what} {p}" if what else str(p)
+    data = read_bytes(p, what, limit)
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:

@@ -412,13 +412,18 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
 
 def file_parameter(value: Any, base: Path | None) -> Path | None:
     """The existing file a parameter value names (relative to the scenario folder ``base``),
-    resolved; None when the value is not such a file name."""
+    resolved; None when the value is not such a file name. A value naming a pipe or a device
+    (``/dev/zero``) is a one-line MdofError: no file parameter reads one."""
     if not isinstance(value, str) or not value or "\n" in value:
         return None
     p = Path(value)
     if not p.is_absolute() and base is not None:
         p = base / p
     try:
+        for q in (p, Path(value)):  # beside the scenario, or from the working folder
+            if q.exists() and not q.is_file() and not q.is_dir():
+                raise MdofError(f"{value}: not a regular file (a pipe or a device is not "
+                                "read)")
         return p.resolve() if p.is_file() else None
     except OSError:
         return None

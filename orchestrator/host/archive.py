@@ -20,6 +20,7 @@ from typing import Any
 from fmpy import extract, read_model_description
 
 from orchestrator.errors import MdofError
+from orchestrator.files import read_bytes
 
 
 def scrub_sys_path() -> None:
@@ -89,12 +90,13 @@ def file_sha256(path: Path) -> str:
     return _DIGESTS[key]
 
 
-def read_file(path: Path) -> tuple[str, bytes]:
+def read_file(path: Path, bounded: bool = False) -> tuple[str, bytes]:
     """(sha256, bytes) of a file, read once per version of it: a snapshot that stays
-    consistent if the file is rebuilt meanwhile."""
+    consistent if the file is rebuilt meanwhile. ``bounded``: a file the user names, read by
+    :func:`orchestrator.files.read_bytes` (a regular file within its size limit)."""
     key = _key(path)
     if key not in _BLOBS:
-        blob = path.read_bytes()
+        blob = read_bytes(path) if bounded else path.read_bytes()
         _BLOBS[key] = blob
         _DIGESTS[key] = hashlib.sha256(blob).hexdigest()
     return _DIGESTS[key], _BLOBS[key]

@@ -104,7 +104,7 @@ def prepare(scenario: str | dict[str, Any], overrides: tuple[str, ...] | list[st
         for pname, value in comp.parameters.items():
             f = sc.file_parameter(value, s.base_dir)
             if f is not None:
-                sha, blob = read_file(f)
+                sha, blob = read_file(f, bounded=True)
                 blobs[sha] = blob
                 files.append((name, pname, sha, f.name))
     rid = id_ or run_id(str(scenario), overrides)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import re
+import stat
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -30,6 +31,9 @@ BUILTIN = {"elcentro": "elcentro_1940_ns.csv", "elcentro-nga": "RSN6_IMPVALL_I-E
 #: data files (relative to this package) an FMU of a core importing this module carries
 PACKAGE_DATA = ("data/elcentro_1940_ns.csv", "data/RSN6_IMPVALL_I-ELC180.AT2")
 WHITE_NOISE = "whitenoise"
+#: the largest record file read: orchestrator.files.MAX_BYTES (this package cannot import it;
+#: tests/test_user_files.py keeps them equal)
+MAX_RECORD_BYTES = 64 * 2**20
 
 
 class RecordError(ValueError):
@@ -69,9 +73,16 @@ def _number(text: str, where: str) -> float:
 
 
 def _text(path: Path) -> str:
-    """A record file's UTF-8 text, a byte-order mark dropped; RecordError if it is not UTF-8
-    or cannot be read."""
+    """A record file's UTF-8 text, a byte-order mark dropped; RecordError if it is not UTF-8,
+    cannot be read, is not a regular file or has more than :data:`MAX_RECORD_BYTES` (checked
+    before it is read)."""
     try:
+        st = path.stat()
+        if not stat.S_ISREG(st.st_mode):
+            raise RecordError(f"{path}: not a regular file (a pipe or a device is not read)")
+        if st.st_size > MAX_RECORD_BYTES:
+            raise RecordError(f"{path}: {st.st_size} bytes, more than the {MAX_RECORD_BYTES} "
+                              "bytes a record file may have")
         text = path.read_bytes().decode("utf-8")
     except UnicodeDecodeError as exc:
         raise RecordError(f"{path}: not UTF-8 text (byte {exc.start}); save the file as "

@@ -444,15 +444,30 @@ fail:
     return NULL;
 }
 
-/* the whole file, NUL-terminated; NULL with the reason in err */
+/* the whole file, NUL-terminated; NULL with the reason in err. Bounded: the header is checked
+ * on the first bytes (leading white space, then "mdof-description"), before the rest is read,
+ * and a file of MDOF_MAX_FILE bytes or more is refused (/dev/zero, an endless pipe). */
+#define MDOF_MAX_FILE ((size_t)64 << 20) /* 64 MiB, as orchestrator/files.py MAX_BYTES */
+#define MDOF_MAGIC "mdof-description"
 static char *mdof_read_file(const char *path, size_t *n, char *err, size_t errlen) {
     FILE *f = fopen(path, "rb");
-    size_t cap = 65536, len = 0, got;
+    size_t cap = 65536, len = 0, got, at = 0, want = sizeof MDOF_MAGIC - 1;
     char *buf, *more;
     if (!f) { snprintf(err, errlen, "cannot open the file"); return NULL; }
     buf = (char *)malloc(cap + 1);
     while (buf && (got = fread(buf + len, 1, cap - len, f)) > 0) {
         len += got;
+        while (at < len && at < 4096 && mdof_space(buf[at])) at++;
+        if ((len >= at + want || len == cap) && strncmp(buf + at, MDOF_MAGIC, want) != 0) {
+            snprintf(err, errlen, "not a description file (it does not start with '"
+                     MDOF_MAGIC "')");
+            free(buf); fclose(f); return NULL;
+        }
+        if (len == cap && cap >= MDOF_MAX_FILE) {
+            snprintf(err, errlen, "%lu MiB or more: not a description file",
+                     (unsigned long)(MDOF_MAX_FILE >> 20));
+            free(buf); fclose(f); return NULL;
+        }
         if (len == cap) {
             more = (char *)realloc(buf, 2 * cap + 1);
             if (!more) { free(buf); buf = NULL; break; }
