@@ -127,3 +127,24 @@ def test_a_file_in_place_of_a_cache_folder_is_one_line(tmp_path, monkeypatch, fm
     assert code == 2, err
     assert len(err.splitlines()) == 1 and err.startswith("mdof: error: cache folder "), err
     assert f"{tmp_path / 'cache'}" in err and "Traceback" not in err
+
+
+def test_a_resumed_sweep_reruns_a_point_whose_record_named_from_the_working_folder_changed(
+        tmp_path, monkeypatch, fmu_dir, capsys):
+    """Before: ``--set ground.record=rec.csv`` (a name relative to the working folder, not to
+    the sweep's) was in the points' keys by its name only: after an edit, --resume reused both
+    points, the old peaks, exit 0."""
+    monkeypatch.setenv("MDOF_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "rec.toml").write_text(
+        'name = "rec"\nscenario = "uncontrolled"\nset = ["experiment.stop=0.3"]\n'
+        '[axes]\n"ground.scale" = [0.25, 0.5]\n')
+    for amplitude in (0.1, 0.3):
+        _record(tmp_path / "rec.csv", amplitude)
+        assert main(["sweep", "sub/rec.toml", "--set", "ground.record=rec.csv", "--workers", "0",
+                     "--out", "o", "--resume", "--no-progress"]) == 0
+    capsys.readouterr()
+    with open(tmp_path / "o" / "results.csv") as f:
+        rows = {float(r["ground.scale"]): float(r["peak:ground.ag"]) for r in csv.DictReader(f)}
+    assert rows == pytest.approx({s: 0.3 * 9.80665 * s for s in (0.25, 0.5)}, rel=1e-12)

@@ -23,7 +23,7 @@ from orchestrator.errors import MdofError
 from structure_fmu import ground
 
 ROOT = Path(__file__).resolve().parents[1]
-BIG = 200 * 2**20  # a sparse file: no disk used, 200 MiB read by a reader without a bound
+BIG = 512 * 2**20  # a sparse file: no disk used, 512 MiB read by a reader without a bound
 PEAK = ("import resource, sys\n"
         "from orchestrator.cli.main import main\n"
         "code = main(sys.argv[1:])\n"

@@ -411,19 +411,22 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
 
 
 def file_parameter(value: Any, base: Path | None) -> Path | None:
-    """The existing file a parameter value names (relative to the scenario folder ``base``),
-    resolved; None when the value is not such a file name. A value naming a pipe or a device
-    (``/dev/zero``) is a one-line MdofError: no file parameter reads one."""
+    """The existing file a parameter value names (relative to the scenario folder ``base``,
+    else to the working folder, where the FMU would open it), resolved; None when the value is
+    not such a file name. Every consumer (the master, the sweep's files and keys, the native
+    design points, the SSP export) so sees the same absolute file, whose content is what a
+    cache key holds. A value naming a pipe or a device (``/dev/zero``) is a one-line
+    MdofError: no file parameter reads one."""
     if not isinstance(value, str) or not value or "\n" in value:
         return None
-    p = Path(value)
-    if not p.is_absolute() and base is not None:
-        p = base / p
+    own = Path(value)
     try:
-        for q in (p, Path(value)):  # beside the scenario, or from the working folder
-            if q.exists() and not q.is_file() and not q.is_dir():
+        for p in dict.fromkeys((base / own if base is not None else own, own)):
+            if p.is_file():  # beside the scenario, else from the working folder (as the FMU)
+                return p.resolve()
+            if p.exists() and not p.is_dir():
                 raise MdofError(f"{value}: not a regular file (a pipe or a device is not "
                                 "read)")
-        return p.resolve() if p.is_file() else None
     except OSError:
         return None
+    return None
