@@ -148,3 +148,42 @@ def test_a_resumed_sweep_reruns_a_point_whose_record_named_from_the_working_fold
     with open(tmp_path / "o" / "results.csv") as f:
         rows = {float(r["ground.scale"]): float(r["peak:ground.ag"]) for r in csv.DictReader(f)}
     assert rows == pytest.approx({s: 0.3 * 9.80665 * s for s in (0.25, 0.5)}, rel=1e-12)
+
+
+def _damage(fmu: Path, member_prefix: str) -> None:
+    """Flip one byte inside the data of the first member starting with ``member_prefix`` (the
+    central directory stays readable: only the member's CRC fails)."""
+    import struct
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as z:
+        info = next(i for i in z.infolist() if i.filename.startswith(member_prefix))
+    with open(fmu, "r+b") as f:
+        f.seek(info.header_offset + 26)
+        n, m = struct.unpack("<HH", f.read(4))
+        at = info.header_offset + 30 + n + m + info.compress_size // 2
+        f.seek(at)
+        b = f.read(1)
+        f.seek(at)
+        f.write(bytes([b[0] ^ 0xFF]))
+
+
+@needs_gcc
+def test_a_damaged_built_fmu_is_built_again(tmp_path, fmu_dir):
+    """Before: a built FMU (pythonfmu, or a native step FMU) with a damaged member was taken
+    as current, and the run refused it: 'corrupt archive member'."""
+    fmus = tmp_path / "fmus"
+    shutil.copytree(fmu_dir, fmus, ignore=shutil.ignore_patterns("native", "fmi3", "*.md"))
+    env = {**os.environ, "MDOF_FMU_DIR": str(fmus), "MDOF_CACHE_DIR": str(tmp_path / "cache")}
+    for n, args in enumerate((RUN, [*RUN, "--native"])):
+        first = _mdof([*args, "--out", f"a{n}"], env, tmp_path)
+        assert first.returncode == 0, first.stderr
+        damaged = [fmus / "Frame.fmu"] if n == 0 else list((fmus / "native" / "step").glob(
+            "*/Frame.fmu"))
+        assert damaged
+        for f in damaged:
+            _damage(f, "binaries/" if n else "resources/")
+        again = _mdof([*args, "--out", f"b{n}"], env, tmp_path)
+        assert again.returncode == 0, again.stderr
+        assert (tmp_path / f"a{n}" / "results.csv").read_bytes() == (
+            tmp_path / f"b{n}" / "results.csv").read_bytes()

@@ -784,12 +784,18 @@ def _digest_params(d: Any, params: dict[str, Any]) -> None:
 
 
 def _key_of(fmu: Path) -> str | None:
+    """The export key of a native FMU; None when it has none or is damaged (then built
+    again)."""
     import zipfile
+    import zlib
 
     try:
         with zipfile.ZipFile(fmu) as z:
+            if z.testzip() is not None:
+                return None
             return z.read(KEY_MEMBER).decode().split()[2]
-    except (OSError, KeyError, IndexError, zipfile.BadZipFile):
+    except (OSError, KeyError, IndexError, EOFError, zipfile.BadZipFile, zlib.error,
+            UnicodeDecodeError):
         return None
 
 

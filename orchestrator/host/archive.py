@@ -13,6 +13,7 @@ import shutil
 import sys
 import tempfile
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -36,11 +37,15 @@ def scrub_sys_path() -> None:
 
 
 def md_attribute(path: Path, name: str) -> str | None:
-    """An attribute of a built FMU's modelDescription root (``guid``, ``instantiationToken``)."""
+    """An attribute of a built FMU's modelDescription root (``guid``, ``instantiationToken``);
+    None when the archive is damaged (a member fails its CRC), so that a builder that asks
+    whether its FMU is current builds a damaged one again."""
     try:
         with zipfile.ZipFile(path) as z:
+            if z.testzip() is not None:
+                return None
             text = z.read("modelDescription.xml").decode()
-    except (OSError, KeyError, zipfile.BadZipFile):
+    except (OSError, KeyError, EOFError, zipfile.BadZipFile, zlib.error, UnicodeDecodeError):
         return None
     m = re.search(rf'\b{name}="([^"]+)"', text)
     return m.group(1) if m else None
