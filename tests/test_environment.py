@@ -64,3 +64,11 @@ def test_good_values_pass(tmp_path, monkeypatch):
     monkeypatch.setenv("CC", "sh")  # any program on PATH
     environment.check()
     assert environment.get("MDOF_ENGINE") == "python" and environment.get("MDOF_FMU_DIR") is None
+
+
+def test_the_library_checks_them_before_loading_an_fmu(monkeypatch, fmu_dir):
+    import orchestrator
+
+    monkeypatch.setenv("MDOF_ENGINE", "bogus")
+    with pytest.raises(MdofError, match=r"^environment variable MDOF_ENGINE='bogus': must be"):
+        orchestrator.run("uncontrolled", ["experiment.stop=0.01"])
