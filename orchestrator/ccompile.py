@@ -102,8 +102,9 @@ def cached(path: Path) -> bytes | None:
     except (OSError, UnicodeDecodeError):
         ok = False
     if not ok:
-        log.warning("mdof: cache file %s is damaged (its size or sha256 differs from the "
-                    "record): made again", path)
+        log.warning("mdof: cache file %s is not as recorded (size and sha256 in %s: "
+                    "cut short, edited, or written before records were kept): made again", path,
+                    _sum_path(path).name)
     return data if ok else None
 
 

@@ -86,7 +86,7 @@ def test_a_compiled_library_cut_short_is_compiled_again(tmp_path, fmu_dir):
         f.truncate(size // 2)
     again = _mdof([*RUN, "--out", "b"], env, tmp_path)
     assert again.returncode == 0, (again.returncode, again.stderr)
-    assert "is damaged" in again.stderr and str(lib) in again.stderr
+    assert f"cache file {lib} is not as recorded" in again.stderr
     assert lib.stat().st_size == size
     engine = [line for line in log.read_text().splitlines() if line.endswith("engine.c -lm")]
     assert len(engine) == 2  # compiled once more, not loaded
