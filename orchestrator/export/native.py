@@ -74,7 +74,7 @@ from orchestrator.export.description_file import (
 )
 from orchestrator.export.model_description import content_guid
 from orchestrator.export.models import all_cores, select_cores
-from orchestrator.files import replacing, write_text
+from orchestrator.files import content_digest
 from orchestrator.host.archive import md_attribute, write_archive
 from orchestrator.version import __version__
 
@@ -584,7 +584,7 @@ def fmi_headers() -> Path:
 
 
 def _cache_dir() -> Path:
-    return ccompile.cache_dir() / "native"
+    return ccompile.cache_folder("native")
 
 
 @dataclass(frozen=True)
@@ -706,11 +706,13 @@ def twin_reference(ex: Export) -> bytes:
 
     twin = paths.fmu_dir() / f"{ex.model}.fmu"
     guid, _ = fmi2.fmu_contents(ex.core)
-    key = hashlib.sha256(repr((guid, sorted((k, repr(v)) for k, v in ex.params.items()),
-                               ex.h, ex.start, ex.stop)).encode()).hexdigest()[:24]
+    d = hashlib.sha256(repr((guid, ex.h, ex.start, ex.stop)).encode())
+    _digest_params(d, ex.params)  # a file parameter by its content too
+    key = d.hexdigest()[:24]
     cached = _cache_dir() / f"reference-{ex.model}-{key}.csv"
-    if cached.is_file():
-        return cached.read_bytes()
+    got = ccompile.cached(cached)
+    if got is not None:
+        return got
     if md_attribute(twin, "guid") != guid:
         fmi2.build_fmu(ex.core, paths.fmu_dir())
     inst = Instance2(f"twin_{ex.model}", load(twin))
@@ -741,9 +743,7 @@ def twin_reference(ex: Export) -> bytes:
     finally:
         inst.free()
     data = text.getvalue().encode()
-    cached.parent.mkdir(parents=True, exist_ok=True)
-    with replacing(cached) as tmp:
-        tmp.write_bytes(data)
+    ccompile.store(cached, data)
     return data
 
 
@@ -866,22 +866,29 @@ def export_key(core: type[Core], params: dict[str, Any], h: float, start: float,
 
 
 def _digest_params(d: Any, params: dict[str, Any]) -> None:
-    """Each parameter into the hash ``d`` by name and value, a file parameter also by its
-    content."""
+    """Each parameter into the hash ``d`` by name and value, and every String value that
+    names a file (absolute, or relative to the working folder, with or without a slash) also
+    by its content: a cached artifact made from a file is made again when the file changes."""
     for k in sorted(params):
         v = params[k]
         d.update(f"\0{k}={v!r}".encode())
-        if isinstance(v, str) and ("/" in v or "\\" in v) and Path(v).is_file():
-            d.update(hashlib.sha256(Path(v).read_bytes()).digest())
+        if isinstance(v, str) and v and "\n" not in v:
+            d.update(content_digest(v))
 
 
 def _key_of(fmu: Path) -> str | None:
+    """The export key of a native FMU; None when it has none or is damaged (then built
+    again)."""
     import zipfile
+    import zlib
 
     try:
         with zipfile.ZipFile(fmu) as z:
+            if z.testzip() is not None:
+                return None
             return z.read(KEY_MEMBER).decode().split()[2]
-    except (OSError, KeyError, IndexError, zipfile.BadZipFile):
+    except (OSError, KeyError, IndexError, EOFError, zipfile.BadZipFile, zlib.error,
+            UnicodeDecodeError):
         return None
 
 
@@ -973,7 +980,7 @@ def point_key(token: str, core: type[Core], params: dict[str, Any], h: float, st
 
 def points_dir() -> Path:
     """Where the design points' description files go: ``<cache>/native/points``."""
-    return _cache_dir() / "points"
+    return ccompile.cache_folder("native", "points")
 
 
 _TOKENS: dict[tuple[str, int, int], str] = {}
@@ -995,13 +1002,11 @@ def point_file(fmu: Path, core: type[Core], params: dict[str, Any], h: float, st
     ``description_file``. Written once per point (content-addressed); no compile."""
     token = _token(fmu)
     path = points_dir() / f"{core.MODEL}-{point_key(token, core, params, h, start, stop)}.txt"
-    if path.is_file():
+    if ccompile.cached(path) is not None:
         return path
     text = description_text(point_export(core, params, h, start, stop, reexport), token,
                             all_fixed=True)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    write_text(path, text)
-    return path
+    return ccompile.store(path, text.encode())
 
 
 # -- what a native FMU is made of (mdof analyze, docs/analysis.md) ----------------------------

@@ -13,6 +13,7 @@ import shutil
 import sys
 import tempfile
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -20,7 +21,7 @@ from typing import Any
 from fmpy import extract, read_model_description
 
 from orchestrator.errors import MdofError
-from orchestrator.files import replacing, why
+from orchestrator.files import read_bytes, replacing, why
 
 
 def scrub_sys_path() -> None:
@@ -36,11 +37,15 @@ def scrub_sys_path() -> None:
 
 
 def md_attribute(path: Path, name: str) -> str | None:
-    """An attribute of a built FMU's modelDescription root (``guid``, ``instantiationToken``)."""
+    """An attribute of a built FMU's modelDescription root (``guid``, ``instantiationToken``);
+    None when the archive is damaged (a member fails its CRC), so that a builder that asks
+    whether its FMU is current builds a damaged one again."""
     try:
         with zipfile.ZipFile(path) as z:
+            if z.testzip() is not None:
+                return None
             text = z.read("modelDescription.xml").decode()
-    except (OSError, KeyError, zipfile.BadZipFile):
+    except (OSError, KeyError, EOFError, zipfile.BadZipFile, zlib.error, UnicodeDecodeError):
         return None
     m = re.search(rf'\b{name}="([^"]+)"', text)
     return m.group(1) if m else None
@@ -90,12 +95,13 @@ def file_sha256(path: Path) -> str:
     return _DIGESTS[key]
 
 
-def read_file(path: Path) -> tuple[str, bytes]:
+def read_file(path: Path, bounded: bool = False) -> tuple[str, bytes]:
     """(sha256, bytes) of a file, read once per version of it: a snapshot that stays
-    consistent if the file is rebuilt meanwhile."""
+    consistent if the file is rebuilt meanwhile. ``bounded``: a file the user names, read by
+    :func:`orchestrator.files.read_bytes` (a regular file within its size limit)."""
     key = _key(path)
     if key not in _BLOBS:
-        blob = path.read_bytes()
+        blob = read_bytes(path) if bounded else path.read_bytes()
         _BLOBS[key] = blob
         _DIGESTS[key] = hashlib.sha256(blob).hexdigest()
     return _DIGESTS[key], _BLOBS[key]
