@@ -232,8 +232,8 @@ def origin_of(ref: str, base: Path | None = None, parameters: dict | None = None
     if FILE_PARAMETER in parameters:
         try:
             own = native.point_stated(path, str(parameters[FILE_PARAMETER]), own)
-        except MdofError as exc:
-            raise Undescribed(str(exc)) from None
+        except MdofError as exc:  # the user's file, not our FMU: the run refuses it itself
+            raise MdofError(str(exc)) from None
     return Origin(core, dict(own.values), own.fixed, own.h, own.reexport)
 
 
