@@ -21,6 +21,7 @@ import pytest
 from orchestrator.cli.main import main
 from orchestrator.cosim import scenario as sc
 from orchestrator.cosim.master import build_plan, execute, reset_plan, run
+from orchestrator.errors import MdofError
 
 RTOL = 1e-10
 V = (2, 3)
@@ -85,6 +86,29 @@ def test_rtol_decides_the_error(cfmu):
                          ["ode.x"]))
         errs.append(np.abs(r["ode.x"] - lin_exact(r.time)).max())
     assert errs[0] > 10 * errs[1] and errs[0] < 1e-3 and errs[1] < 100 * 1e-8
+
+
+@pytest.mark.parametrize("key, value", [("rtol", 1e-300), ("rtol", 1e-15), ("rtol", 0.5),
+                                        ("atol", 1e-200), ("atol", 1e101)])
+def test_tolerances_outside_their_range_are_refused(cfmu, key, value):
+    """rtol in [100 eps, 0.1], atol in [1e-100, 1e100] (scenario.TOLERANCES): outside, one
+    line naming the range (rtol = 1e-300 or atol = 1e-200 used to run into a NaN reported as a
+    divergence, rtol = 0.5 to run without error control)."""
+    data = scenario({"ode": {"fmu": str(cfmu("LinearOde2")), key: value}}, 0.1, 1e-2, ["ode.x"])
+    with pytest.raises(MdofError, match=rf"ode\.{key} must be in \[") as exc:
+        sc.load(data)
+    assert "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize("key, value", [("rtol", 100 * np.finfo(float).eps), ("rtol", 0.1),
+                                        ("atol", 1e-100), ("atol", 1e100)])
+def test_tolerances_at_their_bounds_run(cfmu, key, value):
+    """The range's ends run, finite; the tightest rtol meets the closed form to 1e-9."""
+    r = run(scenario({"ode": {"fmu": str(cfmu("LinearOde2")), key: value}}, 1.0, 1e-2,
+                     ["ode.x"]))
+    assert r.status == "finished" and np.isfinite(r["ode.x"]).all()
+    err = np.abs(r["ode.x"] - lin_exact(r.time)).max()
+    assert err < (1e-9 if key == "rtol" and value < 1e-10 else 1.0)
 
 
 def test_max_step_bounds_the_internal_step(cfmu):

@@ -172,3 +172,28 @@ def test_mixed_lqr_loop_and_analyze(fmu_dir, capsys):
     assert main(["analyze", "lqr-3modes-35ms", "--json", "--set", "frame.fmu=me:Frame"]) == 0
     b = json.loads(capsys.readouterr().out)
     assert abs(a["spectral_radius"] - b["spectral_radius"]) < 1e-9
+
+
+@pytest.mark.parametrize("args", [
+    ["analyze", "uncontrolled"],
+    ["run", "uncontrolled", "--set", "experiment.stop=0.01"],
+    ["export-ssp", "uncontrolled", "-o", "{tmp}/u.ssp"],
+    ["robust", "lqr-3modes-35ms", "--samples", "2", "--vary", "frame.K=normal:0.05"],
+], ids=["analyze", "run", "export-ssp", "robust"])
+@pytest.mark.parametrize("setting", ["frame.K[1,1]=2e6", "frame.damping=modal"])
+def test_me_frame_parameters_are_refused_by_every_command(fmu_dir, capsys, tmp_path, args,
+                                                          setting):
+    """The ME Frame has its parameters fixed at export (it has none): a K or a damping set on
+    it is refused in one line by analyze and robust as by run (analyze used to analyze a
+    frame with the K the FMU cannot take, robust to vary it)."""
+    line = [a.format(tmp=tmp_path) for a in args] + ["--set", "frame.fmu=me:Frame"]
+    if args[0] != "robust":
+        line += ["--set", setting]
+    else:
+        line += ["--out", str(tmp_path / "rb")]
+    assert main(line) == 2, line
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("mdof"), err
+    assert "Model Exchange" in err or "has no variable" in err, err
+    if args[0] != "run":
+        assert "parameters are fixed at export" in err, err

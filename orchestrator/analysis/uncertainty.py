@@ -34,7 +34,7 @@ from scipy.stats import norm, qmc
 from orchestrator.analysis.closed_loop import CONTROLLERS, Part
 from orchestrator.cosim import scenario as sc
 from orchestrator.cosim import schema
-from orchestrator.cosim.resolve import core_of
+from orchestrator.cosim.resolve import core_of, parameters_of
 from orchestrator.errors import MdofError
 
 DESIGNS = ("random", "sobol", "lhs")
@@ -238,7 +238,7 @@ def resolve(text: str, s: sc.Scenario, parts: dict[str, Part]) -> Spec:
     if part.model == "GroundMotion":
         raise MdofError(f"--vary {text}: {head} ({part.model}) is the excitation, not a model "
                         "error")
-    ports = {p.name: p for p in cls.ports() if p.causality == "parameter"}
+    ports = {p.name: p for p in parameters_of(s.components[head].fmu, s.base_dir)}
     m = _INDEX.match(param)
     base = m.group(1) if m else param
     if "noise" in base or "seed" in base:
@@ -248,8 +248,9 @@ def resolve(text: str, s: sc.Scenario, parts: dict[str, Part]) -> Spec:
     keys = [param] if param in ports else [k for k in ports if k.startswith(f"{param}[")]
     if not keys:
         near = schema.nearest(param, list(ports))
-        raise MdofError(f"--vary {text}: {head} ({part.model}) has no parameter {param!r}"
-                        + (f"; did you mean {near!r}?" if near else ""))
+        fixed = "" if ports else ", a Model Exchange build: its parameters are fixed at export"
+        raise MdofError(f"--vary {text}: {head} ({part.model}{fixed}) has no parameter "
+                        f"{param!r}" + (f"; did you mean {near!r}?" if near else ""))
     port = ports[keys[0]]
     if port.type != "Real":
         raise MdofError(f"--vary {text}: {head}.{param} is a {port.type} parameter; only "

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 from pathlib import Path
+from typing import Any
 
 from orchestrator import paths
 from orchestrator.cosim.scenario import Scenario
@@ -146,21 +147,40 @@ def core_of(ref: str, base: Path | None = None):
     (FMI 2) or instantiation token (FMI 3) the current source gives that model: anything else
     (another tool's FMU, a stale or edited build) has no description to compose.
     """
+    return _identify(ref, base)[0]
+
+
+def parameters_of(ref: str, base: Path | None = None) -> list | None:
+    """The parameter ports the FMU of a scenario's ``fmu`` entry has, when it is built from
+    this tree's cores (None: a foreign FMU). A Model Exchange build (``me:Frame``, or its
+    file) has none: the core's defaults are fixed in it at export (``native_me``), so a
+    parameter set on it is refused by every command alike, as the FMU itself refuses it."""
+    core, me = _identify(ref, base)
+    return None if core is None else _parameters(core, me)
+
+
+def _parameters(core: Any, me: bool) -> list:
+    return [] if me else [p for p in core.ports() if p.causality == "parameter"]
+
+
+def _identify(ref: str, base: Path | None = None) -> tuple[Any, bool]:
+    """(the core of ``ref`` or None, whether it is the core's Model Exchange build)."""
     cores = {c.MODEL: c for c in all_cores()}
     if Path(ref).suffix.lower() != ".fmu" and "/" not in ref:
-        return cores.get(model_of(ref) or "")
+        return cores.get(model_of(ref) or ""), ref.startswith((ME_PREFIX, ME3_PREFIX))
     path = resolve_fmu(ref, base)
     core = cores.get(md_attribute(path, "modelName") or "")
     if core is None:
-        return None
+        return None, False
     for attr, contents in (("guid", fmi2.fmu_contents), ("instantiationToken", fmi3.fmu3_contents)):
         tag = md_attribute(path, attr)
         if tag is not None:
             try:
-                return core if tag in (contents(core)[0], _me_tag(core, attr)) else None
+                me = tag == _me_tag(core, attr)
+                return (core if me or tag == contents(core)[0] else None), me
             except MdofError:
-                return None
-    return None
+                return None, False
+    return None, False
 
 
 def _me_tag(core, attr: str) -> str | None:
@@ -276,20 +296,23 @@ def choose_build(requested: str | None) -> tuple[str, str | None]:
 
 def unknown_parameters(s: Scenario) -> list[tuple[str, str, str, list[str]]]:
     """(component, model, parameter, the model's parameters) of every parameter set on a
-    component built from this tree's cores that its core does not have."""
+    component built from this tree's cores that its FMU does not have (:func:`parameters_of`;
+    the model is named ``Frame (Model Exchange ...)`` for an ME build)."""
     out = []
     for name, comp in s.components.items():
-        cls = core_of(comp.fmu, s.base_dir)
-        if cls is None:
+        core, me = _identify(comp.fmu, s.base_dir)
+        if core is None:
             continue
-        have = [p.name for p in cls.ports() if p.causality == "parameter"]
-        out += [(name, cls.MODEL, k, have) for k in comp.parameters if k not in have]
+        model = core.MODEL + (", a Model Exchange build: its parameters are fixed at export"
+                              if me else "")
+        have = [p.name for p in _parameters(core, me)]
+        out += [(name, model, k, have) for k in comp.parameters if k not in have]
     return out
 
 
 def check_parameter_names(s: Scenario) -> None:
     """MdofError, in one line with the nearest name, for the first parameter set on a
-    component (by the scenario, a parameter set or ``--set``) that its core does not have."""
+    component (by the scenario, a parameter set or ``--set``) that its FMU does not have."""
     from orchestrator.cosim.schema import nearest
 
     for comp, model, param, have in unknown_parameters(s)[:1]:

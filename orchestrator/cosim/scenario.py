@@ -23,6 +23,11 @@ from structure_fmu.structure import damping_conflict
 
 #: a component's keys that choose and tune the Model Exchange integration
 SOLVER_KEYS = ("interface", "rtol", "atol", "max_step")
+#: the tolerances CVode can meet (docs/master.md): rtol from 100 machine epsilons (scipy's
+#: solve_ivp floor; below it CVode asks for "too much accuracy") to 0.1 (above it there is no
+#: error control); atol within 1e-100 .. 1e100, so that CVode's squared error weights
+#: 1 / atol^2 stay far inside double range (from about 1e-154 they overflow: NaN steps)
+TOLERANCES = {"rtol": (100 * 2.220446049250313e-16, 0.1), "atol": (1e-100, 1e100)}
 RESERVED = {"experiment", "delay", "guard", "record", "step_multiple"}
 #: the shortest step and the most steps of a run
 MIN_STEP, MAX_STEPS = 1e-9, 1e12
@@ -255,9 +260,10 @@ def _solver(c: dict[str, Any], where: str) -> tuple[Any, ...]:
             out.append(None)
             continue
         v = _number(c, key, where)
-        if not v > 0 or (key == "rtol" and v >= 1):
-            raise MdofError(f"{where}.{key} must be " + ("in (0, 1)" if key == "rtol"
-                                                          else "> 0") + f", got {v!r}")
+        lo, hi = TOLERANCES.get(key, (0.0, math.inf))
+        if not (lo <= v <= hi and v > 0):
+            rule = f"in [{lo:.3g}, {hi:g}]" if key in TOLERANCES else "> 0"
+            raise MdofError(f"{where}.{key} must be {rule} (docs/master.md), got {v!r}")
         out.append(v)
     return tuple(out)
 
