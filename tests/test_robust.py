@@ -188,6 +188,9 @@ def test_bad_specs_one_line_exit_2(capsys, spec, words):
     (["--simulate", "1", "--exceed", "frame.drift[7]=0.005"], "not an output"),
     (["--simulate", "1", "--exceed", "frame.drift[1]=-1"], "a threshold > 0"),
     (["--out", __file__], "not a folder"),
+    (["--design", "sobol", "--samples", "100"], "power of 2 samples"),
+    (["--samples", "1000000", "--levels", "0.5,1"], "at most 1000000"),
+    (["--samples", "10000000"], "at most 1000000"),
 ])
 def test_bad_options_exit_2(capsys, args, words):
     assert main(["robust", "lqr-3modes-35ms", "--vary", "frame.K=normal:0.05", "--workers",
@@ -379,3 +382,89 @@ def test_each_spec_alone():
     steps = np.round(out["x"][:, 1] / 0.001).astype(int)
     hand = sum(1 for d in steps if _hand_rho(name, ST.K, int(d)) >= 1 - 1e-9)
     assert per["delay.tendon.stroke_cmd"]["p_unstable"]["k"] == hand > 0
+
+
+def test_sobol_with_unphysical_rows_keeps_a_power_of_2():
+    """K = normal:0.05 makes some Saltelli rows no plant (K not positive definite): the rows
+    kept are cut to a power of 2, which scipy's sobol_indices takes (it raised ValueError on
+    any other count)."""
+    out = robust_run.run(_cfg("lqr-3modes-35ms", ["frame.K=normal:0.05"], samples=64,
+                              design="sobol"))
+    sob = out["result"]["sobol"]
+    used = sob["used"]
+    assert sob["n"] == 32 and 8 <= used < 32 and used & (used - 1) == 0
+    assert len(sob["indices"]) == 6
+
+
+def test_sobol_sample_count_is_a_power_of_2():
+    """The unit draws of --design sobol are a balanced Sobol' sequence: the count is refused
+    unless a power of 2 (what scipy.stats.qmc.Sobol.random_base2 gives), in one line."""
+    from orchestrator.errors import MdofError
+
+    with pytest.raises(MdofError, match="use 64 or 128"):
+        robust_run.run(_cfg("lqr-3modes-35ms", ["frame.K=normal:0.05"], samples=100,
+                            design="sobol"))
+
+
+FREE = ["--set", "ground.scale=0", "--set", "frame.x0[1]=0.001", "--set", "experiment.stop=3"]
+
+
+def test_exceed_counts_every_run_diverged_ones_exceeding(tmp_path, capsys):
+    """P(peak |frame.x[1]| > 1.1 mm) of free vibrations from 1 mm, the delay over 0-40 ms
+    uncompensated: the decaying runs stay below, the growing ones diverge (the guard). Over
+    all runs, a diverged one counted as exceeding; frame.x[1] is not among the summarized
+    peaks (it was computed over the diverged runs only, or refused after every phase)."""
+    import pandas as pd
+
+    code = main(["robust", "lqr-3modes-35ms-uncompensated", "--vary",
+                 "delay.tendon.stroke_cmd=grid:0.000:0.040", *FREE, "--samples", "6",
+                 "--simulate", "6", "--workers", "0", "--margins", "0", "--starts", "0",
+                 "--exceed", "frame.x[1]=0.0011", "--out", str(tmp_path)])
+    assert code == 1  # unstable samples
+    sim = json.loads((tmp_path / "robust.json").read_text())["simulate"]
+    assert sim["runs"] == 6 and sim["failed"] == 0
+    k = 0
+    for f in sorted((tmp_path / "simulate" / "points").glob("*.parquet")):
+        peak = pd.read_parquet(f)["frame.x[1]"].abs().max()
+        k += bool(peak > 0.0011)
+    diverged = sum(r["diverged"] for r in sim["samples"])
+    assert 0 < diverged < 6
+    ex = sim["exceed"]["frame.x[1]"]
+    assert ex["n"] == 6 and ex["k"] == max(k, diverged) and ex["diverged"] == diverged
+    assert ex["ci95"] == pytest.approx(list(binomtest(ex["k"], 6).proportion_ci(
+        method="exact")))
+
+
+def test_unknown_exceed_variable_is_refused_before_any_work(tmp_path, capsys):
+    """An output the scenario does not record: refused in one line before a sample."""
+    f = tmp_path / "s.toml"
+    f.write_text('extends = "lqr-3modes-35ms"\n[record]\nvariables = ["frame.drift[1]"]\n')
+    assert main(["robust", str(f), "--vary", "frame.K=normal:0.05", "--simulate", "2",
+                 "--exceed", "frame.x[1]=0.001", "--out", str(tmp_path / "rb")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not recorded" in err[0], err
+    assert not (tmp_path / "rb" / "robust.json").exists()
+
+
+def test_simulated_runs_that_all_fail_are_reported_failed(tmp_path, capsys, fmu_dir):
+    """A Frame FMU without its binaries is described (its GUID is ours) but no run of it
+    starts: every simulated run is reported failed with its error, none compared with the
+    prediction (it said "0 disagree"), exit 1 though no sample is unstable."""
+    import zipfile
+
+    broken = tmp_path / "Frame.fmu"
+    with zipfile.ZipFile(fmu_dir / "Frame.fmu") as src, zipfile.ZipFile(broken, "w") as dst:
+        for i in src.infolist():
+            if not i.filename.startswith("binaries/"):
+                dst.writestr(i, src.read(i))
+    code = main(["robust", "lqr-3modes-35ms", "--vary", "delay.tendon.stroke_cmd=grid:0.030:0.040",
+                 *FREE, "--set", f"frame.fmu={broken}", "--samples", "4", "--simulate", "3",
+                 "--workers", "0", "--margins", "0", "--starts", "0", "--out",
+                 str(tmp_path / "rb")])
+    out = capsys.readouterr().out
+    r = json.loads((tmp_path / "rb" / "robust.json").read_text())
+    assert r["unstable_samples"] == 0 and code == 1
+    sim = r["simulate"]
+    assert sim["failed"] == 3 and sim["ok"] == 0 and sim["disagreements"] == []
+    assert all("no binary" in s["error"] for s in sim["samples"])
+    assert "3 failed; none to compare with the prediction" in out and "disagree" not in out

@@ -42,6 +42,9 @@ IN_PROCESS_BELOW = 2000
 CHUNK = 250
 #: the error of a sample a signal kept from being evaluated
 NOT_EVALUATED = "not evaluated: interrupted"
+#: samples x levels at most: about 2.5 GB of memory, 0.8 GB of robust.json and 3 CPU hours
+#: (measured: 2.5 kB, 0.8 kB and 10 ms a sample); more is refused before anything is drawn
+MAX_SAMPLES = 1_000_000
 
 
 @dataclass
@@ -75,6 +78,16 @@ class Config:
             raise MdofError(f"--workers {self.workers}: expected 0 (this process) or more")
         if self.seed < 0:
             raise MdofError(f"--seed {self.seed}: expected an integer >= 0")
+        total = self.samples * len(self.levels)
+        if total > MAX_SAMPLES:
+            raise MdofError(f"--samples {self.samples} x {len(self.levels)} level(s) = {total} "
+                            f"samples: at most {MAX_SAMPLES} (docs/robust.md: memory, "
+                            "robust.json and CPU time grow with it)")
+        if self.design == "sobol" and self.samples & (self.samples - 1):
+            lo = 1 << (self.samples.bit_length() - 1)
+            raise MdofError(f"--samples {self.samples} with --design sobol: a Sobol' sequence "
+                            "is balanced only for a power of 2 samples (scipy.stats.qmc.Sobol "
+                            f"warns, its sobol_indices refuses others): use {lo} or {2 * lo}")
 
 
 def scenario_ref(name: str) -> str:
@@ -410,7 +423,7 @@ def _sobol(key: tuple, ev: Evaluator, cfg: Config, note: Callable[[str], None]) 
     """Sobol indices of the spectral radius at the largest level (Saltelli: A and B of
     n = 2^m rows, m the largest with 2^m <= samples / 2, and the d mixed matrices AB_i: (d + 2)
     n evaluations). A row that is not a physical plant in any of the matrices is dropped from
-    all of them."""
+    all of them, and the rows kept are cut to a power of 2 (what scipy's estimator takes)."""
     d = len(ev.unc.dims)
     m = max(int(math.log2(max(cfg.samples // 2, 1))), 2)
     n = 2 ** m
@@ -427,6 +440,8 @@ def _sobol(key: tuple, ev: Evaluator, cfg: Config, note: Callable[[str], None]) 
     keep = valid & np.isfinite(f).all(axis=0)
     if keep.sum() < 8:
         return {"note": "too few physical rows for Sobol indices", "n": n}
+    # scipy's sobol_indices takes a power of 2 rows: the first of the rows kept
+    keep[np.flatnonzero(keep)[1 << (int(keep.sum()).bit_length() - 1):]] = False
     ranking_ = sobol_ranking(f[0, keep], f[1, keep], f[2:, keep], ev.unc.labels)
     return {"level": lev, "n": n, "used": int(keep.sum()), "evaluations": int((d + 2) * n),
             "indices": ranking_}

@@ -49,12 +49,17 @@ def parse_exceed(texts: list[str]) -> dict[str, float]:
 
 
 def check_exceed(ev: Any, exceed: dict[str, float]) -> None:
-    """Refuse an ``--exceed`` variable that is not an output of the scenario."""
+    """Refuse, before any work, an ``--exceed`` variable that is not a recorded output of the
+    scenario (the runs would have no peak of it)."""
     known = {f"{n}.{o}" for n, p in ev.parts.items() for o in p.outputs}
     for var in exceed:
         if var not in known:
             raise MdofError(f"--exceed {var}: not an output of {ev.s.name} (e.g. "
                             f"{', '.join(sorted(v for v in known if v.startswith('frame.d')))})")
+        if ev.s.record is not None and var not in ev.s.record:
+            raise MdofError(f"--exceed {var}: not recorded by {ev.s.name} (its record: "
+                            f"{', '.join(ev.s.record[:6])}{' ...' if len(ev.s.record) > 6 else ''}"
+                            "); add it to the scenario's [record] variables")
 
 
 def growth(frame: Any) -> float | None:
@@ -108,13 +113,16 @@ def simulate(out: dict[str, Any], m: int, exceed: dict[str, float], workers: int
         diverged = bool(row.get("diverged")) or row.get("status") == "diverged"
         grows = diverged or (rate is not None and rate > 0)
         peaks = {c[len("peak:"):]: float(row[c]) for c in table.columns
-                 if c.startswith("peak:") and any(c[5:].startswith(p) for p in PEAKS)
-                 and row[c] == row[c]}
+                 if c.startswith("peak:") and row[c] == row[c]
+                 and (c[5:] in exceed or any(c[5:].startswith(p) for p in PEAKS))}
         runs.append({"sample": int(i % res["samples_per_level"]), "status": row["status"],
+                     "error": None if row["status"] in ("ok", "diverged") else
+                     str(row.get("error") or row["status"]),
                      "diverged": diverged, "predicted_stable": pred_stable,
                      "predicted_rate_per_s": float(pred_rate), "simulated_rate_per_s": rate,
                      "simulated_grows": bool(grows), "peaks": peaks})
     ok = [r for r in runs if r["status"] in ("ok", "diverged")]
+    failed = [r for r in runs if r["error"] is not None]
     dis = [{**r, "near_boundary": abs(r["predicted_rate_per_s"]) <= AMBIGUOUS_RATE}
            for r in ok if r["predicted_stable"] == r["simulated_grows"]]
     peak_stats: dict[str, Any] = {}
@@ -124,15 +132,15 @@ def simulate(out: dict[str, Any], m: int, exceed: dict[str, float], workers: int
             peak_stats[var] = {"n": int(vals.size), "p50": float(np.median(vals)),
                                "p95": float(np.percentile(vals, 95)), "max": float(vals.max())}
     ex: dict[str, Any] = {}
-    for var, thr in exceed.items():
-        have = [r for r in ok if var in r["peaks"] or r["diverged"]]
-        if not have:
-            raise MdofError(f"--exceed {var}: no such variable among the runs' peaks "
-                            f"(e.g. {', '.join(sorted(peak_stats)[:4])})")
-        k = sum(1 for r in have if r["diverged"] or r["peaks"][var] > thr)
-        ex[var] = {"threshold": thr, **probability(k, len(have))}
-    note(f"robust: {len(ok)} of {len(runs)} runs finished; {len(dis)} disagree with the "
-         f"prediction ({sum(1 for d in dis if not d['near_boundary'])} away from the boundary)")
-    return {"runs": len(runs), "ok": len(ok), "folder": str(base), "samples": runs,
-            "peaks": peak_stats, "exceed": ex, "disagreements": dis,
+    for var, thr in exceed.items():  # over every run: one that diverged or failed exceeds
+        k = sum(1 for r in runs if r["status"] != "ok" or r["peaks"].get(var, math.inf) > thr)
+        ex[var] = {"threshold": thr, **probability(k, len(runs)),
+                   "diverged": sum(r["diverged"] for r in runs), "failed": len(failed)}
+    if failed:
+        note(f"robust: {len(failed)} of {len(runs)} runs failed, not compared with the "
+             f"prediction: {failed[0]['error']}")
+    note(f"robust: {len(ok)} of {len(runs)} runs compared with the prediction; {len(dis)} "
+         f"disagree ({sum(1 for d in dis if not d['near_boundary'])} away from the boundary)")
+    return {"runs": len(runs), "ok": len(ok), "failed": len(failed), "folder": str(base),
+            "samples": runs, "peaks": peak_stats, "exceed": ex, "disagreements": dis,
             "wall_time_s": sr.wall_time_s}

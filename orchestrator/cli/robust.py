@@ -90,11 +90,18 @@ def _print(r: dict) -> None:
               f"sample {flip['sample']})")
     sim = r.get("simulate")
     if sim:
-        print(f"\nsimulated: {sim['runs']} samples ({sim['ok']} ran to the end); "
-              f"{len(sim['disagreements'])} disagree with the prediction")
+        div = sum(r["diverged"] for r in sim["samples"])
+        print(f"\nsimulated: {sim['runs']} samples: {sim['ok'] - div} ran to the end, {div} "
+              f"diverged, {sim['failed']} failed; " + (
+                  f"{len(sim['disagreements'])} of {sim['ok']} disagree with the prediction"
+                  if sim["ok"] else "none to compare with the prediction"))
+        err = next((r["error"] for r in sim["samples"] if r["error"]), None)
+        if err:
+            print(f"  first failure: {err}")
         for var, e in sim.get("exceed", {}).items():
             print(f"  P({var} > {e['threshold']:g}) = {e['p']:.4f} "
-                  f"[{e['ci95'][0]:.4f}, {e['ci95'][1]:.4f}]")
+                  f"[{e['ci95'][0]:.4f}, {e['ci95'][1]:.4f}] over the {sim['runs']} runs "
+                  "(a diverged or failed run exceeds)")
     stop = r.get("interrupted")
     if stop:
         print(f"\ninterrupted by {stop['signal']} after {stop['after']} "
@@ -112,7 +119,8 @@ def _robust(p: argparse.ArgumentParser):
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                    type=Assignment(), help="override of the nominal scenario, as for mdof run")
     p.add_argument("--samples", type=Number(1, 10_000_000, integer=True), default=200,
-                   help="samples per level (200)")
+                   help="samples per level (200; samples x levels <= 1e6; a power of 2 with "
+                        "--design sobol)")
     p.add_argument("--seed", type=Number(0, 2**32 - 1, integer=True), default=0, help="random seed (0)")
     p.add_argument("--design", choices=("random", "sobol", "lhs"), default="random",
                    help="random, sobol or lhs (random)")
@@ -188,6 +196,7 @@ def _robust(p: argparse.ArgumentParser):
                               f"interrupted by {stopped['signal']} after {stopped['after']}: "
                               f"{n - stopped['not_evaluated']} of {n} samples evaluated"
                               f"{where}; what came after it did not run")
-        return 1 if out["result"]["unstable_samples"] else 0
+        failed = out["result"].get("simulate", {}).get("failed", 0)
+        return 1 if out["result"]["unstable_samples"] or failed else 0
 
     return run
