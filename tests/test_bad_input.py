@@ -343,3 +343,24 @@ def test_a_second_writer_is_refused_and_a_stale_lock_taken_over(capsys, tmp_path
     assert code == 0, err  # the lock of a process that is gone is stale
     assert not (out / ".mdof.lock").exists() and (out / "results.csv").is_file()
     assert not [p for p in os.listdir(out) if p.endswith(".part")]
+
+
+@pytest.mark.parametrize("study, option", [
+    ("beyond-yield", ["--qr", "5e4"]), ("beyond-yield", ["--beta", "0"]),
+    ("beyond-yield", ["--dt", "0.02"]), ("beyond-yield", ["--jobs", "0"]),
+    ("beyond-yield", ["--scheduler", "tcp://localhost:8786"]),
+    ("beyond-yield", ["--algorithms", "open,open-closed,closed"]),
+    ("beyond-yield", ["--table"]), ("beyond-yield", ["--fmus", "native"]),
+    ("beyond-yield", ["--native"]),
+    ("ioc", ["--scales", "1"]), ("ioc", ["--yield-drifts", "0.008"]),
+])
+def test_a_study_refuses_the_options_of_another(capsys, tmp_path, study, option):
+    """Each study reads its own options (cli.study.OPTIONS); another study's is refused in
+    one line before any work (beyond-yield ran, ignoring them), even at its default value."""
+    out = tmp_path / "out"
+    code = main(["study", study, *option, "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    other = "ioc" if study == "beyond-yield" else "beyond-yield"
+    assert f"{option[0]} is an option of mdof study {other}, not of {study}" in err, err
+    assert not out.exists()

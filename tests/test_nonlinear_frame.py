@@ -417,3 +417,77 @@ def test_p_delta_softens_by_the_weights_over_the_heights():
     finally:
         core.close()
         plain.close()
+
+
+def test_a_killed_child_is_named_as_such():
+    """The OpenSees child killed under a step: the error says it was killed, by which signal
+    and its pid (it asked whether openseespy was installed)."""
+    import signal
+
+    core = NonlinearFrameCore()
+    try:
+        core.opensees.proc.send_signal(signal.SIGKILL)
+        with pytest.raises(RuntimeError) as exc:
+            core.advance(0.0, 0.001, np.zeros(4))
+    finally:
+        core.close()
+    msg = str(exc.value)
+    assert "killed by signal SIGKILL" in msg and f"pid {core.opensees.proc.pid}" in msg, msg
+    assert "installed" not in msg and "\n" not in msg
+    core = NonlinearFrameCore()
+    try:
+        core.opensees.proc.send_signal(signal.SIGTERM)
+        core.opensees.proc.wait()
+        with pytest.raises(RuntimeError, match="was killed by signal SIGTERM"):
+            core.advance(0.0, 0.001, np.zeros(4))
+    finally:
+        core.close()
+
+
+def test_build_names_openseespy_found_or_missing(tmp_path, capsys, monkeypatch):
+    """mdof build says NonlinearFrame runs with the openseespy found here (it said "needs
+    openseespy" with the version installed beside it), and only a missing one as missing."""
+    from orchestrator.cli.main import main
+
+    assert main(["build", "NonlinearFrame", "--dest", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "NonlinearFrame runs with openseespy 3." in out and "needs" not in out, out
+    monkeypatch.setattr(sys, "meta_path", [_Block(), *sys.meta_path])
+    assert main(["build", "NonlinearFrame", "--dest", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "NonlinearFrame needs openseespy in the host's Python, not installed here" in out
+
+
+def test_native_build_runs_a_nonlinear_frame_on_its_pythonfmu_fmu(tmp_path, caplog,
+                                                                  monkeypatch):
+    """A sweep on the native build (every point failed: NonlinearFrame has no native form)
+    and mdof run --native run the frame on its pythonfmu FMU, the rest native, saying so
+    once; the frame's outputs equal the all-pythonfmu runs to 1e-12 of each peak."""
+    import logging
+
+    import pandas as pd
+
+    from orchestrator.cosim import master, resolve
+    from orchestrator.sweep import engine as sw
+
+    f = tmp_path / "nl.toml"
+    f.write_text('name = "nl"\nscenario = "uncontrolled-nonlinear-100"\n'
+                 'set = ["experiment.stop=0.2"]\n[axes]\n"ground.scale" = [0.5, 1.0]\n')
+    s = sw.load(f)
+    monkeypatch.setattr(resolve, "_NOT_NATIVE_SAID", set(), raising=False)  # said anew
+    with caplog.at_level(logging.WARNING, logger="mdof"):
+        res = sw.run(s, out=tmp_path / "out", workers=0, outputs=True, progress=False,
+                     fmus="native")
+    said = [r.message for r in caplog.records if "no native form" in r.message]
+    assert len(said) == 1 and "frame (NonlinearFrame) runs on its pythonfmu FMU" in said[0]
+    assert list(res.table["status"]) == ["ok", "ok"]
+    for p in s.points:
+        ref = master.run(p.scenario, list(p.overrides))
+        got = pd.read_parquet(res.out / "points" / f"{p.id}.parquet")
+        for name in ref.names:
+            peak = np.abs(ref[name]).max()
+            assert np.abs(got[name].to_numpy() - ref[name]).max() <= 1e-12 * peak, name
+    from orchestrator.cli.main import main
+
+    assert main(["run", "uncontrolled-nonlinear-100", "--native", "--set",
+                 "experiment.stop=0.05", "--out", str(tmp_path / "run")]) == 0

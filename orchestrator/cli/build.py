@@ -43,17 +43,34 @@ def _builder(p: argparse.ArgumentParser, dest: str, build: Callable, what: str,
     return run
 
 
+def _importable(name: str) -> bool:
+    """Whether this Python finds module ``name`` (as a core checks its ``REQUIRES``)."""
+    from importlib.util import find_spec
+
+    try:
+        return find_spec(name) is not None
+    except (ImportError, ValueError):
+        return False
+
+
 def _requires_note(out: list[Path]) -> None:
-    """One line per built model that needs a distribution besides numpy and scipy."""
+    """One line per built model that needs a distribution besides numpy and scipy: found in
+    this Python (its version), or missing here (how to install it)."""
     from orchestrator.export.models import all_cores
     from orchestrator.export.shim import installed_version
 
     built = {f.stem for f in out}
     for core in all_cores():
         if core.MODEL in built and core.REQUIRES:
-            have = ", ".join(f"{n} {installed_version(n)}" for n in core.REQUIRES)
-            print(f"{core.MODEL} needs {', '.join(core.REQUIRES)} in the host's Python "
-                  f"(here: {have}); pip install 'mdof-active-control[opensees]'")
+            have = {n: installed_version(n) for n in core.REQUIRES}
+            missing = [n for n in have if not _importable(n)]
+            if missing:
+                print(f"{core.MODEL} needs {', '.join(missing)} in the host's Python, not "
+                      "installed here: pip install 'mdof-active-control[opensees]'")
+            else:
+                print(f"{core.MODEL} runs with "
+                      f"{', '.join(f'{n} {v}' for n, v in have.items())} of this Python; "
+                      "a host's Python without it cannot run it")
 
 
 def _build_fmi2(dest, models):

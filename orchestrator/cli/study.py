@@ -1,4 +1,5 @@
-"""``mdof study ioc``: the Fig. 5-11 parameter study and the Table 5-III comparison."""
+"""``mdof study ioc`` (the Fig. 5-11 parameter study and the Table 5-III comparison) and
+``mdof study beyond-yield``; each study takes its own options (:data:`OPTIONS`)."""
 
 from __future__ import annotations
 
@@ -36,9 +37,9 @@ from orchestrator.study.ioc_study import (
 
 def _ioc(a: argparse.Namespace) -> int:
     if a.table:
-        given = [o for o, v in (("--qr", a.qr), ("--beta", a.beta), ("--jobs", a.jobs),
+        given = [o for o, v in (("--qr", a.qr), ("--beta", a.beta), ("--jobs", a.jobs is not None),
                                 ("--scheduler", a.scheduler),
-                                ("--algorithms", a.algorithms != list(ALGORITHMS))) if v]
+                                ("--algorithms", a.algorithms is not None)) if v]
         if given:
             raise MdofError(f"{given[0]} is for the Fig. 5-11 study, not --table (the Table "
                             "5-III comparison runs the three ioc-*-35ms scenarios as they are)")
@@ -63,7 +64,8 @@ def _ioc(a: argparse.Namespace) -> int:
         print(text)
         print(f"\nTable 5-III comparison on the {fmus} FMUs in {out / 'table_5_iii.md'}")
         return 0
-    pts = study_points(a.qr or FIG_QR, a.beta or FIG_BETA, a.algorithms, sets)
+    pts = study_points(a.qr or FIG_QR, a.beta or FIG_BETA, a.algorithms or list(ALGORITHMS),
+                       sets)
     jobs = a.jobs or min(2, os.cpu_count() or 1)
     shutil.rmtree(out / "sweep", ignore_errors=True)  # the sweep's files of an earlier study
     df = run_study(pts, jobs, sets, scheduler=a.scheduler, out=out / "sweep", fmus=fmus)
@@ -101,6 +103,21 @@ def _beyond_yield(a: argparse.Namespace) -> int:
 
 STUDIES: dict[str, Callable[[argparse.Namespace], int]] = {"ioc": _ioc,
                                                            "beyond-yield": _beyond_yield}
+#: the options each study reads (the others are refused for it, not ignored)
+COMMON = ("out", "stop", "sets")
+OPTIONS = {"ioc": (*COMMON, "qr", "beta", "algorithms", "dt", "jobs", "scheduler", "table",
+                   "fmus", "native"),
+           "beyond-yield": (*COMMON, "scales", "yield_drifts")}
+
+
+def _refuse_others(p: argparse.ArgumentParser, a: argparse.Namespace) -> None:
+    """MdofError, one line, for the first option given that study ``a.study`` does not read."""
+    for act in p._actions:
+        if act.option_strings and act.dest not in OPTIONS[a.study] and act.dest != "help" \
+                and getattr(a, act.dest) != act.default:  # None / False: not given
+            owner = [n for n, opts in OPTIONS.items() if act.dest in opts]
+            raise MdofError(f"{act.option_strings[0]} is an option of mdof study "
+                            f"{' / '.join(owner)}, not of {a.study}")
 
 
 @command("study", "parameter studies: 'ioc' = Fig. 5-11 (and --table: Table 5-III); "
@@ -113,13 +130,13 @@ def _study(p: argparse.ArgumentParser):
                         "(default: 7 from 5e3 to 5e6, log)")
     p.add_argument("--beta", type=Numbers(0.0, 1.0),
                    help="beta values of panel (b), comma-separated (default: 0,0.25,0.5,0.75,1)")
-    p.add_argument("--algorithms", type=Items(list(ALGORITHMS)), default=list(ALGORITHMS),
-                   help="comma-separated subset of open, open-closed, closed")
+    p.add_argument("--algorithms", type=Items(list(ALGORITHMS)),
+                   help="comma-separated subset of open, open-closed, closed (default: all)")
     p.add_argument("--dt", type=Number(1e-4, 10.0, unit="s"),
                    help="the Δt in the gain (s; default: the scenarios' 0.02)")
     p.add_argument("--stop", type=Number(0.0, 1e5, above=True, unit="s"),
                    help="stop time (s; default: the whole record)")
-    p.add_argument("--jobs", type=Number(0, MAX_WORKERS, integer=True), default=0,
+    p.add_argument("--jobs", type=Number(0, MAX_WORKERS, integer=True),
                    help="local worker processes (default: 2)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT", type=Address(),
                    help="run the points on an existing Dask cluster (see mdof sweep)")
@@ -135,6 +152,7 @@ def _study(p: argparse.ArgumentParser):
     add_fmus(p)
 
     def run(a):
+        _refuse_others(p, a)
         return STUDIES[a.study](a)
 
     return run

@@ -17,6 +17,7 @@ The only module of the co-simulation layer that reaches :mod:`orchestrator.expor
 from __future__ import annotations
 
 import copy
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +35,8 @@ FILE_PARAMETER = "description_file"  # a native FMU's description (export.native
 BUILDS = ("pythonfmu", "native")
 ME_PREFIX, ME3_PREFIX = "me:", "me3:"
 _FRESH: set[tuple[str, str]] = set()  # (standard, model) checked against the source already
+_NOT_NATIVE_SAID: set[str] = set()  # models as_native kept on pythonfmu, said so once
+log = logging.getLogger("mdof")
 
 
 def _built(model: str, fmi3_build: bool) -> Path | None:
@@ -247,8 +250,9 @@ def as_native(s: Scenario, fmi3_build: bool = False) -> Scenario:
     of its model at its communication step (:func:`orchestrator.export.native.step_fmus`,
     compiled never more than once per FMI version and platform), and its parameter
     ``description_file`` names the description file of its resolved parameters (written by
-    :func:`orchestrator.export.native.point_file`, milliseconds). FMUs given by path are kept.
-    """
+    :func:`orchestrator.export.native.point_file`, milliseconds). FMUs given by path are kept,
+    and so is the pythonfmu FMU of a core that has no native form (``NOT_NATIVE``:
+    NonlinearFrame runs OpenSees), with one warning per model and process."""
     from orchestrator.export import native
 
     check_parameter_names(s)
@@ -260,9 +264,15 @@ def as_native(s: Scenario, fmi3_build: bool = False) -> Scenario:
         model = model_of(comp.fmu)
         if model is None or comp.fmu.startswith((ME_PREFIX, ME3_PREFIX)):
             continue
+        core = cores[model]
+        if core.NOT_NATIVE:
+            if model not in _NOT_NATIVE_SAID:
+                _NOT_NATIVE_SAID.add(model)
+                log.warning("native build: %s (%s) runs on its pythonfmu FMU: it has no native "
+                            "form (%s)", cname, model, core.NOT_NATIVE)
+            continue
         comp = out.components[cname] = copy.copy(comp)
         comp.parameters = dict(comp.parameters)
-        core = cores[model]
         params = _resolved(s, core, comp.parameters)
         h = s.step * comp.step_multiple
         f2, f3 = native.step_fmus(core, h, params=params)

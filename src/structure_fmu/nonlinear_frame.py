@@ -22,6 +22,7 @@ import importlib.util
 import itertools
 import json
 import os
+import signal
 import subprocess
 import sys
 import tempfile
@@ -173,9 +174,9 @@ class OpenSeesProcess:
             reply = None
         if reply is None:
             tail = " ".join(self.lines()[-3:])
-            raise RuntimeError(f"the OpenSees child process ended (exit code {self.proc.poll()})"
-                               + (f": {tail}" if tail else "; is openseespy installed in "
-                                  f"{python_executable()}?"))
+            raise RuntimeError(f"the OpenSees child process (pid {self.proc.pid}) "
+                               f"{_ended(self.proc)}" + (f"; its last output: {tail}" if tail
+                                                          else ""))
         if reply[:1] == b"E":
             raise RuntimeError(reply[1:].decode(errors="replace"))
         return reply[1:]
@@ -189,6 +190,22 @@ class OpenSeesProcess:
 
     def close(self) -> None:
         self._finalizer()
+
+
+def _ended(proc: subprocess.Popen) -> str:
+    """How the child ended, from its exit status ("was killed by signal SIGKILL", "exited
+    with code 3"), waited for briefly: its pipe closes just before it is reaped."""
+    try:
+        code = proc.wait(timeout=2)
+    except subprocess.TimeoutExpired:
+        return "closed its pipe and is still running"
+    if code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = str(-code)
+        return f"was killed by signal {name}"
+    return f"exited with code {code} before it answered"
 
 
 def _stop(proc: subprocess.Popen, log: Any) -> None:
