@@ -197,3 +197,19 @@ def test_me_frame_parameters_are_refused_by_every_command(fmu_dir, capsys, tmp_p
     assert "Model Exchange" in err or "has no variable" in err, err
     if args[0] != "run":
         assert "parameters are fixed at export" in err, err
+
+
+@pytest.mark.parametrize("fmu, asked, offers", [("me:Frame", "cs", "model exchange"),
+                                                ("Frame", "me", "co-simulation")])
+@pytest.mark.parametrize("cmd", ["analyze", "run"])
+def test_an_interface_the_fmu_lacks_is_refused_by_analyze_as_by_run(fmu_dir, capsys, tmp_path,
+                                                                    fmu, asked, offers, cmd):
+    """interface = "cs" on the ME Frame (or "me" on the CS one): run refuses it, and so does
+    analyze now (it analyzed a component that cannot run)."""
+    line = [cmd, "uncontrolled", "--set", f"frame.fmu={fmu}", "--set", f"frame.interface={asked}"]
+    if cmd == "run":
+        line += ["--set", "experiment.stop=0.01", "--out", str(tmp_path / "r")]
+    assert main(line) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"interface = '{asked}'" in err, err
+    assert "offers" in err and (cmd == "run" or offers in err), err

@@ -322,13 +322,21 @@ def unknown_parameters(s: Scenario) -> list[tuple[str, str, str, list[str]]]:
 
 def check_parameter_names(s: Scenario) -> None:
     """MdofError, in one line with the nearest name, for the first parameter set on a
-    component (by the scenario, a parameter set or ``--set``) that its FMU does not have."""
+    component (by the scenario, a parameter set or ``--set``) that its FMU does not have, or
+    an ``interface`` it does not offer (this tree's ME builds offer only model exchange, the
+    others only co-simulation)."""
     from orchestrator.cosim.schema import nearest
 
     for comp, model, param, have in unknown_parameters(s)[:1]:
         near = nearest(param, have)
         raise MdofError(f"{s.name}: {comp}.{param}: {comp} ({model}) has no parameter "
                         f"{param!r}" + (f"; did you mean {comp}.{near}?" if near else ""))
+    for name, comp in s.components.items():  # the interface, as the master checks it
+        core, me = _identify(comp.fmu, s.base_dir)
+        if core is not None and comp.interface not in (None, "me" if me else "cs"):
+            offers = "model exchange" if me else "co-simulation"
+            raise MdofError(f"{s.name}: components.{name}.interface = {comp.interface!r}: "
+                            f"{comp.fmu} ({core.MODEL}) offers only the {offers} interface")
 
 
 def check_core_parameters(s: Scenario) -> None:
