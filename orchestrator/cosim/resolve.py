@@ -17,6 +17,7 @@ The only module of the co-simulation layer that reaches :mod:`orchestrator.expor
 from __future__ import annotations
 
 import copy
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,6 +38,8 @@ ME_PREFIX, ME3_PREFIX = "me:", "me3:"
 #: the build files checked against the source already, by path: the FMU folder can change in a
 #: process (MDOF_FMU_DIR), and a file checked in one folder says nothing of another
 _FRESH: set[Path] = set()
+_NOT_NATIVE_SAID: set[str] = set()  # models as_native kept on pythonfmu, said so once
+log = logging.getLogger("mdof")
 
 
 def _built(model: str, fmi3_build: bool) -> Path | None:
@@ -166,6 +169,8 @@ class Origin:
         The step a native FMU's description is discretized for (None: any step).
     reexport : str
         What rebuilds it (native).
+    me : bool
+        A Model Exchange build: no parameters (fixed at export).
     """
 
     core: type
@@ -173,6 +178,7 @@ class Origin:
     fixed: frozenset[str] = frozenset()
     h: float | None = None
     reexport: str = ""
+    me: bool = False
 
     @property
     def native(self) -> bool:
@@ -183,6 +189,7 @@ def origin_of(ref: str, base: Path | None = None, parameters: dict | None = None
     """The core a scenario's ``fmu`` entry is made from, and the parameter values it runs.
 
     A model name names its core (``Frame``, ``fmi3:Frame``, ``me:Frame``: the core's defaults;
+    ``me`` set for a Model Exchange build, whose parameters are fixed at export;
     ``native:Frame``: the defaults at the core's default step). An FMU file is ours and
     described when its modelDescription names a model of this source tree and either carries
     the GUID (FMI 2) or instantiation token (FMI 3) the current source gives that model's
@@ -207,7 +214,7 @@ def origin_of(ref: str, base: Path | None = None, parameters: dict | None = None
         if core is None:
             raise MdofError(FOREIGN)
         if not ref.startswith((NATIVE_PREFIX, NATIVE3_PREFIX)):
-            return Origin(core)
+            return Origin(core, me=ref.startswith((ME_PREFIX, ME3_PREFIX)))
         if FILE_PARAMETER not in parameters:
             return Origin(core, h=float(core.DEFAULT_EXPERIMENT[2]), reexport=native.REEXPORT)
     path = resolve_fmu(ref, base)
@@ -218,8 +225,9 @@ def origin_of(ref: str, base: Path | None = None, parameters: dict | None = None
         tag = md_attribute(path, attr)
         if tag is not None:
             try:
-                if tag in (contents(core)[0], _me_tag(core, attr)):
-                    return Origin(core)
+                me = tag == _me_tag(core, attr)
+                if me or tag == contents(core)[0]:
+                    return Origin(core, me=me)
             except MdofError:
                 raise MdofError(FOREIGN) from None
     try:
@@ -244,6 +252,29 @@ def core_of(ref: str, base: Path | None = None):
         return origin_of(ref, base).core
     except MdofError:
         return None
+
+
+def parameters_of(ref: str, base: Path | None = None) -> list | None:
+    """The parameter ports the FMU of a scenario's ``fmu`` entry has, when it is built from
+    this tree's cores (None: a foreign FMU). A Model Exchange build (``me:Frame``, or its
+    file) has none: the core's defaults are fixed in it at export (``native_me``), so a
+    parameter set on it is refused by every command alike, as the FMU itself refuses it."""
+    core, me = _identify(ref, base)
+    return None if core is None else _parameters(core, me)
+
+
+def _parameters(core: Any, me: bool) -> list:
+    return [] if me else [p for p in core.ports() if p.causality == "parameter"]
+
+
+def _identify(ref: str, base: Path | None = None) -> tuple[Any, bool]:
+    """(the core of ``ref`` or None when it is not ours and described, whether it is the
+    core's Model Exchange build): :func:`origin_of`."""
+    try:
+        origin = origin_of(ref, base)
+    except MdofError:
+        return None, False
+    return origin.core, origin.me
 
 
 def _me_tag(core, attr: str) -> str | None:
@@ -310,8 +341,9 @@ def as_native(s: Scenario, fmi3_build: bool = False) -> Scenario:
     of its model at its communication step (:func:`orchestrator.export.native.step_fmus`,
     compiled never more than once per FMI version and platform), and its parameter
     ``description_file`` names the description file of its resolved parameters (written by
-    :func:`orchestrator.export.native.point_file`, milliseconds). FMUs given by path are kept.
-    """
+    :func:`orchestrator.export.native.point_file`, milliseconds). FMUs given by path are kept,
+    and so is the pythonfmu FMU of a core that has no native form (``NOT_NATIVE``:
+    NonlinearFrame runs OpenSees), with one warning per model and process."""
     from orchestrator.export import native
 
     check_parameter_names(s)
@@ -323,9 +355,15 @@ def as_native(s: Scenario, fmi3_build: bool = False) -> Scenario:
         model = model_of(comp.fmu)
         if model is None or comp.fmu.startswith((ME_PREFIX, ME3_PREFIX)):
             continue
+        core = cores[model]
+        if core.NOT_NATIVE:
+            if model not in _NOT_NATIVE_SAID:
+                _NOT_NATIVE_SAID.add(model)
+                log.warning("native build: %s (%s) runs on its pythonfmu FMU: it has no native "
+                            "form (%s)", cname, model, core.NOT_NATIVE)
+            continue
         comp = out.components[cname] = copy.copy(comp)
         comp.parameters = dict(comp.parameters)
-        core = cores[model]
         params = _resolved(s, core, comp.parameters)
         h = s.step * comp.step_multiple
         f2, f3 = native.step_fmus(core, h, params=params)
@@ -359,30 +397,41 @@ def choose_build(requested: str | None) -> tuple[str, str | None]:
 
 def unknown_parameters(s: Scenario) -> list[tuple[str, str, str, list[str]]]:
     """(component, model, parameter, the model's parameters) of every parameter set on a
-    component built from this tree's cores that its core does not have."""
+    component built from this tree's cores that its FMU does not have (:func:`parameters_of`;
+    the model is named ``Frame (Model Exchange ...)`` for an ME build)."""
     out = []
     for name, comp in s.components.items():
         try:
             origin = origin_of(comp.fmu, s.base_dir)
         except MdofError:
             continue
-        cls = origin.core
-        have = [p.name for p in cls.ports() if p.causality == "parameter"]
+        core = origin.core
+        model = core.MODEL + (", a Model Exchange build: its parameters are fixed at export"
+                              if origin.me else "")
+        have = [p.name for p in _parameters(core, origin.me)]
         if origin.native:  # a native FMU's own parameter: the description it runs
             have.append(FILE_PARAMETER)
-        out += [(name, cls.MODEL, k, have) for k in comp.parameters if k not in have]
+        out += [(name, model, k, have) for k in comp.parameters if k not in have]
     return out
 
 
 def check_parameter_names(s: Scenario) -> None:
     """MdofError, in one line with the nearest name, for the first parameter set on a
-    component (by the scenario, a parameter set or ``--set``) that its core does not have."""
+    component (by the scenario, a parameter set or ``--set``) that its FMU does not have, or
+    an ``interface`` it does not offer (this tree's ME builds offer only model exchange, the
+    others only co-simulation)."""
     from orchestrator.cosim.schema import nearest
 
     for comp, model, param, have in unknown_parameters(s)[:1]:
         near = nearest(param, have)
         raise MdofError(f"{s.name}: {comp}.{param}: {comp} ({model}) has no parameter "
                         f"{param!r}" + (f"; did you mean {comp}.{near}?" if near else ""))
+    for name, comp in s.components.items():  # the interface, as the master checks it
+        core, me = _identify(comp.fmu, s.base_dir)
+        if core is not None and comp.interface not in (None, "me" if me else "cs"):
+            offers = "model exchange" if me else "co-simulation"
+            raise MdofError(f"{s.name}: components.{name}.interface = {comp.interface!r}: "
+                            f"{comp.fmu} ({core.MODEL}) offers only the {offers} interface")
 
 
 def check_core_parameters(s: Scenario) -> None:
