@@ -43,6 +43,7 @@ def _run(p: argparse.ArgumentParser):
         from orchestrator.cosim import interrupt
         from orchestrator.cosim.master import run as run_scenario
         from orchestrator.cosim.output import CsvSink, claim
+        from orchestrator.cosim.resolve import check_parameter_names
         from orchestrator.cosim.results import default_out
         from orchestrator.cosim.scenario import load
         from orchestrator.errors import DIVERGED, Interrupted
@@ -50,6 +51,7 @@ def _run(p: argparse.ArgumentParser):
         s = load(a.scenario, a.sets)
         if a.realtime_priority and a.realtime is None:
             raise MdofError("--realtime-priority needs --realtime")
+        check_parameter_names(s)  # names and ranges, before any output exists
         with claim(Path(a.out) if a.out else default_out(s.name)) as held:
             if chosen(a, batch=False) == "native":
                 from orchestrator.cosim.resolve import as_native

@@ -289,13 +289,32 @@ def unknown_parameters(s: Scenario) -> list[tuple[str, str, str, list[str]]]:
 
 def check_parameter_names(s: Scenario) -> None:
     """MdofError, in one line with the nearest name, for the first parameter set on a
-    component (by the scenario, a parameter set or ``--set``) that its core does not have."""
+    component (by the scenario, a parameter set or ``--set``) that its core does not have;
+    then for the first value outside its port's physical range (:func:`out_of_range`)."""
     from orchestrator.cosim.schema import nearest
 
     for comp, model, param, have in unknown_parameters(s)[:1]:
         near = nearest(param, have)
         raise MdofError(f"{s.name}: {comp}.{param}: {comp} ({model}) has no parameter "
                         f"{param!r}" + (f"; did you mean {comp}.{near}?" if near else ""))
+    for comp, model, msg in out_of_range(s)[:1]:
+        raise MdofError(f"{s.name}: {comp}.{msg} ({model}; docs/models.md, \"Ranges\")")
+
+
+def out_of_range(s: Scenario) -> list[tuple[str, str, str]]:
+    """(component, model, refusal) of every parameter set on a component built from this
+    tree's cores outside its port's range (the FMI min / max its FMUs declare and refuse)."""
+    out = []
+    for name, comp in s.components.items():
+        cls = core_of(comp.fmu, s.base_dir)
+        if cls is None:
+            continue
+        ports = {p.name: p for p in cls.ports()}
+        for k, v in comp.parameters.items():
+            msg = ports[k].range_error(v) if k in ports else None
+            if msg:
+                out.append((name, cls.MODEL, msg))
+    return out
 
 
 def check_core_parameters(s: Scenario) -> None:

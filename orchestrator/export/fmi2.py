@@ -26,6 +26,7 @@ from orchestrator.export.closure import carried_contents
 from orchestrator.export.model_description import (
     common_elements,
     content_guid,
+    range_attributes,
     variability,
 )
 from orchestrator.export.models import select_cores
@@ -112,6 +113,7 @@ def model_description(core: type[Core], guid: str) -> bytes:
             attrs["initial"] = "calculated"
         if p.type == "Real" and p.unit:
             typ["unit"] = p.unit
+        typ.update(range_attributes([p]))
         SubElement(SubElement(mv, "ScalarVariable", attrs), p.type, typ)
     ms = SubElement(root, "ModelStructure")
     outs = [p for p in ports if p.causality == "output"]

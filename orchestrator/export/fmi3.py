@@ -29,7 +29,12 @@ from fmu_kit.ports import Core
 from orchestrator import paths
 from orchestrator.export import shim as cshim
 from orchestrator.export.fmi2 import carried, eager_imports
-from orchestrator.export.model_description import common_elements, content_guid, variability
+from orchestrator.export.model_description import (
+    common_elements,
+    content_guid,
+    range_attributes,
+    variability,
+)
 from orchestrator.export.models import select_cores
 from orchestrator.host.archive import write_archive
 from orchestrator.host.base import fmt
@@ -85,6 +90,7 @@ def _variable(mv: Element, v: Var3, vr_of: dict[str, int]) -> None:
         attrs["initial"] = "calculated"
     if p.type == "Real" and p.unit:
         attrs["unit"] = p.unit
+    attrs.update(range_attributes(list(v.ports)))
     with_start = p.causality in ("parameter", "input")
     if with_start and p.type != "String":
         attrs["start"] = _start(v)

@@ -10,12 +10,25 @@ from xml.etree.ElementTree import Element, SubElement
 
 from fmu_kit.ports import Port
 from fmu_kit.units import UNITS
+from orchestrator.host.base import fmt
 
 
 def variability(p: Port) -> str:
     if p.causality in ("parameter", "calculatedParameter"):
         return "fixed"
     return "continuous" if p.type == "Real" else "discrete"
+
+
+def range_attributes(ports: list[Port]) -> dict[str, str]:
+    """FMI ``min`` / ``max`` of a variable made of ``ports`` (one scalar, or an FMI 3 array's
+    elements): the loosest of their ranges, where every element has that end (the ports'
+    own ranges are what the FMU enforces, element by element)."""
+    out: dict[str, str] = {}
+    for attr, pick in (("min", min), ("max", max)):
+        ends = [getattr(p, attr) for p in ports]
+        if ends and None not in ends:
+            out[attr] = fmt(pick(ends), ports[0].type)
+    return out
 
 
 def common_elements(root: Element, units: set[str], experiment: tuple[float, float, float]) -> None:

@@ -21,7 +21,7 @@ import numpy as np
 from fmu_kit.description import Continuous
 from fmu_kit.ports import Core
 from orchestrator.errors import MdofError
-from orchestrator.export.model_description import common_elements, content_guid
+from orchestrator.export.model_description import common_elements, content_guid, range_attributes
 from orchestrator.export.models import select_cores
 from orchestrator.export.native import SOURCES, compile_sources, compilers, native_dir
 from orchestrator.host.archive import write_archive
@@ -89,11 +89,13 @@ def _variables(core: type[Core], k: Continuous) -> list[dict[str, Any]]:
     for name in k.inputs:
         p = ports[name]
         out.append({"name": name, "causality": "input", "start": p.start or 0.0,
-                    "unit": p.unit, "description": p.description})
+                    "unit": p.unit, "description": p.description,
+                    "range": range_attributes([p])})
     for name in k.outputs:
         p = ports[name]
         out.append({"name": name, "causality": "output", "initial": "calculated",
-                    "unit": p.unit, "description": p.description})
+                    "unit": p.unit, "description": p.description,
+                    "range": range_attributes([p])})
     return out
 
 
@@ -117,6 +119,7 @@ def _value(v: dict[str, Any], base: int) -> dict[str, str]:
         attrs["start"] = f"{float(v['start']):.17g}"
     if "nominal" in v:
         attrs["nominal"] = f"{float(v['nominal']):.17g}"
+    attrs.update(v.get("range", {}))  # a port's range (the parameters are in the build)
     if "derivative" in v:
         attrs["derivative"] = str(v["derivative"] + base)
     return attrs

@@ -197,14 +197,14 @@ class IocCore(Core):
             structure_ports() + tendon_ports()
             + [Port("Q_over_R", "parameter", "N2.s2/m2",
                     "Weight ratio Q/R of story 1 (5e4 lb^2 s^2/in^2 = 1.53e9 N^2 s^2/m^2)",
-                    Q_OVER_R_SI),
+                    Q_OVER_R_SI, min=0.0, max=1e15),
                Port("beta", "parameter", "1", "Weight of stories 2 and 3 relative to story 1 "
-                    "(eq. 5-1)", 0.0),
+                    "(eq. 5-1)", 0.0, min=0.0, max=100.0),
                Port("dt", "parameter", "s", "The time step Δt in the gain (dt/2) R^-1 B'E'QE",
-                    DT_GAIN),
+                    DT_GAIN, min=1e-5, max=1.0),
                Port("sample_period", "parameter", "s",
                     "Controller sample period h, the step of the recursion (> 0; samples at "
-                    "start + j h whatever the communication step)", 0.001)]
+                    "start + j h whatever the communication step)", 0.001, min=1e-5, max=1.0)]
             + option
             + compensation_ports(n)
             + vector_ports("drift", n, "input", "m", "Measured drift of story {i}")

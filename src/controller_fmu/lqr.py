@@ -210,13 +210,15 @@ class LqrControllerCore(Core):
                            "Story {i} drift and drift velocity are used to reconstruct the modes "
                            "(all: eq. 3-6; fewer: eq. 3-9)", True, type="Boolean")
             + [Port("q_stiffness", "parameter", "1", "Q = q_stiffness [[K,0],[0,0]] + "
-                    "q_mass [[0,0],[0,M]] on [x, v] (Table 5-II: 1)", 1.0),
+                    "q_mass [[0,0],[0,M]] on [x, v] (Table 5-II: 1)", 1.0, min=0.0, max=1e6),
                Port("q_mass", "parameter", "1", "Weight of the kinetic-energy term of Q "
-                    "(Table 5-II: 0)", 0.0),
-               Port("r_over_kc", "parameter", "1", "R = r_over_kc * kc (Table 5-II: 20)", 20.0)]
+                    "(Table 5-II: 0)", 0.0, min=0.0, max=1e6),
+               Port("r_over_kc", "parameter", "1", "R = r_over_kc * kc (Table 5-II: 20)", 20.0,
+                    min=1e-6, max=1e6)]
             + compensation_ports(n, "every controlled mode")
             + [Port("sample_period", "parameter", "s", "The controller samples its inputs every "
-                    "sample_period and holds u in between (0: at every communication point)", 0.0)]
+                    "sample_period and holds u in between (0: at every communication point)", 0.0,
+                    min=0.0, max=1.0)]
             + vector_ports("drift", n, "input", "m", "Measured drift of story {i}")
             + vector_ports("drift_velocity", n, "input", "m/s",
                            "Measured drift velocity of story {i}")

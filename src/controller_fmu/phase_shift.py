@@ -57,15 +57,17 @@ def compensation_delays(tau: float | np.ndarray, f_hz: np.ndarray, filter_order:
 def compensation_ports(n: int, which: str = "every mode") -> list[Port]:
     """The delay-compensation parameters every controller FMU declares."""
     return ([Port("delay", "parameter", "s", f"Delay compensated by phase shift (eq. 4-2) in "
-                  f"{which} (0: none)", 0.0),
+                  f"{which} (0: none)", 0.0, min=0.0, max=1.0),
              Port("filter_order", "parameter", "", "Also compensate the phase delay of a "
                   "Butterworth filter of this order at each mode's frequency (0: none)", 0,
-                  type="Integer"),
-             Port("filter_cutoff", "parameter", "Hz", "Cutoff of that Butterworth filter", 5.0),
+                  type="Integer", min=0, max=10),
+             Port("filter_cutoff", "parameter", "Hz", "Cutoff of that Butterworth filter", 5.0,
+                  min=0.01, max=1e4),
              Port("delay_per_mode", "parameter", "", "Use delay_mode[i] instead of delay and "
                   "the filter", False, type="Boolean")]
             + vector_ports("delay_mode", n, "parameter", "s",
-                           "Delay compensated in mode {i} when delay_per_mode", 0.0))
+                           "Delay compensated in mode {i} when delay_per_mode", 0.0, min=0.0,
+                           max=1.0))
 
 
 def compensation_from(p: dict[str, Any], n: int) -> tuple[Any, int, float]:

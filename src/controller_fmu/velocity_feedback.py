@@ -23,7 +23,8 @@ class VelocityFeedbackCore(Core):
     def ports(cls) -> list[Port]:
         n = N_FLOORS
         dv = tuple(f"drift_velocity[{i}]" for i in range(1, n + 1))
-        return (vector_ports("g", n, "parameter", "s", "Gain on the drift velocity of story {i}")
+        return (vector_ports("g", n, "parameter", "s", "Gain on the drift velocity of story {i}",
+                             min=-1.0, max=1.0)
                 + vector_ports("drift_velocity", n, "input", "m/s",
                                "Measured drift velocity of story {i}")
                 + [Port("u", "output", "m", "Actuator stroke command", depends=dv)])

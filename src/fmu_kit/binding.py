@@ -9,7 +9,7 @@ on the next read, so a master can evaluate a feedthrough chain at one time insta
 
 What a host could do wrong is refused at the call that does it (the adapter returns an error
 with the message): a step from another time than the one reached, a step size <= 0, setting a
-parameter after initialization.
+parameter after initialization, a value outside its port's range (its FMI min / max).
 """
 
 from __future__ import annotations
@@ -50,6 +50,7 @@ class CoreBinding:
         self._params = [i for i, p in enumerate(ports) if p.causality == "parameter"]
         self._calc = [i for i, p in enumerate(ports) if p.causality == "calculatedParameter"]
         self._is_input = [p.causality == "input" for p in ports]
+        self._ranged = {i: p for i, p in enumerate(ports) if p.bounded}
         self._in = _span([i for i, p in enumerate(ports) if p.causality == "input"])
         self._out = _span([i for i, p in enumerate(ports) if p.causality == "output"])
         self._core: Core | None = None
@@ -130,6 +131,13 @@ class CoreBinding:
                 self._core = None
                 return
             raise ValueError(f"{name} is not an input: it cannot be set after initialization")
+
+    def _check_range(self, pos: int, value: Any) -> None:
+        """A value outside its port's range is refused where it is set (ValueError)."""
+        p = self._ranged.get(pos)
+        msg = p.range_error(value) if p is not None else None
+        if msg:
+            raise ValueError(f"{self.CORE.MODEL}: {msg}")
 
     def _changed(self) -> None:
         """Values were set: inputs and outputs are stale."""

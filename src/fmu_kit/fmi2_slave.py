@@ -88,11 +88,12 @@ class CoreSlave(CoreBinding, _PythonFmuSlave):
             return self._hidden(vrs)
 
     def _set(self, vrs: list[int], values: list[Any]) -> None:
-        if self._core is not None:
-            is_input = self._is_input
-            for vr in vrs:
-                if not is_input[vr]:
+        is_input, made = self._is_input, self._core is not None
+        for vr, v in zip(vrs, values, strict=True):
+            if not is_input[vr]:
+                if made:
                     self._check_settable(vr, self._names[vr])  # raises
+                self._check_range(vr, v)  # raises
         vals = self._vals
         for vr, v in zip(vrs, values, strict=True):
             vals[vr] = v

@@ -154,6 +154,8 @@ class CoreSlave3(CoreBinding, _PythonFmu3Slave):
                 if t != typ or vr == 0:
                     raise TypeError(f"{self._var_names[vr]} (vr {vr}) cannot be set as {typ}")
                 self._check_settable(idx[0], self._var_names[vr])
+                for i, v in zip(idx, values[k:k + len(idx)], strict=False):
+                    self._check_range(i, v)
                 for i in idx:
                     vals[i] = values[k]
                     k += 1

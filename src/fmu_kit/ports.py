@@ -15,6 +15,8 @@ Co-simulation semantics of a core (the same as an FMI 2 co-simulation slave):
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -48,6 +50,10 @@ class Port:
         ``Real``, ``Integer``, ``Boolean`` or ``String``.
     depends : tuple[str, ...]
         For outputs: the inputs it depends on directly (direct feedthrough).
+    min, max : float or None
+        The physical range of a Real or Integer value, both ends included (None: unbounded
+        on that side): FMI ``min`` / ``max`` in every modelDescription, and a value outside
+        it is refused where it is set (:meth:`range_error`; docs/models.md, "Ranges").
     """
 
     name: str
@@ -57,10 +63,39 @@ class Port:
     start: Any = 0.0
     type: str = "Real"
     depends: tuple[str, ...] = field(default_factory=tuple)
+    min: float | None = None
+    max: float | None = None
 
     def __post_init__(self) -> None:
         if self.causality not in CAUSALITIES:
             raise ValueError(f"port {self.name}: unknown causality {self.causality!r}")
+        if self.bounded and self.type not in ("Real", "Integer"):
+            raise ValueError(f"port {self.name}: a {self.type} has no range")
+
+    @property
+    def bounded(self) -> bool:
+        """True if the port declares a min or a max."""
+        return self.min is not None or self.max is not None
+
+    def range_text(self) -> str:
+        """``[1e-06, 0.1] m2``, ``[0, inf)``: the range as the refusals write it."""
+        def shown(v: float) -> str:
+            return str(int(v)) if self.type == "Integer" else f"{v:g}"
+
+        lo = "(-inf" if self.min is None else f"[{shown(self.min)}"
+        hi = "inf)" if self.max is None else f"{shown(self.max)}]"
+        return f"{lo}, {hi}" + (f" {self.unit}" if self.unit and self.unit != "1" else "")
+
+    def range_error(self, value: Any) -> str | None:
+        """The one-line refusal of ``value`` if it is a number outside the range (NaN
+        included), else None (a value of another type is the core's to judge)."""
+        if not self.bounded or isinstance(value, bool) or not isinstance(value, numbers.Real):
+            return None
+        lo = -math.inf if self.min is None else self.min
+        hi = math.inf if self.max is None else self.max
+        if lo <= value <= hi:
+            return None
+        return f"{self.name} = {_py(value)!r} is outside its range {self.range_text()}"
 
 
 def vector_ports(
@@ -74,12 +109,16 @@ def vector_ports(
     ]
 
 
-def matrix_ports(base: str, value: np.ndarray, unit: str, description: str) -> list[Port]:
-    """Parameter ports ``base[i,j]`` (1-based) with defaults from ``value``."""
+def matrix_ports(base: str, value: np.ndarray, unit: str, description: str,
+                 diagonal: tuple[float | None, float | None] = (None, None),
+                 off: tuple[float | None, float | None] = (None, None)) -> list[Port]:
+    """Parameter ports ``base[i,j]`` (1-based) with defaults from ``value``; ``diagonal`` and
+    ``off``: the (min, max) of the diagonal and of the other entries."""
     value = np.asarray(value, dtype=float)
     return [
         Port(f"{base}[{i + 1},{j + 1}]", "parameter", unit, f"{description}, entry ({i + 1},{j + 1})",
-             float(value[i, j]))
+             float(value[i, j]), min=(diagonal if i == j else off)[0],
+             max=(diagonal if i == j else off)[1])
         for i in range(value.shape[0])
         for j in range(value.shape[1])
     ]
@@ -97,6 +136,17 @@ def matrix_from(params: dict[str, Any], base: str, shape: tuple[int, int]) -> np
 def vector_from(params: dict[str, Any], base: str, n: int) -> np.ndarray:
     """Assemble the vector ``base[1..n]`` from a flat parameter dictionary."""
     return np.array([float(params[f"{base}[{i}]"]) for i in range(1, n + 1)])
+
+
+def check_ranges(ports: list[Port], values: dict[str, Any]) -> None:
+    """ValueError, in one line, for the first of ``values`` (by port name) outside its port's
+    range."""
+    by_name = {p.name: p for p in ports}
+    for name, value in values.items():
+        p = by_name.get(name)
+        msg = p.range_error(value) if p is not None else None
+        if msg:
+            raise ValueError(msg)
 
 
 def _py(v: Any) -> Any:
@@ -151,6 +201,7 @@ class Core:
             if name not in self.params:
                 raise KeyError(f"{self.MODEL}: unknown parameter {name!r}")
             self.params[name] = value
+        check_ranges(ports, params or {})
         self.input_names = [p.name for p in ports if p.causality == "input"]
         self.output_names = [p.name for p in ports if p.causality == "output"]
         self.calculated_names = [p.name for p in ports if p.causality == "calculatedParameter"]

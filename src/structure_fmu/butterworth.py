@@ -53,8 +53,9 @@ class _ButterworthCore(Core):
     def ports(cls) -> list[Port]:
         n = cls.CHANNELS
         return (
-            [Port("order", "parameter", "", "Filter order", 3, type="Integer"),
-             Port("cutoff", "parameter", "Hz", "Cutoff (-3 dB) frequency", 5.0)]
+            [Port("order", "parameter", "", "Filter order", 3, type="Integer", min=1, max=10),
+             Port("cutoff", "parameter", "Hz", "Cutoff (-3 dB) frequency", 5.0, min=0.01,
+                  max=1e4)]
             + vector_ports("u", n, "input", "", "Filter input, channel {i}")
             + vector_ports("y", n, "output", "", "Filter output, channel {i}")
         )

@@ -36,7 +36,7 @@ class DelayCore(Core):
     @classmethod
     def ports(cls) -> list[Port]:
         return [
-            Port("delay", "parameter", "s", "Transport delay (> 0)", 0.035),
+            Port("delay", "parameter", "s", "Transport delay (> 0)", 0.035, min=1e-6, max=10.0),
             Port("y0", "parameter", "", "Output before start + delay", 0.0),
             Port("u", "input", "", "Signal in"),
             Port("y", "output", "", "Signal delayed by 'delay'"),

@@ -36,6 +36,15 @@ def response_ports(n: int = N_FLOORS) -> list[Port]:
                            "Story drift velocity of story {i}"))
 
 
+def initial_state_ports(n: int = N_FLOORS) -> list[Port]:
+    """x0[i], v0[i]: a floor displaced by less than a story of a tall building (10 m), moving
+    slower than 100 m/s (docs/models.md, "Ranges")."""
+    return (vector_ports("x0", n, "parameter", "m", "Initial displacement of floor {i}",
+                         min=-10.0, max=10.0)
+            + vector_ports("v0", n, "parameter", "m/s", "Initial velocity of floor {i}",
+                           min=-100.0, max=100.0))
+
+
 class FrameCore(Core):
     """3-DOF shear frame driven by ground acceleration and floor forces."""
 
@@ -49,8 +58,7 @@ class FrameCore(Core):
         modal = Structure().modal
         return (
             structure_ports()
-            + vector_ports("x0", n, "parameter", "m", "Initial displacement of floor {i}")
-            + vector_ports("v0", n, "parameter", "m/s", "Initial velocity of floor {i}")
+            + initial_state_ports(n)
             + response_ports(n)
             + vector_ports("f", n, "calculatedParameter", "Hz", "Natural frequency of mode {i}",
                            modal.frequency_hz)

@@ -187,6 +187,11 @@ def banded_white_noise(f_low: float, f_high: float, rms: float, duration: float,
 
 
 TABLE_MAX_ORDER = 10
+#: the highest frequency (Hz) a ground motion or a table filter is given at: the Nyquist
+#: frequency of a 1 ms record (docs/models.md, "Ranges")
+F_MAX = 500.0
+#: a random seed is an FMI 2 Integer (int32) >= 0 (numpy refuses a negative one)
+SEED_MAX = 2**31 - 1
 TABLE_CUTOFF_DEFAULT = 20.0  # Hz; not from the report, which gives no table bandwidth
 
 
@@ -238,22 +243,30 @@ class GroundMotionCore(Core):
             Port("record", "parameter", "", "Built-in record name (elcentro), 'whitenoise', or "
                  "the path of a PEER .AT2 or two-column CSV file (time s, acceleration g)",
                  "elcentro", type="String"),
-            Port("scale", "parameter", "1", "Amplitude scale factor (0.25 in the report)", 1.0),
-            Port("time_scale", "parameter", "1", "Time scale factor of the record's time axis", 1.0),
-            Port("wn_f_low", "parameter", "Hz", "White noise: lower band edge", 0.5),
-            Port("wn_f_high", "parameter", "Hz", "White noise: upper band edge", 20.0),
+            Port("scale", "parameter", "1", "Amplitude scale factor (0.25 in the report)", 1.0,
+                 min=-10.0, max=10.0),
+            Port("time_scale", "parameter", "1", "Time scale factor of the record's time axis", 1.0,
+                 min=0.01, max=100.0),
+            Port("wn_f_low", "parameter", "Hz", "White noise: lower band edge", 0.5, min=0.0,
+                 max=F_MAX),
+            Port("wn_f_high", "parameter", "Hz", "White noise: upper band edge", 20.0, min=0.01,
+                 max=F_MAX),
             Port("wn_rms", "parameter", "m/s2", "White noise: rms acceleration (before scale)",
-                 0.5),
-            Port("wn_duration", "parameter", "s", "White noise: duration", 60.0),
-            Port("wn_seed", "parameter", "", "White noise: random seed", 1, type="Integer"),
-            Port("wn_dt", "parameter", "s", "White noise: sample interval", 0.001),
+                 0.5, min=0.0, max=100.0),
+            Port("wn_duration", "parameter", "s", "White noise: duration", 60.0, min=0.01,
+                 max=600.0),
+            Port("wn_seed", "parameter", "", "White noise: random seed", 1, type="Integer",
+                 min=0, max=SEED_MAX),
+            Port("wn_dt", "parameter", "s", "White noise: sample interval", 0.001, min=1e-4,
+                 max=0.1),
             Port("ag", "output", "m/s2", "Ground acceleration"),
             Port("duration", "calculatedParameter", "s", "Duration of the excitation", 0.0),
             Port("table_order", "parameter", "", "Shaking table tracking: order of the analog "
                  "Butterworth low-pass applied to the signal (0: off, the signal itself; at "
-                 f"most {TABLE_MAX_ORDER})", 0, type="Integer"),
+                 f"most {TABLE_MAX_ORDER})", 0, type="Integer", min=0, max=TABLE_MAX_ORDER),
             Port("table_cutoff", "parameter", "Hz", "Shaking table tracking: cutoff (-3 dB) of "
-                 "that low-pass (used when table_order > 0)", TABLE_CUTOFF_DEFAULT),
+                 "that low-pass (used when table_order > 0)", TABLE_CUTOFF_DEFAULT, min=0.1,
+                 max=F_MAX),
         ]
 
     def setup(self) -> None:

@@ -46,19 +46,21 @@ VALVE_GAIN = 10 * 3.785411784e-3 / 60  # m3/s: 10 gpm at full opening
 SERVO_GAIN = 200.0  # 1/m: full opening at 5 mm of stroke error (loop gain 97.8 1/s)
 LEAKAGE = 5.0e-13  # m3/(s.Pa): the valve's flow-pressure coefficient at null plus the piston's
 
-#: parameter name -> (unit, description, default, Hydraulic field)
-PARAMETERS: dict[str, tuple[str, str, float, str]] = {
-    "piston_area": ("m2", "Hydraulic actuator: piston area A", AREA, "area"),
+#: parameter name -> (unit, description, default, Hydraulic field, (min, max)); the ranges:
+#: docs/models.md, "Ranges"
+PARAMETERS: dict[str, tuple[str, str, float, str, tuple[float, float]]] = {
+    "piston_area": ("m2", "Hydraulic actuator: piston area A", AREA, "area", (1e-5, 1.0)),
     "oil_volume": ("m3", "Hydraulic actuator: oil volume V of each chamber at mid-stroke, line "
-                   "to the valve included", VOLUME, "volume"),
+                   "to the valve included", VOLUME, "volume", (1e-7, 1.0)),
     "bulk_modulus": ("Pa", "Hydraulic actuator: effective bulk modulus beta of the oil",
-                     BULK_MODULUS, "bulk_modulus"),
+                     BULK_MODULUS, "bulk_modulus", (1e7, 4e9)),
     "valve_gain": ("m3/s", "Hydraulic actuator: valve flow k_q at full opening (valve command "
-                   "1)", VALVE_GAIN, "valve_gain"),
+                   "1)", VALVE_GAIN, "valve_gain", (1e-6, 0.1)),
     "servo_gain": ("1/m", "Hydraulic actuator: servo gain k_p, valve command per m of stroke "
-                   "error", SERVO_GAIN, "servo_gain"),
+                   "error", SERVO_GAIN, "servo_gain", (1.0, 1e5)),
     "leakage": ("m3/(s.Pa)", "Hydraulic actuator: leakage coefficient c_l, flow per unit "
-                "pressure (the valve's flow-pressure coefficient included)", LEAKAGE, "leakage"),
+                "pressure (the valve's flow-pressure coefficient included)", LEAKAGE, "leakage",
+                (0.0, 1e-9)),
 }
 
 
@@ -68,13 +70,14 @@ OUTPUT_STEP = 1e-3
 
 def hydraulic_ports() -> list[Port]:
     """The hydraulic actuator's parameters (used when ``actuator = "hydraulic"``)."""
-    return [Port(name, "parameter", unit, f"{text} (used when actuator = 'hydraulic')", start)
-            for name, (unit, text, start, _) in PARAMETERS.items()] + [
+    return [Port(name, "parameter", unit, f"{text} (used when actuator = 'hydraulic')", start,
+                 min=lo, max=hi)
+            for name, (unit, text, start, _, (lo, hi)) in PARAMETERS.items()] + [
         Port("output_step", "parameter", "s", "Hydraulic actuator: the communication step its "
              "outputs are averaged over: stroke, F and tension at t_k are the means of the exact "
              "trajectory over [t_k, t_k + output_step] with the inputs held (0: the "
              "instantaneous values at t_k); a master step other than it is refused",
-             OUTPUT_STEP)]
+             OUTPUT_STEP, min=0.0, max=1.0)]
 
 
 def calculated_ports() -> list[Port]:
@@ -103,7 +106,7 @@ class Hydraulic:
     leakage: float = LEAKAGE
 
     def __post_init__(self) -> None:
-        for name, (_, _, _, f) in PARAMETERS.items():
+        for name, (_, _, _, f, _) in PARAMETERS.items():
             v = getattr(self, f)
             ok = v >= 0 if name == "leakage" else v > 0
             if not (np.isfinite(v) and ok):
@@ -114,7 +117,7 @@ class Hydraulic:
     def from_params(cls, p: dict[str, Any], kc: float | None = None,
                     alpha: float | None = None) -> Hydraulic:
         """From flat FMU parameters (missing ones at their defaults)."""
-        kw = {f: float(p.get(name, start)) for name, (_, _, start, f) in PARAMETERS.items()}
+        kw = {f: float(p.get(name, start)) for name, (_, _, start, f, _) in PARAMETERS.items()}
         return cls(KC_SI if kc is None else kc, ALPHA_SI if alpha is None else alpha, **kw)
 
     @property

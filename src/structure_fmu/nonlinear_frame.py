@@ -222,24 +222,31 @@ class NonlinearFrameCore(Core):
         return (
             structure_ports()
             + vector_ports("yield_drift", n, "parameter", "m",
-                           "Yield drift of story {i}'s hysteretic spring", YIELD_DRIFT)
+                           "Yield drift of story {i}'s hysteretic spring", YIELD_DRIFT,
+                           min=1e-5, max=1.0)
             + vector_ports("post_yield_ratio", n, "parameter", "1", "Post-yield stiffness of "
                            "story {i}'s spring over its initial stiffness, 0 < b < 1",
-                           POST_YIELD_RATIO)
+                           POST_YIELD_RATIO, min=1e-3, max=0.99)
             + [Port("hysteresis", "parameter", "", "Story springs: 'bilinear' (sharp yield, "
                     "kinematic hardening, OpenSees Steel01), 'steel02' (Menegotto-Pinto) or "
                     "'boucwen'", "bilinear", type="String"),
-               Port("steel02_R0", "parameter", "1", "Steel02: transition shape R0", 18.0),
-               Port("steel02_cR1", "parameter", "1", "Steel02: transition shape cR1", 0.925),
-               Port("steel02_cR2", "parameter", "1", "Steel02: transition shape cR2", 0.15),
-               Port("boucwen_n", "parameter", "1", "Bouc-Wen: sharpness n", 2.0),
-               Port("boucwen_gamma", "parameter", "1", "Bouc-Wen: gamma / (beta + gamma)", 0.5),
+               # the materials' admissible shapes: docs/nonlinear.md, "Ranges"
+               Port("steel02_R0", "parameter", "1", "Steel02: transition shape R0", 18.0,
+                    min=1.0, max=30.0),
+               Port("steel02_cR1", "parameter", "1", "Steel02: transition shape cR1", 0.925,
+                    min=0.0, max=0.95),
+               Port("steel02_cR2", "parameter", "1", "Steel02: transition shape cR2", 0.15,
+                    min=0.01, max=1.0),
+               Port("boucwen_n", "parameter", "1", "Bouc-Wen: sharpness n", 2.0, min=1.0,
+                    max=20.0),
+               Port("boucwen_gamma", "parameter", "1", "Bouc-Wen: gamma / (beta + gamma)", 0.5,
+                    min=-1.0, max=0.5),
                Port("substeps", "parameter", "", "OpenSees (Newmark) steps per communication "
-                    "step", SUBSTEPS, type="Integer"),
+                    "step", SUBSTEPS, type="Integer", min=1, max=1000),
                Port("p_delta", "parameter", "", "P-Delta from the floor weights and the story "
                     "heights", False, type="Boolean")]
             + vector_ports("story_height", n, "parameter", "m",
-                           "Height of story {i} (used with p_delta)", 0.0)
+                           "Height of story {i} (used with p_delta)", 0.0, min=0.0, max=100.0)
             + response_ports(n)
             + vector_ports("R", n, "output", "N", "Restoring force on floor {i} (stiffness, "
                            "hysteresis, P-Delta; not damping)")

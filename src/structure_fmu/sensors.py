@@ -35,12 +35,16 @@ class SensorsCore(Core):
         xs, vs, accs = (tuple(f"{b}[{i}]" for i in idx) for b in ("x", "v", "a"))
         return (
             [Port("differentiator_bandwidth", "parameter", "Hz",
-                  "Bandwidth of the analog differentiator (0: ideal)", 0.0),
-             Port("noise_drift", "parameter", "m", "Rms noise on each drift channel", 0.0),
-             Port("noise_velocity", "parameter", "m/s", "Rms noise on each drift velocity", 0.0),
+                  "Bandwidth of the analog differentiator (0: ideal)", 0.0, min=0.0,
+                  max=1e4),
+             Port("noise_drift", "parameter", "m", "Rms noise on each drift channel", 0.0,
+                  min=0.0, max=0.1),
+             Port("noise_velocity", "parameter", "m/s", "Rms noise on each drift velocity", 0.0,
+                  min=0.0, max=10.0),
              Port("noise_acceleration", "parameter", "m/s2", "Rms noise on each accelerometer",
-                  0.0),
-             Port("seed", "parameter", "", "Noise random seed", 0, type="Integer")]
+                  0.0, min=0.0, max=100.0),
+             Port("seed", "parameter", "", "Noise random seed", 0, type="Integer", min=0,
+                  max=2**31 - 1)]
             + vector_ports("measured", n, "parameter", "", "Floor {i} is instrumented", True,
                            type="Boolean")
             + vector_ports("x", n, "input", "m", "Displacement of floor {i}")

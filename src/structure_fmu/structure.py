@@ -51,6 +51,22 @@ ALPHA_SI = float(np.radians(ALPHA_DEG))  # rad
 
 
 DAMPING_MODELS = ("matrix", "modal")
+
+#: Physical ranges (docs/models.md, "Ranges"): (diagonal, other entries) of M (kg), K (N/m) and
+#: C (N s/m): a floor of 1 kg (a bench model) to 10^4 t (beyond a building's floor), story
+#: stiffnesses of 100 N/m to 1e11 N/m, dashpots up to 1e10 N s/m (critical damping of the
+#: heaviest, stiffest floor is 2e9); the entries' signs beyond the diagonal's are the
+#: definiteness checks' (Structure)
+RANGES = {"M": ((1.0, 1e7), (-1e7, 1e7)), "K": ((1e2, 1e11), (-1e11, 1e11)),
+          "C": ((0.0, 1e10), (-1e10, 1e10))}
+#: a modal damping ratio is a fraction of critical: 0 <= zeta <= 0.99 (>= 1: not a mode)
+ZETA_MAX = 0.99
+#: tendon stiffness (N/m): 1 N/m (a string) to 1e10 (a steel bar of 10 cm2 over 2 cm); > 0,
+#: as the controllers divide by it
+KC_MIN, KC_MAX = 1.0, 1e10
+#: tendon inclination (rad): horizontal to 80 degrees (cos 0.17; at 90 it carries no force
+#: horizontally, and the controllers divide by cos(alpha))
+ALPHA_MAX = math.radians(80.0)
 #: the largest entry of the state matrix (M^-1 K, M^-1 C) the frame takes: Table 5-I's is 6e3;
 #: past 1e100 eigenvalues and matrix exponentials overflow or lose every digit
 A_MAX = 1e100
@@ -291,9 +307,10 @@ def structure_ports() -> list[Port]:
     With :func:`damping_ports`, which the components declare after their other variables (so
     that the value references of the variables declared before them did not move).
     """
-    return (matrix_ports("M", M_SI, "kg", "Mass matrix")
-            + matrix_ports("K", K_SI, "N/m", "Stiffness matrix")
-            + matrix_ports("C", C_SI, "N.s/m", "Damping matrix (used when damping = 'matrix')"))
+    return (matrix_ports("M", M_SI, "kg", "Mass matrix", *RANGES["M"])
+            + matrix_ports("K", K_SI, "N/m", "Stiffness matrix", *RANGES["K"])
+            + matrix_ports("C", C_SI, "N.s/m", "Damping matrix (used when damping = 'matrix')",
+                           *RANGES["C"]))
 
 
 def damping_ports() -> list[Port]:
@@ -303,10 +320,12 @@ def damping_ports() -> list[Port]:
                   type="String")]
             + vector_ports("modal_damping", N_FLOORS, "parameter", "1",
                            "Damping ratio of undamped mode {i}, fraction of critical, 0 <= "
-                           "value < 1 (used when damping = 'modal')", ZETA_TABLE_5_I))
+                           "value < 1 (used when damping = 'modal')", ZETA_TABLE_5_I,
+                           min=0.0, max=ZETA_MAX))
 
 
 def tendon_ports() -> list[Port]:
     """Tendon stiffness and inclination (Table 5-I), shared by ActiveTendon and controllers."""
-    return [Port("kc", "parameter", "N/m", "Tendon stiffness", KC_SI),
-            Port("alpha", "parameter", "rad", "Tendon inclination", ALPHA_SI)]
+    return [Port("kc", "parameter", "N/m", "Tendon stiffness", KC_SI, min=KC_MIN, max=KC_MAX),
+            Port("alpha", "parameter", "rad", "Tendon inclination", ALPHA_SI, min=0.0,
+                 max=ALPHA_MAX)]

@@ -48,9 +48,11 @@ class ActiveTendonCore(Core):
         return tendon_ports() + [
             Port("servo_bandwidth", "parameter", "Hz",
                  "Servo bandwidth of the first-order lag (0: ideal, stroke = command; "
-                 "kinematic actuator only)", 0.0),
-            Port("stroke_limit", "parameter", "m", "Stroke limit |stroke| (0: none)", 0.0),
-            Port("force_limit", "parameter", "N", "Force limit |F| (0: none)", 0.0),
+                 "kinematic actuator only)", 0.0, min=0.0, max=1000.0),
+            Port("stroke_limit", "parameter", "m", "Stroke limit |stroke| (0: none)", 0.0,
+                 min=0.0, max=1.0),
+            Port("force_limit", "parameter", "N", "Force limit |F| (0: none)", 0.0, min=0.0,
+                 max=1e8),
             Port("trip_on_limit", "parameter", "",
                  "A command beyond the stroke limit trips the servo interlock: the FMU asks the "
                  "master to end the simulation there, instead of clipping the command", False,
@@ -119,7 +121,7 @@ class ActiveTendonCore(Core):
                              "'hydraulic' takes its dynamics from servo_gain, valve_gain and the "
                              "oil column: leave servo_bandwidth at 0")
         if self.actuator == "kinematic":
-            changed = [n for n, (_, _, start, _) in PARAMETERS.items()
+            changed = [n for n, (_, _, start, _, _) in PARAMETERS.items()
                        if float(p[n]) != start]
             if float(p["output_step"]) != OUTPUT_STEP:
                 changed.append("output_step")
