@@ -262,3 +262,82 @@ def test_every_help_listed_option_is_walked():
             assert (name, opt) in walked or any(
                 opt in a.option_strings and (name, a.option_strings[0]) in walked
                 for a in sp._actions), (name, opt)
+
+
+# -- generated from the ports' physical ranges (fmu_kit.ports.Port.min / max) ----------------
+#: components of the cores no shipped scenario runs, beside the uncontrolled frame
+EXTRA_CORES = ('extends = "uncontrolled"\n[components.lag]\nfmu = "Delay"\n'
+               '[components.vf]\nfmu = "VelocityFeedback"\n[components.filter6]\nfmu = "Butterworth6"\n')
+
+
+def _range_targets() -> dict[str, tuple[str, str]]:
+    """model -> (scenario, component): the first shipped scenario with a component of each
+    core, else the extra-cores scenario (``{files}``: written by the test)."""
+    from orchestrator.cosim import scenario as sc
+    from orchestrator.cosim.resolve import model_of
+
+    out: dict[str, tuple[str, str]] = {}
+    for name in sc.list_scenarios():
+        for comp_name, comp in sc.load(name, []).components.items():
+            out.setdefault(model_of(comp.fmu), (name, comp_name))
+    for comp_name, model in (("lag", "Delay"), ("vf", "VelocityFeedback"),
+                             ("filter6", "Butterworth6")):
+        out.setdefault(model, ("{files}/extra-cores.toml", comp_name))
+    return out
+
+
+def _just_outside(p) -> list[str]:
+    """The values just outside each end of a port's range, as --set text."""
+    import math
+
+    out = []
+    for end, way in ((p.min, -math.inf), (p.max, math.inf)):
+        if end is not None:
+            out.append(str(int(end) + (1 if way > 0 else -1)) if p.type == "Integer"
+                       else repr(math.nextafter(end, way)))
+    return out
+
+
+def range_cases() -> list[tuple[str, str, str]]:
+    """(scenario, COMPONENT.PARAMETER, value) for every bounded parameter of every core, just
+    outside each end of its range."""
+    from orchestrator.export.models import all_cores
+
+    targets = _range_targets()
+    return [(targets[c.MODEL][0], f"{targets[c.MODEL][1]}.{p.name}", v)
+            for c in all_cores() for p in c.ports()
+            if p.causality == "parameter" and p.bounded for v in _just_outside(p)]
+
+
+RANGE_CASES = range_cases()
+#: parameters the scenario layer takes only beside another (applied before the bad one)
+RANGE_CONTEXT = {"modal_damping": "damping=modal"}
+
+
+def test_every_core_has_range_cases():
+    from orchestrator.export.models import all_cores
+
+    targets = _range_targets()
+    assert {c.MODEL for c in all_cores()} <= set(targets)
+    assert len(RANGE_CASES) > 300
+
+
+def test_out_of_range_parameters_are_one_line_exit_2(capsys, tmp_path, monkeypatch, fmu_dir):
+    """Every bounded parameter of every core, just outside each end of its range, through
+    ``mdof run SCENARIO --set comp.param=value`` (one process, every case): one line naming
+    the parameter, its value and its range, exit 2, no traceback, no output folder."""
+    (tmp_path / "extra-cores.toml").write_text(EXTRA_CORES)
+    monkeypatch.chdir(tmp_path)
+    for scenario, key, value in RANGE_CASES:
+        comp, param = key.split(".", 1)
+        context = [x for base, sets in RANGE_CONTEXT.items() if param.startswith(base)
+                   for x in ("--set", f"{comp}.{sets}")]
+        line = ["run", scenario.format(files=tmp_path), *context, "--set", f"{key}={value}",
+                "--out", str(tmp_path / "out")]
+        code = main(line)
+        cap = capsys.readouterr()
+        err = cap.err.strip()
+        assert code == 2, (line, code, err)
+        assert len(err.splitlines()) == 1 and "Traceback" not in cap.out + cap.err, (line, err)
+        assert f"{key} = " in err and "is outside its range [" in err, (line, err)
+        assert not (tmp_path / "out").exists(), line

@@ -3,7 +3,7 @@
 One text file holds everything a model is to the generic native runtime: the block records of
 :func:`orchestrator.export.native.flatten`, the signal lists, the parameter pool, the constant
 data (record tables, pre-drawn noise), the ports with the values the description was made for
-(and their flags), the parameter rules and the FMI 3 variables. The C reader
+(their flags and physical ranges), the parameter rules and the FMI 3 variables. The C reader
 (``native/mdof_data.c``) is strict: keywords in a fixed order, counts that must match, every
 double as a hexadecimal float (``float.hex``: exact, no locale), every index checked, and a
 CRC-32 of the text before ``end``.
@@ -23,7 +23,7 @@ import numpy as np
 
 from fmu_kit.fmi3_vars import fmi3_variables
 
-FORMAT = 1
+FORMAT = 2  # 2: a port line ends with its range (min max)
 DEFAULT_FILE = "description.txt"
 CAUSALITY = {"parameter": 1, "calculatedParameter": 2, "input": 3, "output": 4}
 TYPES = {"Real": 1, "Integer": 2, "Boolean": 3, "String": 4}
@@ -124,5 +124,7 @@ def _port(ex: Any, p: Any, all_fixed: bool) -> str:
         value, flags = p.start, 0
     sig = ex.flat.signals.get(p.name, -1) if p.causality in ("input", "output") else -1
     shown = quoted(str(value)) if p.type == "String" else hexfloat(float(value))
+    lo = -math.inf if p.min is None else p.min
+    hi = math.inf if p.max is None else p.max
     return (f"port {quoted(p.name)} {CAUSALITY[p.causality]} {TYPES[p.type]} {sig} {flags} "
-            f"{shown}\n")
+            f"{shown} {hexfloat(lo)} {hexfloat(hi)}\n")

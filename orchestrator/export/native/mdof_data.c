@@ -402,8 +402,9 @@ static mdof_model *mdof_parse(const char *text, size_t n, char *err, size_t errl
             || mdof_int(&r, &p->signal, -1, MDOF_MAX_COUNT, "signal")
             || mdof_int(&r, &p->flags, 0, 7, "flags"))
             goto fail;
-        if (p->type == MDOF_STRING ? mdof_string(&r, &p->start_string, "value")
-                                   : mdof_double(&r, &p->start, "value"))
+        if ((p->type == MDOF_STRING ? mdof_string(&r, &p->start_string, "value")
+                                    : mdof_double(&r, &p->start, "value"))
+            || mdof_double(&r, &p->min, "min") || mdof_double(&r, &p->max, "max"))
             goto fail;
     }
     for (i = 0; i < m->n_rules; i++) {

@@ -230,6 +230,12 @@ static int mdof_set_value(mdof_inst *in, int i, double v) {
                  " (or at all)", p->name);
         return MDOF_ERROR;
     }
+    if (!(p->min <= v && v <= p->max) && (p->min > -HUGE_VAL || p->max < HUGE_VAL)) {
+        /* outside a declared range, NaN included */
+        mdof_log(in, MDOF_ERROR, "%s: %s = %.17g is outside its range [%g, %g]",
+                 in->m->identifier, p->name, v, p->min, p->max);
+        return MDOF_ERROR;
+    }
     in->pv[i] = v;
     return MDOF_OK;
 }

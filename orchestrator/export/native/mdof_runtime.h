@@ -20,7 +20,7 @@ enum { MDOF_OK = 0, MDOF_WARNING = 1, MDOF_DISCARD = 2, MDOF_ERROR = 3 };
 #define MDOF_NO_NEGATIVE 4  /* a negative value is refused by the core */
 
 /* the format version of the description file (mdof_data.c) */
-#define MDOF_FORMAT 1
+#define MDOF_FORMAT 2
 /* the FMU's own description: a file of its resources folder */
 #define MDOF_DEFAULT_FILE "description.txt"
 
@@ -47,6 +47,7 @@ typedef struct {
     double start;        /* the value the description was made for (not String) */
     char *start_string;  /* String parameters */
     int flags;
+    double min, max;     /* the physical range (-inf, inf: none); a parameter outside is refused */
 } mdof_port;
 
 typedef struct {
