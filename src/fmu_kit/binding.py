@@ -51,6 +51,7 @@ class CoreBinding:
         self._calc = [i for i, p in enumerate(ports) if p.causality == "calculatedParameter"]
         self._is_input = [p.causality == "input" for p in ports]
         self._ranged = {i: p for i, p in enumerate(ports) if p.bounded}
+        self._set_refused = 0  # a value outside its range was set (read once by the C shims)
         self._in = _span([i for i, p in enumerate(ports) if p.causality == "input"])
         self._out = _span([i for i, p in enumerate(ports) if p.causality == "output"])
         self._core: Core | None = None
@@ -132,12 +133,22 @@ class CoreBinding:
                 return
             raise ValueError(f"{name} is not an input: it cannot be set after initialization")
 
-    def _check_range(self, pos: int, value: Any) -> None:
-        """A value outside its port's range is refused where it is set (ValueError)."""
+    def _check_range(self, pos: int, value: Any, log: Callable[[str], None]) -> None:
+        """A value outside its port's range is refused where it is set: one error line, and
+        :attr:`_set_refused`, which the C shim in front of pythonfmu reads to return
+        fmi2Error / fmi3Error from that set call (an exception here would be pythonfmu's
+        fmi2Fatal, which leaves the instance unusable). The value is kept: a host that goes
+        on anyway is refused at the end of initialization (the core checks it again)."""
         p = self._ranged.get(pos)
         msg = p.range_error(value) if p is not None else None
         if msg:
-            raise ValueError(f"{self.CORE.MODEL}: {msg}")
+            log(f"{self.CORE.MODEL}: {msg}")
+            self._set_refused = 1
+
+    def _take_set_refused(self) -> int:
+        """1 if a set was refused since the last call (the shims' hidden reference)."""
+        out, self._set_refused = self._set_refused, 0
+        return out
 
     def _changed(self) -> None:
         """Values were set: inputs and outputs are stale."""

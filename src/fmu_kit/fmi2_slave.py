@@ -19,7 +19,10 @@ rest to the C shim in front of pythonfmu (``orchestrator/export/c/fmi2_shim.c``)
 :data:`VR_VERDICT` (Integer: 0 ok, 1 the core asked to terminate, 2 the core refused the step)
 and :data:`VR_LAST_TIME` (Real: the time the core reached). The shim turns a Discard with
 verdict 2 into ``fmi2Error`` and answers ``fmi2GetBooleanStatus(fmi2Terminated)`` and
-``fmi2GetRealStatus(fmi2LastSuccessfulTime)`` from them.
+``fmi2GetRealStatus(fmi2LastSuccessfulTime)`` from them. A third, :data:`VR_SET_REFUSED`
+(Integer, cleared when read), says that a value set before the end of initialization was
+outside its port's range: the shim then returns ``fmi2Error`` from that ``fmi2SetReal`` /
+``fmi2SetInteger``.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from .own_code import check_own_code
 #: hidden value references read by the C shim (keep equal to fmi2_shim.c)
 VR_VERDICT = 0x7FFFFF00
 VR_LAST_TIME = 0x7FFFFF01
+VR_SET_REFUSED = 0x7FFFFF02
 
 
 class CoreSlave(CoreBinding, _PythonFmuSlave):
@@ -75,7 +79,8 @@ class CoreSlave(CoreBinding, _PythonFmuSlave):
     def _hidden(self, vrs: list[int]) -> list[Any]:
         """Values of the hidden status references (see the module docstring)."""
         table = {VR_VERDICT: self._verdict, VR_LAST_TIME: self._last_time}
-        return [table[i] if i in table else self._vals[i] for i in vrs]
+        return [self._take_set_refused() if i == VR_SET_REFUSED else
+                table[i] if i in table else self._vals[i] for i in vrs]
 
     # -- values -------------------------------------------------------------------------
     def _get(self, vrs: list[int]) -> list[Any]:
@@ -93,7 +98,7 @@ class CoreSlave(CoreBinding, _PythonFmuSlave):
             if not is_input[vr]:
                 if made:
                     self._check_settable(vr, self._names[vr])  # raises
-                self._check_range(vr, v)  # raises
+                self._check_range(vr, v, self._log_error)
         vals = self._vals
         for vr, v in zip(vrs, values, strict=True):
             vals[vr] = v

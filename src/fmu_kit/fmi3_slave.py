@@ -33,6 +33,9 @@ from .fmi3_vars import FMI3_TYPE, fmi3_variables
 from .own_code import check_own_code
 
 _REGISTERED: set[str] = set()
+#: hidden value reference read by the FMI 3 C shim (keep equal to fmi3_shim.c): 1 if a value
+#: set since the last read was outside its port's range (fmu_kit.binding)
+VR_SET_REFUSED = 0x7FFFFF02
 
 
 def _finalize_early(resources: str | None, model: str) -> None:
@@ -134,6 +137,8 @@ class CoreSlave3(CoreBinding, _PythonFmu3Slave):
             if self._dirty:
                 self._refresh()
             vals, slots, out = self._vals, self._slots, []
+            if typ == "Int32" and VR_SET_REFUSED in vrs:
+                return [self._take_set_refused()]
             for vr in vrs:
                 t, idx = slots[vr]
                 if t != typ:
@@ -155,7 +160,7 @@ class CoreSlave3(CoreBinding, _PythonFmu3Slave):
                     raise TypeError(f"{self._var_names[vr]} (vr {vr}) cannot be set as {typ}")
                 self._check_settable(idx[0], self._var_names[vr])
                 for i, v in zip(idx, values[k:k + len(idx)], strict=False):
-                    self._check_range(i, v)
+                    self._check_range(i, v, self._log_error)
                 for i in idx:
                     vals[i] = values[k]
                     k += 1

@@ -40,9 +40,7 @@
     X(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0,         \
                             fmi2Boolean sd, fmi2Real t1), (c, td, tol, t0, sd, t1))            \
     X(fmi2EnterInitializationMode, (fmi2Component c), (c))                                     \
-    X(fmi2ExitInitializationMode, (fmi2Component c), (c))                                      \
     X(fmi2Terminate, (fmi2Component c), (c))                                                   \
-    X(fmi2Reset, (fmi2Component c), (c))                                                       \
     X(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]),    \
       (c, vr, n, v))                                                                           \
     X(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n,               \
@@ -51,10 +49,6 @@
                        fmi2Boolean v[]), (c, vr, n, v))                                        \
     X(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]), \
       (c, vr, n, v))                                                                           \
-    X(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n,                  \
-                    const fmi2Real v[]), (c, vr, n, v))                                        \
-    X(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n,               \
-                       const fmi2Integer v[]), (c, vr, n, v))                                  \
     X(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n,               \
                        const fmi2Boolean v[]), (c, vr, n, v))                                  \
     X(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n,                \
@@ -82,11 +76,15 @@
     X(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (c, k, v)) \
     X(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (c, k, v))
 
-/* The functions the shim answers itself (STATUS below), calling pythonfmu's. */
+/* The functions the shim answers itself (STATUS and RANGES below), calling pythonfmu's. */
 #define OWN(X)                                                                                 \
     X(fmi2DoStep, , )                                                                          \
     X(fmi2GetRealStatus, , )                                                                   \
-    X(fmi2GetBooleanStatus, , )
+    X(fmi2GetBooleanStatus, , )                                                                \
+    X(fmi2SetReal, , )                                                                         \
+    X(fmi2SetInteger, , )                                                                      \
+    X(fmi2ExitInitializationMode, , )                                                          \
+    X(fmi2Reset, , )
 
 /* pythonfmu's functions */
 static struct {
@@ -148,12 +146,15 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
         return NULL;
     }
     ensure_thread();
-    return P.fmi2Instantiate(name, type, guid, uri, functions, visible, loggingOn);
+    fmi2Component c = P.fmi2Instantiate(name, type, guid, uri, functions, visible, loggingOn);
+    configuring_set(c, 1);
+    return c;
 }
 
 void fmi2FreeInstance(fmi2Component c) {
     if (!loaded) return;
     ensure_thread();
+    configuring_set(c, 0);
     P.fmi2FreeInstance(c);
 }
 
@@ -189,6 +190,46 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     fmi2Status st = P.fmi2DoStep(c, t, h, noSetPrior);
     if (st == fmi2Discard && verdict(c) == 2) return fmi2Error; /* a refusal is an error */
     return st;
+}
+
+/* RANGES: a parameter set outside its port's range (before the end of initialization) is   */
+/* logged by the adapter, which cannot fail the call itself (an exception is pythonfmu's      */
+/* fmi2Fatal, after which the instance is unusable): the shim asks it and returns fmi2Error.  */
+
+static fmi2Status refused_set(fmi2Component c, fmi2Status st) {
+    const fmi2ValueReference vr = VR_SET_REFUSED;
+    fmi2Integer v = 0;
+    if (st != fmi2OK || !is_configuring(c)) return st;
+    return P.fmi2GetInteger(c, &vr, 1, &v) == fmi2OK && v ? fmi2Error : st;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                       const fmi2Real v[]) {
+    if (!loaded) return fmi2Error;
+    ensure_thread();
+    return refused_set(c, P.fmi2SetReal(c, vr, n, v));
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n,
+                          const fmi2Integer v[]) {
+    if (!loaded) return fmi2Error;
+    ensure_thread();
+    return refused_set(c, P.fmi2SetInteger(c, vr, n, v));
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    if (!loaded) return fmi2Error;
+    ensure_thread();
+    fmi2Status st = P.fmi2ExitInitializationMode(c);
+    if (st <= fmi2Warning) configuring_set(c, 0);
+    return st;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    if (!loaded) return fmi2Error;
+    ensure_thread();
+    configuring_set(c, 1);
+    return P.fmi2Reset(c);
 }
 
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v) {

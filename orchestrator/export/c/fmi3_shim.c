@@ -33,10 +33,8 @@
        fmi3Float64 tolerance, fmi3Float64 startTime, fmi3Boolean stopTimeDefined,                  \
        fmi3Float64 stopTime),                                                                      \
       (c, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime))                      \
-    X(fmi3ExitInitializationMode, (fmi3Instance c), (c))                                           \
     X(fmi3EnterEventMode, (fmi3Instance c), (c))                                                   \
     X(fmi3Terminate, (fmi3Instance c), (c))                                                        \
-    X(fmi3Reset, (fmi3Instance c), (c))                                                            \
     X(fmi3GetFloat32, (fmi3Instance c, const fmi3ValueReference valueReferences[],                 \
        size_t nValueReferences, fmi3Float32 values[], size_t nValues),                             \
       (c, valueReferences, nValueReferences, values, nValues))                                     \
@@ -82,9 +80,6 @@
     X(fmi3SetFloat32, (fmi3Instance c, const fmi3ValueReference valueReferences[],                 \
        size_t nValueReferences, const fmi3Float32 values[], size_t nValues),                       \
       (c, valueReferences, nValueReferences, values, nValues))                                     \
-    X(fmi3SetFloat64, (fmi3Instance c, const fmi3ValueReference valueReferences[],                 \
-       size_t nValueReferences, const fmi3Float64 values[], size_t nValues),                       \
-      (c, valueReferences, nValueReferences, values, nValues))                                     \
     X(fmi3SetInt8, (fmi3Instance c, const fmi3ValueReference valueReferences[],                    \
        size_t nValueReferences, const fmi3Int8 values[], size_t nValues),                          \
       (c, valueReferences, nValueReferences, values, nValues))                                     \
@@ -96,9 +91,6 @@
       (c, valueReferences, nValueReferences, values, nValues))                                     \
     X(fmi3SetUInt16, (fmi3Instance c, const fmi3ValueReference valueReferences[],                  \
        size_t nValueReferences, const fmi3UInt16 values[], size_t nValues),                        \
-      (c, valueReferences, nValueReferences, values, nValues))                                     \
-    X(fmi3SetInt32, (fmi3Instance c, const fmi3ValueReference valueReferences[],                   \
-       size_t nValueReferences, const fmi3Int32 values[], size_t nValues),                         \
       (c, valueReferences, nValueReferences, values, nValues))                                     \
     X(fmi3SetUInt32, (fmi3Instance c, const fmi3ValueReference valueReferences[],                  \
        size_t nValueReferences, const fmi3UInt32 values[], size_t nValues),                        \
@@ -212,10 +204,18 @@
     X(fmi3ActivateModelPartition, (fmi3Instance c, fmi3ValueReference clockReference,              \
        fmi3Float64 activationTime), (c, clockReference, activationTime))
 
+/* The functions the shim answers itself (RANGES below), calling pythonfmu3's. */
+#define OWN(X)                                                                                    \
+    X(fmi3SetFloat64, , )                                                                         \
+    X(fmi3SetInt32, , )                                                                           \
+    X(fmi3ExitInitializationMode, , )                                                             \
+    X(fmi3Reset, , )
+
 /* pythonfmu3's functions */
 static struct {
 #define FIELD(name, params, args) name##TYPE *name;
     FORWARDED(FIELD)
+    OWN(FIELD)
 #undef FIELD
     fmi3InstantiateModelExchangeTYPE *fmi3InstantiateModelExchange;
     fmi3InstantiateCoSimulationTYPE *fmi3InstantiateCoSimulation;
@@ -235,6 +235,7 @@ static int load_pythonfmu(char *err, size_t en) {
         return -1;                                                                                \
     }
     FORWARDED(LOAD)
+    OWN(LOAD)
     LOAD(fmi3InstantiateModelExchange, , )
     LOAD(fmi3InstantiateCoSimulation, , )
     LOAD(fmi3InstantiateScheduledExecution, , )
@@ -286,9 +287,11 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
                                          fmi3InstanceEnvironment env, fmi3LogMessageCallback log,
                                          fmi3IntermediateUpdateCallback update) {
     if (ready(name, resources, env, log)) return NULL;
-    return P.fmi3InstantiateCoSimulation(name, token, resources, visible, loggingOn,
-                                         eventModeUsed, earlyReturnAllowed, required, nRequired,
-                                         env, log, update);
+    fmi3Instance c = P.fmi3InstantiateCoSimulation(name, token, resources, visible, loggingOn,
+                                                   eventModeUsed, earlyReturnAllowed, required,
+                                                   nRequired, env, log, update);
+    configuring_set(c, 1);
+    return c;
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String name, fmi3String token,
@@ -306,7 +309,47 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String name, fmi3String token
 void fmi3FreeInstance(fmi3Instance c) {
     if (!loaded) return;
     ensure_thread();
+    configuring_set(c, 0);
     P.fmi3FreeInstance(c);
+}
+
+/* RANGES: a parameter set outside its port's range (before the end of initialization) is
+ * logged by the adapter, which cannot fail the call itself (an exception is pythonfmu3's
+ * fmi3Fatal): the shim asks it (VR_SET_REFUSED, python_embed.h) and returns fmi3Error. */
+static fmi3Status refused_set(fmi3Instance c, fmi3Status st) {
+    const fmi3ValueReference vr = VR_SET_REFUSED;
+    fmi3Int32 v = 0;
+    if (st != fmi3OK || !is_configuring(c)) return st;
+    return P.fmi3GetInt32(c, &vr, 1, &v, 1) == fmi3OK && v ? fmi3Error : st;
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+                          const fmi3Float64 values[], size_t n) {
+    if (!loaded) return fmi3Error;
+    ensure_thread();
+    return refused_set(c, P.fmi3SetFloat64(c, vr, nvr, values, n));
+}
+
+fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
+                        const fmi3Int32 values[], size_t n) {
+    if (!loaded) return fmi3Error;
+    ensure_thread();
+    return refused_set(c, P.fmi3SetInt32(c, vr, nvr, values, n));
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
+    if (!loaded) return fmi3Error;
+    ensure_thread();
+    fmi3Status st = P.fmi3ExitInitializationMode(c);
+    if (st <= fmi3Warning) configuring_set(c, 0);
+    return st;
+}
+
+fmi3Status fmi3Reset(fmi3Instance c) {
+    if (!loaded) return fmi3Error;
+    ensure_thread();
+    configuring_set(c, 1);
+    return P.fmi3Reset(c);
 }
 
 #define DEFINE(name, params, args)                                                               \

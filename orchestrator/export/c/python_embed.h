@@ -54,6 +54,51 @@ typedef struct {
 static ThreadSlot init_thread_slot; /* marks the thread that initialized Python (keeps its own) */
 
 /* ---------------------------------------------------------------------------------------- */
+/* Instances before the end of their initialization (instantiated or reset): the only time a  */
+/* parameter can be set, so the only time a set may be refused for its range. The shims ask  */
+/* the adapter (src/fmu_kit/binding.py, _set_refused) after a set on these only, so a set of  */
+/* inputs while stepping costs nothing more.                                                  */
+
+static pthread_mutex_t configuring_lock = PTHREAD_MUTEX_INITIALIZER;
+static void **configuring;
+static size_t n_configuring, cap_configuring;
+
+static void configuring_set(void *c, int on) {
+    size_t i;
+    if (!c) return;
+    pthread_mutex_lock(&configuring_lock);
+    for (i = 0; i < n_configuring && configuring[i] != c; i++) {}
+    if (!on && i < n_configuring) {
+        configuring[i] = configuring[--n_configuring];
+    } else if (on && i == n_configuring) {
+        if (n_configuring == cap_configuring) {
+            size_t cap = cap_configuring ? 2 * cap_configuring : 16;
+            void **grown = realloc(configuring, cap * sizeof *grown);
+            if (grown) {
+                configuring = grown;
+                cap_configuring = cap;
+            }
+        }
+        if (n_configuring < cap_configuring) configuring[n_configuring++] = c;
+    }
+    pthread_mutex_unlock(&configuring_lock);
+}
+
+static int is_configuring(void *c) {
+    size_t i;
+    int found = 0;
+    if (!n_configuring) return 0; /* stepping: no lock, nothing to ask */
+    pthread_mutex_lock(&configuring_lock);
+    for (i = 0; i < n_configuring && !found; i++) found = configuring[i] == c;
+    pthread_mutex_unlock(&configuring_lock);
+    return found;
+}
+
+/* hidden value reference of the adapters: 1 if a value set since the last read was outside its
+ * port's range (keep equal to VR_SET_REFUSED in fmi2_slave.py and fmi3_slave.py) */
+#define VR_SET_REFUSED 0x7FFFFF02u
+
+/* ---------------------------------------------------------------------------------------- */
 /* One Python thread state per host thread, while the shim owns the interpreter.             */
 
 static void thread_exit(void *p) {
