@@ -60,7 +60,8 @@ def test_toml_syntax_error(capsys, tmp_path):
 @pytest.mark.parametrize("edit, fragments", [
     (lambda s: s.replace('to = "frame.ag"', 'to = "nope.ag"'), ["unknown component 'nope'"]),
     (lambda s: s.replace('to = "frame.ag"', 'to = "frame.zz"'), ["frame", "no variable 'zz'"]),
-    (lambda s: s + '\n[components.frame.parameters]\n"Q[1,1]" = 1.0\n', ["no variable 'Q[1,1]'"]),
+    (lambda s: s + '\n[components.frame.parameters]\n"Q[1,1]" = 1.0\n',
+     ["frame.Q[1,1]: frame (Frame) has no parameter 'Q[1,1]'"]),
     (lambda s: s.replace('fmu = "Frame"', 'fmu = "Framee"'), ["unknown FMU 'Framee'"]),
     (lambda s: s.replace('to = "frame.ag"', 'to = "frame.x[1]"'),
      ["frame.x[1] is a output", "output connected to an output"]),
@@ -276,10 +277,14 @@ def test_time_grid_is_checked_before_the_run(capsys, tmp_path, edit, fragments):
 @pytest.mark.parametrize("override, fragments", [
     ("ground.scale=nan", ["ground.scale = nan: a parameter must be a finite number"]),
     ("ground.scale=inf", ["a parameter must be a finite number"]),
-    ("ground.wn_seed=4294967296", ["an FMI Integer is 32 bits"]),
-    ("ground.wn_seed=-2147483649", ["an FMI Integer is 32 bits"]),
-    ("frame.K[1,1]=-1e9", ["K (stiffness) must be positive definite"]),
-    ("frame.C[1,1]=-1e9", ["C (damping) must be positive semi-definite"]),
+    # beyond an FMI Integer: refused by the port's range, before the FMU's 32 bits
+    ("ground.wn_seed=4294967296", ["ground.wn_seed = 4294967296 is outside its range "
+                                   "[0, 2147483647]"]),
+    ("ground.wn_seed=-2147483649", ["ground.wn_seed = -2147483649 is outside its range"]),
+    ("frame.K[1,1]=-1e9", ["frame.K[1,1] = -1000000000.0 is outside its range [100, 1e+11] N/m"]),
+    # inside the entries' ranges, but not a stiffness or a damping matrix
+    ("frame.K[1,1]=100", ["K (stiffness) must be positive definite"]),
+    ("frame.C[1,1]=0", ["C (damping) must be positive semi-definite"]),
 ])
 def test_values_the_fmu_cannot_hold_are_refused(capsys, override, fragments):
     expect_error(capsys, ["uncontrolled", "--set", override, "--set", "experiment.stop=0.1"],
@@ -287,8 +292,8 @@ def test_values_the_fmu_cannot_hold_are_refused(capsys, override, fragments):
 
 
 @pytest.mark.parametrize("override, fragment", [
-    ("ground.wn_duration=0", "wn_duration) must be > 0 s"),
-    ("ground.wn_dt=0", "wn_dt) must be > 0 s"),
+    ("ground.wn_duration=0", "ground.wn_duration = 0 is outside its range [0.01, 600] s"),
+    ("ground.wn_dt=0", "ground.wn_dt = 0 is outside its range [0.0001, 0.1] s"),
 ])
 def test_white_noise_settings_are_validated(capsys, override, fragment):
     expect_error(capsys, ["uncontrolled-whitenoise", "--set", override], fragment)

@@ -142,9 +142,10 @@ def test_white_noise_gets_the_same_filter():
 
 
 @pytest.mark.parametrize("params, words", [
-    ({"table_order": -1}, "0 <= table_order <= 10"),
-    ({"table_order": 11}, "0 <= table_order <= 10"),
-    ({"table_order": 2, "table_cutoff": 0.0}, "must be > 0 Hz"),
+    ({"table_order": -1}, r"table_order = -1 is outside its range \[0, 10\]"),
+    ({"table_order": 11}, r"table_order = 11 is outside its range \[0, 10\]"),
+    ({"table_order": 2, "table_cutoff": 0.0}, r"table_cutoff = 0.0 is outside its range \[0.1, "
+     r"500\] Hz"),
     ({"table_cutoff": 8.0}, "no effect with table_order = 0"),
 ])
 def test_refusals(params, words):

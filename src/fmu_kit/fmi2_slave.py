@@ -84,8 +84,8 @@ class CoreSlave(CoreBinding, _PythonFmuSlave):
 
     # -- values -------------------------------------------------------------------------
     def _get(self, vrs: list[int]) -> list[Any]:
-        if self._dirty:
-            self._refresh()
+        if self._dirty and (not vrs or vrs[0] != VR_SET_REFUSED):  # the shim's question: no
+            self._refresh()  # core is made for it (in initialization mode a read makes it)
         vals = self._vals
         try:
             return [vals[i] for i in vrs]

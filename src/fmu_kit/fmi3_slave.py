@@ -134,11 +134,11 @@ class CoreSlave3(CoreBinding, _PythonFmu3Slave):
     # -- values -------------------------------------------------------------------------
     def _getter(typ: str):  # noqa: N805  (a method factory evaluated in the class body)
         def get(self, vrs: list[int]) -> list[Any]:
+            if typ == "Int32" and VR_SET_REFUSED in vrs:  # the shim's question (no refresh:
+                return [self._take_set_refused()]  # a read in initialization makes the core)
             if self._dirty:
                 self._refresh()
             vals, slots, out = self._vals, self._slots, []
-            if typ == "Int32" and VR_SET_REFUSED in vrs:
-                return [self._take_set_refused()]
             for vr in vrs:
                 t, idx = slots[vr]
                 if t != typ:
