@@ -199,7 +199,8 @@ def _refused(capsys, args: list[str], match: str) -> None:
 
 
 @pytest.mark.parametrize("fit, sets, match", [
-    ("frame.modal_damping[2]=0.001:1.5", ["frame.damping=modal"], "must satisfy 0 <= modal_damping"),
+    ("frame.modal_damping[2]=0.001:1.5", ["frame.damping=modal"],
+     "modal_damping[2] = 1.5 is outside its range [0, 0.99]"),
     ("frame.modal_damping[2]=0.01:0.001", ["frame.damping=modal"], "LO must be < HI"),
     ("frame.modal_damping[2]=0.01:0.01", ["frame.damping=modal"], "LO must be < HI"),
     ("frame.modal_damping[2]=0.001:0.1", [], "also set damping = 'modal'"),

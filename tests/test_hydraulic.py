@@ -35,8 +35,11 @@ from structure_fmu.tendon import ActiveTendonCore
 
 CA = math.cos(ALPHA_SI)
 KT = 4.0 * KC_SI
-STIFF = ["tendon.actuator=hydraulic", f"tendon.servo_gain={SERVO_GAIN * 1e3!r}",
-         f"tendon.bulk_modulus={BULK_MODULUS * 1e3!r}", "tendon.leakage=0"]
+# loop gain k_q k_p / A x 1000 (servo gain x 500, valve flow x 2) and oil stiffness 2 beta A^2 / V
+# x 1000 (chamber volume / 1000), inside every parameter's physical range (docs/models.md)
+STIFF = ["tendon.actuator=hydraulic", f"tendon.servo_gain={SERVO_GAIN * 500!r}",
+         f"tendon.valve_gain={VALVE_GAIN * 2!r}", f"tendon.oil_volume={VOLUME / 1e3!r}",
+         "tendon.leakage=0"]
 CMD = "controller.u -> tendon.stroke_cmd"
 
 

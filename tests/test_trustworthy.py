@@ -366,12 +366,13 @@ def test_the_public_api_refuses_malformed_arguments_in_one_line(tmp_path, fmu_di
 def test_run_and_analyze_refuse_an_uncomputable_frame_with_the_same_rule(capsys, tmp_path,
                                                                          fmu_dir, value):
     """Finite but huge matrices (was: an internal LinAlgError, exit 3, from run's preflight):
-    the frame core refuses them in one line, for the run and the analysis alike."""
-    rule = "beyond 1e+100 the modes and the exact discretization are not computable"
+    refused in one line by the entry's physical range, for the run and the analysis alike;
+    the core's own rule (beyond 1e100) stays for a Structure made directly."""
+    rule = "is outside its range ["
     run = _one_line(capsys, ["run", "uncontrolled", "--set", value, "--set", "experiment.stop=0.1",
                              "--out", str(tmp_path / "o"), "--no-progress"])
     ana = _one_line(capsys, ["analyze", "uncontrolled", "--set", value])
-    assert rule in run and rule in ana
+    assert rule in run and run == ana
     with pytest.raises(ValueError, match="beyond 1e"):
         Structure(C=np.diag([1e300, 1.0, 1.0]))
 
@@ -396,9 +397,10 @@ def test_time_grids_no_run_can_take_are_refused(capsys, value, fragment):
     (["study", "ioc", "--native", "--set", "frame.nope=1"],
      "--set frame.nope=1: ioc-open-35ms: frame.nope: frame (Frame) has no parameter 'nope'"),
     # the probe runs the build the study will run (native here), and the pythonfmu one
-    (["study", "ioc", "--set", "controller.beta=-3"], "Q_over_R and beta must be >= 0"),
+    (["study", "ioc", "--set", "controller.beta=-3"],
+     "controller.beta = -3 is outside its range [0, 100]"),
     (["study", "ioc", "--fmus", "pythonfmu", "--set", "controller.beta=-3"],
-     "Q_over_R and beta must be >= 0"),
+     "controller.beta = -3 is outside its range [0, 100]"),
 ])
 def test_options_a_mode_would_ignore_are_refused(capsys, tmp_path, monkeypatch, fmu_dir, argv,
                                                  fragment):
