@@ -223,7 +223,7 @@ class NonlinearFrameCore(Core):
             structure_ports()
             + vector_ports("yield_drift", n, "parameter", "m",
                            "Yield drift of story {i}'s hysteretic spring", YIELD_DRIFT,
-                           min=1e-5, max=1.0)
+                           min=1e-4, max=1.0)
             + vector_ports("post_yield_ratio", n, "parameter", "1", "Post-yield stiffness of "
                            "story {i}'s spring over its initial stiffness, 0 < b < 1",
                            POST_YIELD_RATIO, min=1e-3, max=0.99)
