@@ -25,6 +25,7 @@ def test_info_lists_variables_with_units(fmu_dir):
     assert r.returncode == 0, r.stderr
     line = next(ln for ln in r.stdout.splitlines() if ln.startswith("K[1,2]"))
     assert "parameter" in line and "N/m" in line and "Stiffness" in line
+    assert "[-1e+11, 1e+11]" in line  # its range (FMI min / max)
     assert any(ln.startswith("a[3]") and "output" in ln and "m/s2" in ln
                for ln in r.stdout.splitlines())
 

@@ -186,11 +186,14 @@ def _info(p: argparse.ArgumentParser):
         if de:
             print(f"Experiment start {de.startTime}, stop {de.stopTime}, step {de.stepSize}")
         print(f"\n{'name':<22} {'causality':<20} {'type':<8} {'unit':<7} {'start':>14}  "
-              "description")
+              f"{'range':<22} description")
         for v in md.modelVariables:
             start = "" if v.start is None else str(v.start)
+            lo, hi = ("-inf" if v.min is None else f"{float(v.min):g}",
+                      "inf" if v.max is None else f"{float(v.max):g}")
+            shown = "" if v.min is None and v.max is None else f"[{lo}, {hi}]"  # FMI min / max
             print(f"{v.name:<22} {v.causality:<20} {v.type:<8} {v.unit or '':<7} "
-                  f"{start:>14}  {v.description or ''}")
+                  f"{start:>14}  {shown:<22} {v.description or ''}")
         return 0
 
     return run
