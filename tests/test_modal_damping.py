@@ -227,9 +227,11 @@ def test_scenario_refuses_modal_damping_reaching_a_controller_without_the_select
 @pytest.mark.parametrize("params, words", [
     ({"damping": "modal", "C[1,1]": 2 * C_SI[0, 0]}, "cannot be combined with a C[i,j]"),
     ({"modal_damping[1]": 0.05}, "damping = 'matrix'"),
-    ({"damping": "modal", "modal_damping[1]": -0.01}, "0 <= modal_damping[i] < 1"),
-    ({"damping": "modal", "modal_damping[3]": 1.0}, "0 <= modal_damping[i] < 1"),
-    ({"damping": "modal", "modal_damping[2]": float("nan")}, "0 <= modal_damping[i] < 1"),
+    # the ports' range (0 <= zeta <= 0.99), before the rule 0 <= zeta < 1 of the damping model
+    ({"damping": "modal", "modal_damping[1]": -0.01}, "modal_damping[1] = -0.01 is outside"),
+    ({"damping": "modal", "modal_damping[3]": 1.0}, "modal_damping[3] = 1.0 is outside its range "
+     "[0, 0.99]"),
+    ({"damping": "modal", "modal_damping[2]": float("nan")}, "modal_damping[2] = nan is outside"),
     ({"damping": "Modal"}, "expected one of"),
 ])
 def test_core_refuses(params, words):
@@ -243,7 +245,7 @@ def test_master_reports_an_invalid_ratio_in_one_line():
         orchestrator.run("uncontrolled", ["frame.damping=modal", "frame.modal_damping[1]=1.5",
                                           "experiment.stop=0.01"])
     msg = str(exc.value)
-    assert "modal_damping[1] = 1.5" in msg and "0 <= modal_damping[i] < 1" in msg
+    assert msg.endswith("modal_damping[1] = 1.5 is outside its range [0, 0.99]"), msg
     assert "\n" not in msg
 
 

@@ -203,26 +203,21 @@ static fmi2Status refused_set(fmi2Component c, fmi2Status st) {
     return P.fmi2GetInteger(c, &vr, 1, &v) == fmi2OK && v ? fmi2Error : st;
 }
 
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                       const fmi2Real v[]) {
-    if (!loaded) return fmi2Error;
-    ensure_thread();
-    return refused_set(c, P.fmi2SetReal(c, vr, n, v));
-}
+#define REFUSABLE(name, type)                                                                  \
+    fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t n, const type v[]) { \
+        if (!loaded) return fmi2Error;                                                         \
+        ensure_thread();                                                                       \
+        return refused_set(c, P.name(c, vr, n, v));                                            \
+    }
+REFUSABLE(fmi2SetReal, fmi2Real)
+REFUSABLE(fmi2SetInteger, fmi2Integer)
+#undef REFUSABLE
 
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n,
-                          const fmi2Integer v[]) {
-    if (!loaded) return fmi2Error;
-    ensure_thread();
-    return refused_set(c, P.fmi2SetInteger(c, vr, n, v));
-}
-
+/* the end of initialization, or a reset, moves an instance out of or into configuring */
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     if (!loaded) return fmi2Error;
     ensure_thread();
-    fmi2Status st = P.fmi2ExitInitializationMode(c);
-    if (st <= fmi2Warning) configuring_set(c, 0);
-    return st;
+    return (fmi2Status)initialized(c, P.fmi2ExitInitializationMode(c));
 }
 
 fmi2Status fmi2Reset(fmi2Component c) {

@@ -323,33 +323,29 @@ static fmi3Status refused_set(fmi3Instance c, fmi3Status st) {
     return P.fmi3GetInt32(c, &vr, 1, &v, 1) == fmi3OK && v ? fmi3Error : st;
 }
 
-fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Float64 values[], size_t n) {
-    if (!loaded) return fmi3Error;
-    ensure_thread();
-    return refused_set(c, P.fmi3SetFloat64(c, vr, nvr, values, n));
-}
+#define REFUSABLE(name, type)                                                                     \
+    fmi3Status name(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,                    \
+                    const type values[], size_t n) {                                              \
+        if (!loaded) return fmi3Error;                                                            \
+        ensure_thread();                                                                          \
+        return refused_set(c, P.name(c, vr, nvr, values, n));                                     \
+    }
+REFUSABLE(fmi3SetFloat64, fmi3Float64)
+REFUSABLE(fmi3SetInt32, fmi3Int32)
+#undef REFUSABLE
 
-fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr,
-                        const fmi3Int32 values[], size_t n) {
-    if (!loaded) return fmi3Error;
-    ensure_thread();
-    return refused_set(c, P.fmi3SetInt32(c, vr, nvr, values, n));
-}
-
-fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
-    if (!loaded) return fmi3Error;
-    ensure_thread();
-    fmi3Status st = P.fmi3ExitInitializationMode(c);
-    if (st <= fmi3Warning) configuring_set(c, 0);
-    return st;
-}
-
+/* a reset, or the end of initialization, moves an instance into or out of configuring */
 fmi3Status fmi3Reset(fmi3Instance c) {
     if (!loaded) return fmi3Error;
     ensure_thread();
     configuring_set(c, 1);
     return P.fmi3Reset(c);
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
+    if (!loaded) return fmi3Error;
+    ensure_thread();
+    return (fmi3Status)initialized(c, P.fmi3ExitInitializationMode(c));
 }
 
 #define DEFINE(name, params, args)                                                               \

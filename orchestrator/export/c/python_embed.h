@@ -94,6 +94,12 @@ static int is_configuring(void *c) {
     return found;
 }
 
+/* after fmi2/fmi3ExitInitializationMode: ok or warning (0, 1 in both standards) ends it */
+static int initialized(void *c, int status) {
+    if (status <= 1) configuring_set(c, 0);
+    return status;
+}
+
 /* hidden value reference of the adapters: 1 if a value set since the last read was outside its
  * port's range (keep equal to VR_SET_REFUSED in fmi2_slave.py and fmi3_slave.py) */
 #define VR_SET_REFUSED 0x7FFFFF02u
