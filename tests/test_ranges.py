@@ -156,22 +156,24 @@ def test_native_fmu_refuses_a_parameter_outside_its_range_at_set_real(tmp_path, 
     linux = {k: v for k, v in native.compilers().items() if k == "linux64"}
     monkeypatch.setattr(native, "compilers", lambda: linux)  # this test needs linux64 only
     core = core_by_model("ActiveTendon")
-    out2, _ = native.build_native(native.make_export(core), tmp_path / "ActiveTendon.fmu",
-                                  tmp_path / "fmi3" / "ActiveTendon.fmu")
-    assert validate_fmu(str(out2)) == []
+    out2, out3 = native.build_native(native.make_export(core), tmp_path / "ActiveTendon.fmu",
+                                     tmp_path / "fmi3" / "ActiveTendon.fmu")
+    assert validate_fmu(str(out2)) == [] and validate_fmu(str(out3)) == []
     with zipfile.ZipFile(out2) as z:
         text = z.read("resources/description.txt").decode()
     assert "port \"piston_area\"" in text
     # driven by fmpy in a process of its own (fmpy's default logger prints the messages)
-    out = subprocess.run([sys.executable, "-c", DRIVE, str(out2), str(tmp_path / "x")],
+    out = subprocess.run([sys.executable, "-c", DRIVE, str(out2), str(tmp_path / "x"), str(out3),
+                          str(tmp_path / "x3")],
                          capture_output=True, text=True, timeout=120, check=True).stdout
     lines = out.splitlines()
     assert [line for line in lines if not line.startswith("[")] == [
-        "refused 3", "refused 3", "taken"], out
+        "refused 3", "refused 3", "taken", "fmi3 refused 3"], out
     msgs = [line for line in lines if "outside" in line]
     assert msgs == ["[ERROR] ActiveTendon: servo_gain = 100000.00000000001 is outside its range "
                     "[1, 100000]", "[ERROR] ActiveTendon: leakage = nan is outside its range "
-                    "[0, 1e-09]"], out
+                    "[0, 1e-09]", "[ERROR] ActiveTendon: piston_area = 0 is outside its range "
+                    "[1e-05, 1]"], out
 
 
 DRIVE = """
@@ -192,5 +194,15 @@ for name, value in (("servo_gain", np.nextafter(1e5, np.inf)), ("leakage", math.
     except FMICallException as exc:
         print("refused", exc.status, flush=True)
 s.setReal([vr["servo_gain"]], [1e5])  # the end itself is inside
-print("taken")
+print("taken", flush=True)
+from fmpy.fmi3 import FMU3Slave
+md = read_model_description(sys.argv[3])
+vr = {v.name: v.valueReference for v in md.modelVariables}
+s = FMU3Slave(guid=md.instantiationToken, unzipDirectory=extract(sys.argv[3], sys.argv[4]),
+              modelIdentifier="ActiveTendon", instanceName="t")
+s.instantiate(loggingOn=True)
+try:
+    s.setFloat64([vr["piston_area"]], [0.0])
+except FMICallException as exc:
+    print("fmi3 refused", exc.status, flush=True)
 """
