@@ -206,3 +206,16 @@ try:
 except FMICallException as exc:
     print("fmi3 refused", exc.status, flush=True)
 """
+
+
+def test_a_port_declares_a_consistent_range():
+    from fmu_kit.ports import Port
+
+    with pytest.raises(ValueError, match="min 1.0 is not below max 0.5"):
+        Port("x", "parameter", "", "d", 0.7, min=1.0, max=0.5)
+    with pytest.raises(ValueError, match=r"its start x = 0.0 is outside its range \[1, inf\)"):
+        Port("x", "parameter", "", "d", 0.0, min=1.0)
+    with pytest.raises(ValueError, match="a String has no range"):
+        Port("x", "parameter", "", "d", "a", type="String", min=0.0)
+    assert Port("n", "parameter", "", "d", 3, type="Integer", min=1, max=10).range_error(11) \
+        == "n = 11 is outside its range [1, 10]"

@@ -71,6 +71,10 @@ class Port:
             raise ValueError(f"port {self.name}: unknown causality {self.causality!r}")
         if self.bounded and self.type not in ("Real", "Integer"):
             raise ValueError(f"port {self.name}: a {self.type} has no range")
+        if self.min is not None and self.max is not None and not self.min < self.max:
+            raise ValueError(f"port {self.name}: min {self.min!r} is not below max {self.max!r}")
+        if self.causality in ("parameter", "input") and self.range_error(self.start):
+            raise ValueError(f"port {self.name}: its start {self.range_error(self.start)}")
 
     @property
     def bounded(self) -> bool:
