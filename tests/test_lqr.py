@@ -237,3 +237,12 @@ def test_mdof_design_json_and_text(capsys):
     assert main(["design", "lqr", "--measured", "1"]) == 2
     assert "cannot reconstruct 3 modes" in capsys.readouterr().err
     assert main(["design", "lqr", "--delay", "0.0351", "--step", "0.001"]) == 2
+
+
+def test_weights_that_overdamp_a_mode_are_refused_in_one_line():
+    """A heavy kinetic-energy weight (inside its range) makes a controlled mode overdamped:
+    refused with the cause (was: 'operands could not be broadcast together ...')."""
+    LqrControllerCore({"q_mass": 30.0})  # still oscillatory
+    with pytest.raises(ValueError, match=r"^the weights make 1 of the 3 controlled modes "
+                                         r"overdamped"):
+        LqrControllerCore({"q_mass": 1000.0})

@@ -130,6 +130,11 @@ def riccati_modal(mm: modal.ModalModel, modes: np.ndarray, q: np.ndarray,
     g = (b.T @ p / r)[0]
     lam = np.linalg.eigvals(a - b @ g[None, :])
     lam = lam[lam.imag > 0]
+    if len(lam) != nc:  # was: a numpy broadcasting error in the compensation
+        raise ValueError(f"the weights make {nc - len(lam)} of the {nc} controlled modes "
+                         "overdamped (a real closed-loop pole pair): the modal law and its phase "
+                         "shift need oscillatory modes; lower q_mass or q_stiffness, or raise "
+                         "r_over_kc")
     return g[:nc], g[nc:], lam[np.argsort(np.abs(lam))]
 
 
