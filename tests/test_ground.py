@@ -119,3 +119,14 @@ def test_groundmotion_fmu_scale_and_white_noise(fmu_dir):
     assert abs(np.sqrt(np.mean(wn["ag"] ** 2)) / 0.4 - 1) < 0.05
     core = GroundMotionCore({"record": "elcentro", "time_scale": 0.5})
     assert core.calculated()["duration"] == pytest.approx(31.18 / 2)
+
+
+@pytest.mark.parametrize("args", [(0.5, 0.6, 0.5, 1.0, 1), (0.5, 5.0, 0.5, 0.01, 1, 0.1)],
+                         ids=["band-between-bins", "one-sample"])
+def test_white_noise_with_no_frequency_in_its_band_is_refused(args):
+    """Every parameter inside its range, but no FFT bin of the record in the band (was: a
+    division by zero and a NaN record, then an IndexError in the FMU)."""
+    from structure_fmu.ground import banded_white_noise
+
+    with pytest.raises(ValueError, match="no frequency of a .* lies in the band"):
+        banded_white_noise(*args)

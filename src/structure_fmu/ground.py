@@ -183,7 +183,12 @@ def banded_white_noise(f_low: float, f_high: float, rms: float, duration: float,
     f = np.fft.rfftfreq(n, dt)
     spec[(f < f_low) | (f > f_high)] = 0.0
     y = np.fft.irfft(spec, n)
-    return y * (rms / np.sqrt(np.mean(y**2)))
+    power = float(np.mean(y**2))
+    if not power > 0:  # was: a division by zero, then a NaN record (or one of one sample)
+        raise ValueError(f"white noise: no frequency of a {duration:g} s record sampled every "
+                         f"{dt:g} s (steps of {1 / (n * dt):g} Hz) lies in the band "
+                         f"[{f_low:g}, {f_high:g}] Hz: lengthen wn_duration or widen the band")
+    return y * (rms / math.sqrt(power))
 
 
 TABLE_MAX_ORDER = 10
