@@ -126,7 +126,5 @@ def test_groundmotion_fmu_scale_and_white_noise(fmu_dir):
 def test_white_noise_with_no_frequency_in_its_band_is_refused(args):
     """Every parameter inside its range, but no FFT bin of the record in the band (was: a
     division by zero and a NaN record, then an IndexError in the FMU)."""
-    from structure_fmu.ground import banded_white_noise
-
     with pytest.raises(ValueError, match="no frequency of a .* lies in the band"):
         banded_white_noise(*args)
