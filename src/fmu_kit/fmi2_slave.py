@@ -93,16 +93,25 @@ class CoreSlave(CoreBinding, _PythonFmuSlave):
             return self._hidden(vrs)
 
     def _set(self, vrs: list[int], values: list[Any]) -> None:
-        is_input, made = self._is_input, self._core is not None
-        for vr, v in zip(vrs, values, strict=True):
+        is_input = self._is_input
+        for vr in vrs:  # inputs alone (every step): nothing to check
             if not is_input[vr]:
-                if made:
-                    self._check_settable(vr, self._names[vr])  # raises
-                self._check_range(vr, v, self._log_error)
+                self._check_parameters(vrs, values)
+                break
         vals = self._vals
         for vr, v in zip(vrs, values, strict=True):
             vals[vr] = v
         self._changed()
+
+    def _check_parameters(self, vrs: list[int], values: list[Any]) -> None:
+        """A parameter set after initialization is refused (raises); one outside its range
+        is logged and flagged for the shim (:meth:`_check_range`)."""
+        made = self._core is not None
+        for vr, v in zip(vrs, values, strict=True):
+            if not self._is_input[vr]:
+                if made:
+                    self._check_settable(vr, self._names[vr])  # raises
+                self._check_range(vr, v, self._log_error)
 
     get_real = get_integer = get_boolean = get_string = _get
     set_real = set_integer = set_boolean = set_string = _set

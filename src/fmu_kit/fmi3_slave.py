@@ -159,8 +159,9 @@ class CoreSlave3(CoreBinding, _PythonFmu3Slave):
                 if t != typ or vr == 0:
                     raise TypeError(f"{self._var_names[vr]} (vr {vr}) cannot be set as {typ}")
                 self._check_settable(idx[0], self._var_names[vr])
-                for i, v in zip(idx, values[k:k + len(idx)], strict=False):
-                    self._check_range(i, v, self._log_error)
+                if not self._is_input[idx[0]]:  # a parameter: its range (inputs have none)
+                    for i, v in zip(idx, values[k:k + len(idx)], strict=False):
+                        self._check_range(i, v, self._log_error)
                 for i in idx:
                     vals[i] = values[k]
                     k += 1
