@@ -33,6 +33,9 @@ from .fmi3_vars import FMI3_TYPE, fmi3_variables
 from .own_code import check_own_code
 
 _REGISTERED: set[str] = set()
+#: hidden value reference read by the FMI 3 C shim (keep equal to fmi3_shim.c): 1 if a value
+#: set since the last read was outside its port's range (fmu_kit.binding)
+VR_SET_REFUSED = 0x7FFFFF02
 
 
 def _finalize_early(resources: str | None, model: str) -> None:
@@ -131,6 +134,8 @@ class CoreSlave3(CoreBinding, _PythonFmu3Slave):
     # -- values -------------------------------------------------------------------------
     def _getter(typ: str):  # noqa: N805  (a method factory evaluated in the class body)
         def get(self, vrs: list[int]) -> list[Any]:
+            if typ == "Int32" and VR_SET_REFUSED in vrs:  # the shim's question (no refresh:
+                return [self._take_set_refused()]  # a read in initialization makes the core)
             if self._dirty:
                 self._refresh()
             vals, slots, out = self._vals, self._slots, []
@@ -154,6 +159,9 @@ class CoreSlave3(CoreBinding, _PythonFmu3Slave):
                 if t != typ or vr == 0:
                     raise TypeError(f"{self._var_names[vr]} (vr {vr}) cannot be set as {typ}")
                 self._check_settable(idx[0], self._var_names[vr])
+                if not self._is_input[idx[0]]:  # a parameter: its range (inputs have none)
+                    for i, v in zip(idx, values[k:k + len(idx)], strict=False):
+                        self._check_range(i, v, self._log_error)
                 for i in idx:
                     vals[i] = values[k]
                     k += 1
