@@ -151,9 +151,9 @@ def test_native_fmu_refuses_a_parameter_outside_its_range_at_set_real(tmp_path, 
     parameter, its value and its range (the description file's min / max)."""
     from orchestrator.export import native
 
-    if "linux64" not in native.compilers():
+    linux = {k: v for k, v in native.compilers().items() if not k.cross}
+    if not linux:
         pytest.skip("no C compiler")
-    linux = {k: v for k, v in native.compilers().items() if k == "linux64"}
     monkeypatch.setattr(native, "compilers", lambda: linux)  # this test needs linux64 only
     core = core_by_model("ActiveTendon")
     out2, out3 = native.build_native(native.make_export(core), tmp_path / "ActiveTendon.fmu",

@@ -24,10 +24,13 @@ from structure_fmu import ground
 
 ROOT = Path(__file__).resolve().parents[1]
 BIG = 512 * 2**20  # a sparse file: no disk used, 512 MiB read by a reader without a bound
-PEAK = ("import resource, sys\n"
+#: the child's own peak: VmHWM of its address space, new at exec (getrusage's ru_maxrss keeps
+#: the peak of the forked image before exec: the test process's, 474 MB late in the suite)
+PEAK = ("import re, sys\n"
         "from orchestrator.cli.main import main\n"
         "code = main(sys.argv[1:])\n"
-        "print('peak-kib', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)\n"
+        "hwm = re.search(r'VmHWM:\\s+(\\d+)', open('/proc/self/status').read()).group(1)\n"
+        "print('peak-kib', hwm, file=sys.stderr)\n"
         "sys.exit(code)\n")
 
 

@@ -25,7 +25,7 @@ import fmpy
 import pytest
 
 from orchestrator.errors import MdofError
-from orchestrator.export import native, native_me
+from orchestrator.export import description_file, native, native_me
 from orchestrator.export.models import all_cores
 
 from .test_native import HOST_SRC, WINE, _host_args
@@ -176,7 +176,8 @@ CASES = [  # (what is edited, the value written, the answer)
     ("count", "2147483648", COUNT.format("2147483648")),
     ("count", "100000000000", COUNT.format("100000000000")),
     ("block", "4294967297", BLOCK.format("4294967297")),  # 2^32 + 1: 1 if it wrapped
-    ("format", "0000000000000000001", ""),  # 1: accepted, the FMU runs
+    # the current format with leading zeros: accepted, the FMU runs
+    ("format", f"{description_file.FORMAT:019d}", ""),
 ]
 
 
