@@ -10,6 +10,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -140,3 +141,68 @@ def test_interrupted_beyond_yield_study_writes_its_runs(tmp_path):
     doc = json.loads((out / "beyond_yield.json").read_text())
     assert doc["interrupted"] == "SIGINT" and [r["status"] for r in doc["runs"]] == ["interrupted"]
     assert sorted(f.name for f in out.iterdir()) == ["beyond_yield.json"]
+
+
+#: every Dask-backed job, small, on an embedded LocalCluster of 2 worker processes; the hook
+#: point where its first result is in (the report, the study and calibrate run batches of runs)
+_DASK_JOBS = {
+    "report": (["run", "--no-progress"], "sweep"),
+    "study": (["study", "ioc", "--qr", "5e4", "--beta", "0", "--jobs", "2", "--stop", "1"],
+              "sweep"),
+    "sweep": (["sweep", "smoke", "--workers", "2", "--set", "experiment.stop=1"], "sweep"),
+    "robust": (["robust", "lqr-3modes-35ms", "--vary", "frame.K=normal:0.1", "--samples", "750",
+                "--workers", "2"], "robust"),
+    "calibrate": (["calibrate", "uncontrolled", "--targets", "table-5-iii-uncontrolled", "--set",
+                   "frame.damping=modal", "--set", "experiment.stop=1", "--fit",
+                   "frame.modal_damping[1]=0.002:0.2", "--workers", "2", "--no-progress"],
+                  "sweep"),
+}
+#: runs of the whole set: the teardown race behind the Dask traceback showed in about one run
+#: of six; MDOF_TEST_REPEAT=N repeats it (one set costs about 90 s on 2 idle cores)
+REPEAT = int(os.environ.get("MDOF_TEST_REPEAT", "1"))
+
+
+@pytest.mark.parametrize("rep", range(REPEAT))
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["INT", "TERM"])
+@pytest.mark.parametrize("when", ["pool", "result", "close"])
+@pytest.mark.parametrize("job", list(_DASK_JOBS))
+def test_interrupted_dask_jobs_are_quiet(tmp_path, job, when, sig, rep):
+    """(was: a Ctrl-C of the report printed the worker processes' KeyboardInterrupt tracebacks
+    and the scheduler's lost-worker lines: the terminal signals the whole process group) The
+    signal sent to the process group, as a terminal's Ctrl-C is, with the cluster up and idle
+    (``pool``), after the first result (``result``), and again in the teardown after that
+    (``close``, a second signal): exit 130 / 143, one ``mdof: interrupted by`` line last, no
+    traceback and no ``distributed.`` log line, and no process of the group left behind."""
+    argv, first = _DASK_JOBS[job]
+    points = {"pool": ["pool"], "result": [first], "close": [first, "close"]}[when]
+    env = {**os.environ, "MDOF_TEST_HOOK": ",".join(points)}
+    p = subprocess.Popen([sys.executable, "-m", "orchestrator", *argv, "--out",
+                          str(tmp_path / "out")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=env, start_new_session=True)
+    seen: list[str] = []
+    try:
+        for point in points:
+            for line in p.stderr:
+                seen.append(line)
+                if line.strip() == f"mdof-test-hook: {point}":
+                    os.killpg(p.pid, sig)
+                    break
+            else:
+                raise AssertionError(f"no hook {point}: " + "".join(seen))
+        stdout, stderr = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    stderr = "".join(seen) + stderr
+    assert p.returncode == 128 + sig, stderr
+    assert "Traceback" not in stderr + stdout, stderr
+    assert not [ln for ln in stderr.splitlines() if "distributed." in ln], stderr
+    assert stderr.strip().splitlines()[-1].startswith(f"mdof: interrupted by {sig.name}"), stderr
+    for _ in range(100):  # the workers and the resource tracker go with their parent
+        try:
+            os.killpg(p.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError(f"processes of group {p.pid} left behind")

@@ -142,7 +142,8 @@ def evaluate_all(key: tuple, x: np.ndarray, workers: int | None,
         with _client(workers, None) as client:
             note(f"robust: {n} samples on {len(client.scheduler_info()['workers'])} Dask "
                  f"workers (cluster up in {time.perf_counter() - t0:.1f} s)")
-            futs = {client.submit(_chunk, key, x[i:i + CHUNK], pure=False): i for i in starts}
+            futs = {client.submit(_chunk, key, x[i:i + CHUNK], pure=False): i
+                    for i in starts if not interrupt.requested()}
             for fut in as_completed(futs):
                 if interrupt.requested():
                     client.cancel(list(futs))
@@ -152,6 +153,7 @@ def evaluate_all(key: tuple, x: np.ndarray, workers: int | None,
                 rows[i:i + len(r)], errors[i:i + len(r)] = r, e
                 cpu += c
                 bar.update(len(r))
+                interrupt.test_hook("robust")
     return rows, errors, cpu
 
 

@@ -6,9 +6,13 @@ honoured raises :class:`~orchestrator.errors.Interrupted` at once, except once t
 loop has stopped for the first (:func:`hold`) and inside :func:`shielded` (a command writing
 what it computed: summary.json, the last rows).
 
-``MDOF_TEST_HOOK=init|step|write|sweep|robust`` (tests only; ``sweep``: after a sweep's row
-is written, ``robust``: after a chunk of ``mdof robust``'s samples) makes a run pause at that
-point, announcing ``mdof-test-hook: POINT`` on stderr, until a signal arrives (at most 60 s).
+``MDOF_TEST_HOOK=POINT[,POINT...]`` (tests only) makes a process pause the first time it
+reaches each POINT, announcing ``mdof-test-hook: POINT`` on stderr, until a signal arrives (at
+most 60 s). The points: ``init``, ``step``, ``write`` (a run's initialization, mid-run, while
+writing its first rows); ``sweep`` (a result of a batch of runs recorded: a sweep's row, a
+:class:`~orchestrator.sweep.batch.Batch` run), ``robust`` (a chunk of ``mdof robust``'s
+samples evaluated); ``pool`` (a Dask cluster up, nothing submitted), ``close`` (its teardown
+about to start).
 """
 
 from __future__ import annotations
@@ -30,7 +34,12 @@ _in_c: list[Any] = []  # the engine library while its C handler is installed (in
 _shield: list[bool] = []
 
 
+_count: list[int] = [0]  # every signal the handler received
+_hooks_done: set[str] = set()
+
+
 def _handler(signum, _frame) -> None:
+    _count[0] += 1
     if _received and not _shield:
         raise Interrupted(signum)
     if not _received:
@@ -69,8 +78,9 @@ def signal_name(signum: int) -> str:
 
 
 def hooked(point: str) -> bool:
-    """Whether ``MDOF_TEST_HOOK`` asks for a pause at ``point``."""
-    return os.environ.get("MDOF_TEST_HOOK") == point
+    """Whether ``MDOF_TEST_HOOK`` asks for a pause at ``point`` (not made yet)."""
+    return (point not in _hooks_done
+            and point in os.environ.get("MDOF_TEST_HOOK", "").split(","))
 
 
 def check() -> None:
@@ -93,25 +103,32 @@ def handled() -> Iterator[None]:
             signal.signal(s, h)
         _received.clear()
         _shield.clear()
+        _count[0] = 0
 
 
 def test_hook(point: str) -> None:
-    """Pause here while ``MDOF_TEST_HOOK`` names ``point`` (see the module docstring); while
-    the compiled engine's handler is installed (:func:`in_c`), until it received a signal."""
-    if os.environ.get("MDOF_TEST_HOOK") != point:
+    """Pause here the first time ``MDOF_TEST_HOOK`` names ``point`` (see the module
+    docstring), until a signal arrives (while the compiled engine's handler is installed,
+    :func:`in_c`, until that handler receives one)."""
+    if not hooked(point):
         return
+    _hooks_done.add(point)
+    n0 = _signals_seen()
     sys.stderr.write(f"mdof-test-hook: {point}\n")
     sys.stderr.flush()
     t0 = time.monotonic()
-    while not requested_in_c() and time.monotonic() - t0 < 60:
+    while _signals_seen() == n0 and time.monotonic() - t0 < 60:
         time.sleep(0.01)
 
 
-def requested_in_c() -> int | None:
-    """:func:`requested`, or while the compiled engine's handler is installed, its signal."""
-    if _received:
-        return _received[0]
-    return (_in_c[0].mdof_signal_received(None) or None) if _in_c else None
+def _signals_seen() -> int:
+    """How many signals this module's handler, or the compiled engine's while installed,
+    received."""
+    if not _in_c:
+        return _count[0]
+    count = ctypes.c_int(0)
+    _in_c[0].mdof_signal_received(ctypes.byref(count))
+    return _count[0] + count.value
 
 
 def catching() -> bool:

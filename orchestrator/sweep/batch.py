@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from contextlib import ExitStack
 from typing import Any
 
+from orchestrator.cosim import interrupt
 from orchestrator.sweep import worker as sweep_worker
 from orchestrator.sweep.engine import Task, _client, _payload, prepare
 
@@ -88,10 +89,16 @@ class Batch:
                    for t in tasks]
         rows = []
         for t, fut in zip(tasks, futures, strict=True):
+            if interrupt.requested():  # SIGINT / SIGTERM: the rest cancelled, as a run stops
+                fut.cancel()
+                rows.append({"id": t.id, "kind": t.kind, "status": "interrupted",
+                             "diverged": False, "error": "interrupted"})
+                continue
             try:
                 rows.append(fut.result())
             except Exception as exc:  # the worker died or the task could not run
                 rows.append({"id": t.id, "kind": t.kind, "status": "failed", "diverged": False,
                              "error": f"{type(exc).__name__}: {exc}"})
             fut.release()
+            interrupt.test_hook("sweep")  # tests signal here, a result in
         return rows

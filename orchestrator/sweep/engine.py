@@ -14,12 +14,13 @@ import json
 import logging
 import os
 import re
+import signal
 import sys
 import time
 import uuid
 import warnings
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager, suppress
+from contextlib import contextmanager, nullcontext, suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -219,13 +220,14 @@ _SHARED: dict[int, Any] = {}  # workers -> the client of a LocalCluster kept by 
 
 
 @contextmanager
-def shared_pool(workers: int) -> Iterator[None]:
+def shared_pool(workers: int, log: Path | None = None) -> Iterator[None]:
     """Keep one LocalCluster of ``workers`` processes for every sweep and batch run inside
-    (a report's runs and its study start it once, not once each). 1 or fewer: nothing."""
+    (a report's runs and its study start it once, not once each), Dask's log records in
+    ``log``. 1 or fewer: nothing."""
     if workers <= 1 or workers in _SHARED:
         yield
         return
-    with _client(workers, None) as client:
+    with _client(workers, None, log) as client:
         _SHARED[workers] = client
         try:
             yield
@@ -239,18 +241,38 @@ def shared_client(workers: int) -> Any | None:
 
 
 @contextmanager
-def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
+def _client(workers: int | None, scheduler: str | None,
+            log: Path | None = None) -> Iterator[Any]:
     """A Dask client: on ``scheduler``, or on a LocalCluster of ``workers`` processes (the
-    one :func:`shared_pool` keeps, when it keeps one of that size)."""
-    from dask.distributed import Client, LocalCluster
+    one :func:`shared_pool` keeps, when it keeps one of that size).
+
+    Quiet from start to teardown (an interrupt included): Dask's log records of this process go
+    to ``log`` (None: nowhere), not to the terminal, and the worker processes never see SIGINT
+    or SIGTERM (:func:`_signals_blocked`): this process stops them once it has written what was
+    computed (docs/sweeps.md).
+    """
+    from orchestrator.sweep.dasklog import captured
 
     n = workers or os.cpu_count() or 1
-    if not scheduler and n in _SHARED:
-        yield _SHARED[n]
-        return
+    shared = None if scheduler else _SHARED.get(n)
+    with captured(log) if log is not None or shared is None else nullcontext():
+        if shared is not None:
+            yield shared
+            return
+        with _new_client(n, scheduler, log) as client:
+            interrupt.test_hook("pool")  # tests signal here: the workers up, nothing submitted
+            yield client
+
+
+@contextmanager
+def _new_client(n: int, scheduler: str | None, log: Path | None) -> Iterator[Any]:
+    """:func:`_client`'s new connection: to ``scheduler`` or a LocalCluster of ``n``, its
+    workers' Dask log records appended to ``log`` (None: nowhere)."""
+    from dask.distributed import Client, LocalCluster
+
+    from orchestrator.sweep.dasklog import WorkerLog
 
     scrub_sys_path()  # worker processes inherit sys.path
-
     if scheduler:
         check_scheduler(scheduler)
         try:
@@ -269,13 +291,12 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
                 client.run(sweep_worker.release)
             client.close()
         return
-    n = workers or os.cpu_count() or 1
     if n > (os.cpu_count() or 1):
         print(f"mdof: warning: {n} workers on {os.cpu_count()} cores: the points share the cores "
               "and each runs slower", file=sys.stderr)
     # one worker process per core, one thread each: pythonfmu FMUs share one interpreter
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _signals_blocked():
             warnings.simplefilter("ignore")  # Dask's port and memory notices: in dask.log
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    dashboard_address=None, silence_logs=logging.ERROR)
@@ -283,28 +304,39 @@ def _client(workers: int | None, scheduler: str | None) -> Iterator[Any]:
         raise MdofError(f"could not start a LocalCluster of {n} workers: {exc}") from None
     try:
         with Client(cluster) as client:
+            client.register_plugin(WorkerLog(log))
             yield client
     finally:
-        cluster.close()
+        with interrupt.shielded():  # a second signal does not cut the teardown short
+            interrupt.test_hook("close")
+            cluster.close()
 
 
 @contextmanager
-def _dask_log(path: Path) -> Iterator[None]:
-    """Dask's log records of this process go to ``path``, not to the terminal."""
-    handler = logging.FileHandler(path)
-    handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
-    loggers = [logging.getLogger(n) for n in ("distributed", "dask", "tornado", "asyncio")]
-    saved = [(lg, lg.handlers[:], lg.propagate) for lg in loggers]
-    for lg in loggers:
-        lg.handlers[:] = [handler]
-        lg.propagate = False
+def _signals_blocked() -> Iterator[None]:
+    """SIGINT and SIGTERM blocked in this thread while inside; a signal that comes meanwhile
+    is delivered after it.
+
+    A LocalCluster started inside has its event-loop thread created here, so that thread and
+    every thread it makes inherit the mask, and so do the worker processes they spawn (a mask
+    survives fork and exec, and Python does not unblock it). A Ctrl-C, which the terminal
+    sends to the whole process group, thus reaches this process only: without it each worker
+    died of its own KeyboardInterrupt, printing a traceback, and the scheduler logged the lost
+    workers. The nanny stops the workers at teardown (SIGKILL if one does not close).
+
+    multiprocessing's resource tracker is started first: starting it unblocks both signals in
+    the thread that starts it (``resource_tracker.ensure_running``), which would otherwise be
+    the event-loop thread.
+    """
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
+    sigs = {signal.SIGINT, signal.SIGTERM}
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
     try:
         yield
     finally:
-        for lg, handlers, prop in saved:
-            lg.handlers[:] = handlers
-            lg.propagate = prop
-        handler.close()
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _default_out(name: str, resume: bool) -> Path:
@@ -424,7 +456,7 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
                     record({**row, "files": t.file_key})
                     bar.update()
             elif todo:
-                with _dask_log(out / "dask.log"), _client(workers, scheduler) as client:
+                with _client(workers, scheduler, out / "dask.log") as client:
                     _submit_all(client, todo, record, bar)
         table = results_table(sweep, rows, refs)
         table.insert(table.columns.get_loc("status"), "fmus", fmus)
@@ -451,6 +483,8 @@ def _submit_all(client: Any, todo: list[Task], record: Callable[[dict], None], b
     """Submit every task (files scattered once, by content) and record rows as they finish."""
     from dask.distributed import as_completed
 
+    if interrupt.requested():  # before anything started: every point missing (see --resume)
+        return
     files = {sha: b for t in todo for sha, b in t.blobs.items()}
     blobs = client.scatter({f"mdof-file-{sha}": b for sha, b in files.items()},
                            broadcast=True, hash=False)
