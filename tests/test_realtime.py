@@ -106,6 +106,23 @@ def test_realtime_priority_refused_says_so_in_one_line(tmp_path):
     assert bad.returncode == 2 and "--realtime-priority needs --realtime" in bad.stderr
 
 
+def test_realtime_priority_with_the_python_loop_says_it_is_not_applied(tmp_path):
+    """(was: silently ignored) --realtime-priority where the Python loop runs (--engine
+    python): one line, as for a refused priority, and the run goes on; with the compiled
+    engine no such line."""
+    lines = {}
+    for engine in ("python", "c"):
+        r = subprocess.run([sys.executable, "-m", "orchestrator", "run", "uncontrolled", "--set",
+                            "experiment.stop=0.05", "--realtime", "1", "--realtime-priority",
+                            "--engine", engine, "--out", str(tmp_path / engine), "--no-progress"],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        lines[engine] = [ln for ln in r.stderr.splitlines() if "--realtime-priority" in ln]
+    assert len(lines["python"]) == 1 and "not applied" in lines["python"][0] \
+        and "Python loop" in lines["python"][0], lines
+    assert not [ln for ln in lines["c"] if "not applied" in ln], lines
+
+
 def test_a_paced_run_whose_writer_fails_stops_with_the_rows_written(tmp_path):
     """The writer thread's second chunk fails (a full disk, injected into the sink): C is
     told (mdof_chunk_abort), returns R_ABORTED at its next hand-off, and the run ends in one

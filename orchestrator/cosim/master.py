@@ -354,6 +354,10 @@ def execute(s: sc.Scenario, plan: Plan, progress: bool | None = None,
     ci = 0  # rows in the chunk
     vtake = vals.take  # the bound method: np.take's Python wrapper costs a microsecond a call
     ceng = _c_engine(engine, s, plan, stores, ring, rec, t0, h, n_steps, hook_k, pacer, profile)
+    if priority and pacer is not None and ceng is None:  # as a refused priority is said
+        log.warning("mdof: --realtime-priority: not applied: the Python loop runs this run "
+                    "(SCHED_FIFO and mlockall need the compiled engine); it goes on at normal "
+                    "priority")
     stopped: dict[Instance, _StepError] = {}  # asked to end the run at the end of a step
     final_k = n_steps  # the last communication point
     try:
