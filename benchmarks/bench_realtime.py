@@ -3,6 +3,12 @@
     python benchmarks/bench_realtime.py [--seconds 30] [--factor 1.0] [--engine c]
                                         [--builds native,pythonfmu] [--beside-tests]
                                         [--priority]
+    python benchmarks/bench_realtime.py --matrix [--factors 1,2,5] [--durations 2,30]
+
+``--matrix``: native FMUs, --realtime-priority against none, at each factor and duration, in
+one go on one machine (the runs alternate), one line each: lateness p50 / p99 / max, missed
+deadlines, the stepping thread's minor page faults, preemptions and busy share (its CPU time
+over the wall time of the paced loop) in the paced part.
 
 Runs bench_master.SCENARIO (``uncontrolled`` plus a delayed feedback loop through Sensors,
 VelocityFeedback, Butterworth and ActiveTendon) at h = 1 ms with ``mdof run --realtime FACTOR
@@ -63,6 +69,24 @@ def paced(toml: Path, out: Path, seconds: float, factor: float, native: bool, en
             "engine": s["engine"], "stderr": r.stderr.strip()}
 
 
+def matrix(toml: Path, tmp: Path, factors: list[float], durations: list[float],
+           engine: str) -> None:
+    """Flag against no flag at every factor and duration (native FMUs), alternating."""
+    print(f"{'run':>5} {'factor':>6} {'flag':>5} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8} "
+          f"{'missed':>11} {'minflt':>6} {'preempt':>7} {'busy':>5} {'load':>5}")
+    for seconds in durations:
+        for factor in factors:
+            for prio in (False, True):
+                rt = paced(toml, tmp / f"m{seconds}-{factor}-{prio}", seconds, factor, True,
+                           engine, prio)
+                print(f"{seconds:4g}s {factor:6g} {'yes' if prio else 'no':>5} "
+                      f"{rt['lateness_p50_ms']:8.3f} {rt['lateness_p99_ms']:8.3f} "
+                      f"{rt['lateness_max_ms']:8.3f} "
+                      f"{rt['missed_deadlines']:5d}/{rt['points']:<5d} "
+                      f"{rt['minor_faults']:6d} {rt['preemptions']:7d} {rt['busy_share']:5.2f} "
+                      f"{os.getloadavg()[0]:5.2f}", flush=True)
+
+
 def steal() -> float:
     """CPU time stolen from this machine by its hypervisor so far (s, every CPU)."""
     with open("/proc/stat") as f:
@@ -79,6 +103,10 @@ def main() -> None:
     ap.add_argument("--beside-tests", action="store_true",
                     help="run tests/test_master.py and tests/test_sweep.py at the same time")
     ap.add_argument("--priority", action="store_true", help="mdof run --realtime-priority")
+    ap.add_argument("--matrix", action="store_true",
+                    help="native, flag against no flag at --factors x --durations")
+    ap.add_argument("--factors", default="1,2,5")
+    ap.add_argument("--durations", default="2,30", help="simulated seconds")
     a = ap.parse_args()
     tests = None
     with tempfile.TemporaryDirectory(prefix="mdof_rt_") as tmp:
@@ -86,6 +114,10 @@ def main() -> None:
         toml.write_text(_toml(SCENARIO))
         for native in (True, False):  # warm: build, export, compile
             paced(toml, Path(tmp) / f"warm{native}", 0.05, 1.0, native, a.engine, False)
+        if a.matrix:
+            matrix(toml, Path(tmp), [float(f) for f in a.factors.split(",")],
+                   [float(d) for d in a.durations.split(",")], a.engine)
+            return
         if a.beside_tests:
             tests = subprocess.Popen([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
                                       "tests/test_master.py", "tests/test_sweep.py"], cwd=ROOT,

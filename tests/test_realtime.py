@@ -123,6 +123,28 @@ def test_realtime_priority_with_the_python_loop_says_it_is_not_applied(tmp_path)
     assert not [ln for ln in lines["c"] if "not applied" in ln], lines
 
 
+def test_the_paced_loop_takes_no_page_fault_with_realtime_priority(tmp_path):
+    """summary.json's realtime counts the stepping thread's page faults in the paced loop
+    (getrusage RUSAGE_THREAD, inside the compiled engine): none with --realtime-priority
+    (mlockall: every page resident before the first deadline). Without the flag the count is
+    the allocator's luck (0 to 49 here: pages of the per-point arrays touched first in the
+    loop), so only its presence is checked. Needs SCHED_FIFO and mlockall granted (root, or
+    CAP_SYS_NICE and CAP_IPC_LOCK)."""
+    got = {}
+    for flag in ([], ["--realtime-priority"]):
+        out = tmp_path / ("prio" if flag else "plain")
+        r = subprocess.run([sys.executable, "-m", "orchestrator", "run", "lqr-3modes-35ms",
+                            "--set", "experiment.stop=30", "--realtime", "100", *flag, "--out",
+                            str(out), "--no-progress"], capture_output=True, text=True,
+                           timeout=300)
+        assert r.returncode == 0, r.stderr
+        if "refused" in r.stderr:
+            pytest.skip("SCHED_FIFO / mlockall not granted here")
+        got[bool(flag)] = json.loads((out / "summary.json").read_text())["realtime"]
+    assert got[True]["minor_faults"] == 0 and got[True]["major_faults"] == 0, got
+    assert isinstance(got[False]["minor_faults"], int), got
+
+
 def test_a_paced_run_whose_writer_fails_stops_with_the_rows_written(tmp_path):
     """The writer thread's second chunk fails (a full disk, injected into the sink): C is
     told (mdof_chunk_abort), returns R_ABORTED at its next hand-off, and the run ends in one

@@ -25,6 +25,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/mman.h>
+#include <sys/resource.h>
 #include <time.h>
 
 /* value stores and the C types of FMU value buffers (engine.py: STORES, VTYPES) */
@@ -111,6 +112,10 @@ typedef struct {
     int32_t where, status, flagged, pad1;
     double t_call;
     Sync *sync;
+    /* the stepping thread inside mdof_run (RUSAGE_THREAD): minor and major page faults,
+     * involuntary context switches (preempted), CPU time (s) */
+    int64_t minflt, majflt, nivcsw;
+    double cpu_s;
 } Engine;
 
 static const int STORE_VT[4] = {V_F64, V_I64, V_U64, V_B8};
@@ -511,12 +516,25 @@ static int mdof_loop(Engine *e) {
     }
 }
 
+static double cpu_of(const struct rusage *u) {
+    return (double)(u->ru_utime.tv_sec + u->ru_stime.tv_sec) +
+           1e-6 * (double)(u->ru_utime.tv_usec + u->ru_stime.tv_usec);
+}
+
 /* step from the state in ``e`` until the run ends or Python must act (see the top) */
 int mdof_run(Engine *e) {
     double t = now_s();
-    int r = mdof_loop(e);
+    struct rusage u0, u1;
+    int r, got = getrusage(RUSAGE_THREAD, &u0) == 0;
+    r = mdof_loop(e);
     if (e->paced && (r == R_DONE || r == R_INTERRUPTED || r == R_DIVERGED) && e->points)
         e->ends[e->points - 1] = now_s();
+    if (got && getrusage(RUSAGE_THREAD, &u1) == 0) {
+        e->minflt += u1.ru_minflt - u0.ru_minflt;
+        e->majflt += u1.ru_majflt - u0.ru_majflt;
+        e->nivcsw += u1.ru_nivcsw - u0.ru_nivcsw;
+        e->cpu_s += cpu_of(&u1) - cpu_of(&u0);
+    }
     e->run_s += now_s() - t;
     return r;
 }

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from orchestrator.ccompile import c_compiler, shared_library
-from orchestrator.cosim.realtime import SPIN
+from orchestrator.cosim.realtime import SPIN, SPIN_SHARE_FIFO
 from orchestrator.errors import MdofError
 from orchestrator.host.base import VTYPES, CCall, CStep, Instance
 
@@ -69,7 +69,8 @@ class EngineData(ctypes.Structure):
                 ("call_s", _D), ("run_s", _D), ("k", _I64), ("ci", _I64), ("phase", _I32),
                 ("pos", _I32), ("buf", _I32), ("pad0", _I32), ("where", _I32),
                 ("status", _I32), ("flagged", _I32), ("pad1", _I32), ("t_call", _D),
-                ("sync", _P)]
+                ("sync", _P), ("minflt", _I64), ("majflt", _I64), ("nivcsw", _I64),
+                ("cpu_s", _D)]
 
 
 _LIB: list[Any] = []  # [library or None], once per process
@@ -273,6 +274,8 @@ class Engine:
                 raise sh["failures"].pop(0)
         if self.pacer is not None:
             self.pacer.n, self.pacer.w0 = int(self.e.points), float(self.e.w0)
+            e = self.e
+            self.pacer.thread = (int(e.minflt), int(e.majflt), int(e.nivcsw), float(e.cpu_s))
         return r
 
     @property
@@ -366,6 +369,8 @@ class Engine:
                         "RLIMIT_RTPRIO / RLIMIT_MEMLOCK allowance (ulimit -r, -l)",
                         " and ".join(refused))
         self.prioritized = not fifo or not lock
+        if not fifo:  # the wait mostly sleeps: the thread leaves the CPU between points
+            self.e.spin = min(SPIN, SPIN_SHARE_FIFO * self.e.period)
 
     def unprioritize(self) -> None:
         if getattr(self, "prioritized", False):

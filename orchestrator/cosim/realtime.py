@@ -23,6 +23,12 @@ from orchestrator.errors import MdofError
 #: the last part of a wait that is spun instead of slept (s): sleep wakes up late by up to a
 #: few hundred microseconds on a loaded machine
 SPIN = 0.0005
+#: with SCHED_FIFO granted (--realtime-priority) the spin is at most this share of the period:
+#: an RT thread's sleep has no timer slack and preempts every normal thread, and spinning SPIN
+#: kept it busy through every wait once the period is SPIN or less (factor >= 2 at 1 ms steps),
+#: so that the kernel's RT throttling (sched_rt_runtime_us, 95 % by default) stopped it for
+#: 50 ms each second, and on 2 CPUs it left one to everything else (docs/master.md)
+SPIN_SHARE_FIFO = 0.25
 #: the longest single sleep of a wait (s): a signal (SIGINT, SIGTERM) is honoured within it
 NAP = 0.02
 #: the factors a run can be paced at: from a millionth of real time (a 10 s run lasts 116
@@ -66,6 +72,9 @@ class Pacer:
         self.n = 0
         self.w0 = 0.0
         self.stop = stop if stop is not None else []
+        #: the compiled engine's stepping thread in the paced loop: minor and major page
+        #: faults, involuntary context switches, CPU time (s; None: the Python loop)
+        self.thread: tuple[int, int, int, float] | None = None
 
     def wait(self, k: int) -> None:
         """Return when point ``k`` is due (at once if it is overdue, or once ``stop`` is
@@ -94,8 +103,9 @@ class Pacer:
         """Lateness of the last point (s), for a progress display."""
         return float(self.late[self.n - 1]) if self.n else 0.0
 
-    def summary(self) -> dict[str, float | int]:
-        """Lateness per point (mean, p99, max, in ms), deadlines missed, achieved factor."""
+    def summary(self) -> dict[str, float | int | None]:
+        """Lateness per point (mean, p50, p99, max, in ms), deadlines missed, achieved factor, and
+        the stepping thread's page faults and preemptions (:attr:`thread`)."""
         n = self.n
         late = self.late[:n]
         due_next = self.w0 + (np.arange(n) + 1) * self.period
@@ -104,7 +114,20 @@ class Pacer:
         simulated = (n - 1) * self.period * self.factor if n else 0.0
         return {"factor": self.factor, "points": n,
                 "lateness_mean_ms": float(late.mean() * 1e3) if n else 0.0,
+                "lateness_p50_ms": float(np.percentile(late, 50) * 1e3) if n else 0.0,
                 "lateness_p99_ms": float(np.percentile(late, 99) * 1e3) if n else 0.0,
                 "lateness_max_ms": float(late.max() * 1e3) if n else 0.0,
                 "missed_deadlines": missed,
-                "achieved_factor": simulated / wall if wall > 0 else None}
+                "achieved_factor": simulated / wall if wall > 0 else None,
+                **self.thread_summary(wall)}
+
+    def thread_summary(self, wall: float) -> dict[str, float | int | None]:
+        """The stepping thread in the paced loop (:attr:`thread`): page faults, preemptions,
+        and its busy share of the wall time (CPU time / wall; about 1 when it spins through
+        every wait)."""
+        if self.thread is None:
+            return {"minor_faults": None, "major_faults": None, "preemptions": None,
+                    "busy_share": None}
+        minflt, majflt, nivcsw, cpu = self.thread
+        return {"minor_faults": minflt, "major_faults": majflt, "preemptions": nivcsw,
+                "busy_share": cpu / wall if wall > 0 else None}
