@@ -220,14 +220,13 @@ _SHARED: dict[int, Any] = {}  # workers -> the client of a LocalCluster kept by 
 
 
 @contextmanager
-def shared_pool(workers: int, log: Path | None = None) -> Iterator[None]:
+def shared_pool(workers: int) -> Iterator[None]:
     """Keep one LocalCluster of ``workers`` processes for every sweep and batch run inside
-    (a report's runs and its study start it once, not once each), Dask's log records in
-    ``log``. 1 or fewer: nothing."""
+    (a report's runs and its study start it once, not once each). 1 or fewer: nothing."""
     if workers <= 1 or workers in _SHARED:
         yield
         return
-    with _client(workers, None, log) as client:
+    with _client(workers, None) as client:
         _SHARED[workers] = client
         try:
             yield
