@@ -158,7 +158,8 @@ _DASK_JOBS = {
                   "sweep"),
 }
 #: runs of the whole set: the teardown race behind the Dask traceback showed in about one run
-#: of six; MDOF_TEST_REPEAT=N repeats it (one set costs about 90 s on 2 idle cores)
+#: of six; MDOF_TEST_REPEAT=N repeats it (one set of 30: about 140 s on 2 cores at load 4,
+#: 3-9 s a case)
 REPEAT = int(os.environ.get("MDOF_TEST_REPEAT", "1"))
 
 
