@@ -52,7 +52,8 @@ def _choice(*allowed: str) -> Callable[[str], str | None]:
 
 
 def _word(value: str) -> str | None:
-    return None if re.fullmatch(r"[a-z][a-z0-9_-]*", value) else "must be a hook point's name"
+    return (None if re.fullmatch(r"[a-z][a-z0-9_-]*(,[a-z][a-z0-9_-]*)*", value)
+            else "must be hook point names, comma-separated")
 
 
 @dataclass(frozen=True)
@@ -84,8 +85,9 @@ REGISTRY: dict[str, Variable] = {v.name: v for v in (
              "Python loop runs)", _choice("none"), ("bogus",)),
     Variable("MDOF_COMPILE_LOG", "file", "append one line per compiler call made (tests "
              "count compiles)", _log_file, ("{files}", "{files}/missing/log.txt")),
-    Variable("MDOF_TEST_HOOK", "hook point", "tests only: pause at this point "
-             "(`orchestrator/cosim/interrupt.py`)", _word, ("Not A Point",)),
+    Variable("MDOF_TEST_HOOK", "hook points", "tests only: pause once at each of these "
+             "points, comma-separated (`orchestrator/cosim/interrupt.py`)", _word,
+             ("Not A Point", "step,")),
 )}
 
 
