@@ -80,7 +80,7 @@ def signal_name(signum: int) -> str:
 def hooked(point: str) -> bool:
     """Whether ``MDOF_TEST_HOOK`` asks for a pause at ``point`` (not made yet)."""
     return (point not in _hooks_done
-            and point in environment.get("MDOF_TEST_HOOK") or "".split(","))
+            and point in (environment.get("MDOF_TEST_HOOK") or "").split(","))
 
 
 def check() -> None:
