@@ -124,13 +124,22 @@ def _report(a) -> int:
     return 0
 
 
-@command("scenarios", "list the shipped scenarios")
+@command("scenarios", "list the shipped scenarios (--show NAME: one, connections expanded)")
 def _scenarios(p: argparse.ArgumentParser):
     p.add_argument("--json", action="store_true")
+    p.add_argument("--show", type=Scenario(), metavar="SCENARIO",
+                   help="print one scenario's components and its connections as the master "
+                        "makes them (vector connections expanded, docs/scenarios.md)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
+                   type=Assignment(), help="with --show: override, as for mdof run")
 
     def run(a):
         from orchestrator.cosim.scenario import list_scenarios, load
 
+        if a.sets and a.show is None:
+            raise MdofError("--set needs --show SCENARIO")
+        if a.show is not None:
+            return _show(load(a.show, a.sets), a.json)
         rows = []
         for name in list_scenarios():
             try:
@@ -147,3 +156,22 @@ def _scenarios(p: argparse.ArgumentParser):
         return 0
 
     return run
+
+
+def _show(s, as_json: bool) -> int:
+    """``mdof scenarios --show``: the components and the scalar connections of ``s``."""
+    if as_json:
+        from orchestrator.files import json_text
+
+        d = s.to_dict()
+        print(json_text({k: d[k] for k in ("name", "description", "components", "connections")},
+                        indent=2))
+        return 0
+    print(f"{s.name}: {s.description}")
+    print("components:")
+    for c in s.components.values():
+        print(f"  {c.name:<14} {c.fmu}")
+    print(f"connections ({len(s.connections)}):")
+    for c in s.connections:
+        print(f"  {c.label}" + (f"  (delay {c.delay:g} s)" if c.delay else ""))
+    return 0

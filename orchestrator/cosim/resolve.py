@@ -22,11 +22,11 @@ from pathlib import Path
 from typing import Any
 
 from orchestrator import paths
-from orchestrator.cosim.scenario import Scenario
+from orchestrator.cosim.scenario_data import Scenario, file_parameter
 from orchestrator.errors import MdofError
 from orchestrator.export import fmi2, fmi3
 from orchestrator.export.models import all_cores
-from orchestrator.host.archive import md_attribute
+from orchestrator.host.archive import md_attribute, model_description
 
 FMI3_PREFIX = "fmi3:"
 NATIVE_PREFIX = "native:"
@@ -138,6 +138,54 @@ def _me_default(model: str, fmi3_build: bool) -> Path:
             native_me.build_me(core, None, dest)
         _FRESH.add(built.absolute())
     return built
+
+
+@dataclass(frozen=True)
+class Variables:
+    """A component's variables as the master names them (FMI 3 array elements ``x[2]``)."""
+
+    names: frozenset[str]
+    #: the FMI 3 array variables: name -> shape (an FMI 2 FMU has none)
+    arrays: dict[str, tuple[int, ...]] = field(default_factory=dict)
+
+
+_VARIABLES: dict[tuple, Variables] = {}  # (file, mtime, size) -> its variables
+
+
+def variables_of(ref: str, base: Path | None = None) -> Variables | None:
+    """The variables of a scenario's ``fmu`` entry, for vector connections, without building
+    or loading it where the model is a core of this tree (its ports; FMI 3 builds group them
+    into arrays by :func:`fmu_kit.fmi3_vars.fmi3_variables`, as the builders do); else the
+    modelDescription of the FMU file :func:`resolve_fmu` gives. None when there is no such
+    file (the run says why)."""
+    from fmu_kit.fmi3_vars import fmi3_variables
+
+    model = model_of(ref)
+    if model is not None and not ref.startswith((ME_PREFIX, ME3_PREFIX)):
+        ports = {c.MODEL: c for c in all_cores()}[model].ports()
+        three = ref.startswith((FMI3_PREFIX, NATIVE3_PREFIX))
+        return Variables(frozenset(p.name for p in ports),
+                         {v.name: v.shape for v in fmi3_variables(ports) if v.shape}
+                         if three else {})
+    try:
+        path = resolve_fmu(ref, base)
+        st = path.stat()
+    except (MdofError, OSError):
+        return None
+    key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _VARIABLES:
+        from fmu_kit.fmi3_vars import element_names
+        from orchestrator.host.fmi3 import variable_shapes
+
+        md = model_description(path)
+        if md.fmiVersion.startswith("3"):
+            shapes = variable_shapes(md, path)
+            out = Variables(frozenset(n for v, sh in shapes.items() for n in element_names(v, sh)),
+                            {v: sh for v, sh in shapes.items() if sh})
+        else:
+            out = Variables(frozenset(v.name for v in md.modelVariables))
+        _VARIABLES[key] = out
+    return _VARIABLES[key]
 
 
 class Undescribed(MdofError):
@@ -292,8 +340,6 @@ def _reexport(s: Scenario) -> str:
 
 def _resolved(s: Scenario, core, params: dict) -> dict:
     """``params`` with every String file parameter as an absolute path."""
-    from orchestrator.cosim.scenario import file_parameter
-
     types = {p.name: p.type for p in core.ports()}
     full = {}
     for k, v in params.items():

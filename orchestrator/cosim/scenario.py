@@ -11,91 +11,27 @@ import copy
 import math
 import re
 import tomllib
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from orchestrator import paths
-from orchestrator.cosim import parameter_sets, schema
+from orchestrator.cosim import parameter_sets, schema, vectors
+from orchestrator.cosim.scenario_data import (  # noqa: F401 (the scenario's types, here too)
+    SOLVER_KEYS,
+    Component,
+    Connection,
+    Scenario,
+    file_parameter,
+)
 from orchestrator.errors import MdofError
 from orchestrator.files import read_toml
 from structure_fmu.structure import damping_conflict
 
-#: a component's keys that choose and tune the Model Exchange integration
-SOLVER_KEYS = ("interface", "rtol", "atol", "max_step")
 RESERVED = {"experiment", "delay", "guard", "record", "step_multiple"}
 #: the shortest step and the most steps of a run
 MIN_STEP, MAX_STEPS = 1e-9, 1e12
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 _RUN_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+\-]*$")
-
-
-@dataclass
-class Component:
-    """One FMU instance of a scenario."""
-
-    name: str
-    fmu: str
-    parameters: dict[str, Any] = field(default_factory=dict)
-    step_multiple: int = 1
-    #: "cs", "me" or None (co-simulation if the FMU offers it); docs/master.md
-    interface: str | None = None
-    #: Model Exchange solver settings (None: the defaults of orchestrator.host.me)
-    rtol: float | None = None
-    atol: float | None = None
-    max_step: float | None = None
-
-    def solver(self) -> dict[str, Any]:
-        """The keys of a Model Exchange component that are set (for run.json)."""
-        return {k: getattr(self, k) for k in SOLVER_KEYS if getattr(self, k) is not None}
-
-
-@dataclass
-class Connection:
-    """``src.out -> dst.in`` with a transport delay in seconds."""
-
-    src: str
-    src_var: str
-    dst: str
-    dst_var: str
-    delay: float = 0.0
-
-    @property
-    def label(self) -> str:
-        return f"{self.src}.{self.src_var} -> {self.dst}.{self.dst_var}"
-
-
-@dataclass
-class Scenario:
-    """A fully resolved scenario."""
-
-    name: str
-    description: str
-    components: dict[str, Component]
-    connections: list[Connection]
-    start: float = 0.0
-    stop: float = 10.0
-    step: float = 0.001
-    output_interval: float | None = None
-    record: list[str] | None = None
-    bound: float = 1e9
-    bounds: dict[str, float] = field(default_factory=dict)
-    base_dir: Path | None = None
-    source: dict[str, Any] = field(default_factory=dict)
-
-    def to_dict(self) -> dict[str, Any]:
-        """The resolved scenario as plain data (for run.json)."""
-        return {
-            "name": self.name, "description": self.description,
-            "experiment": {"start": self.start, "stop": self.stop, "step": self.step,
-                           "output_interval": self.output_interval or self.step},
-            "components": {c.name: {"fmu": c.fmu, "step_multiple": c.step_multiple,
-                                    **c.solver(), "parameters": c.parameters}
-                           for c in self.components.values()},
-            "connections": [{"from": f"{c.src}.{c.src_var}", "to": f"{c.dst}.{c.dst_var}",
-                             "delay": c.delay} for c in self.connections],
-            "record": self.record, "guard": {"bound": self.bound, "bounds": self.bounds},
-        }
 
 
 def list_scenarios() -> list[str]:
@@ -149,15 +85,19 @@ def _read(ref: str | Path, seen: tuple[Path, ...] = ()) -> tuple[dict[str, Any],
 def merge(base: dict[str, Any], child: dict[str, Any]) -> dict[str, Any]:
     """Deep-merge ``child`` into ``base``; connections are keyed by their ``to`` input.
 
-    A child connection with ``remove = true`` drops the parent's connection to that input.
+    A child connection with ``remove = true`` drops the parent's connection to that input; one
+    that names no parent's connection as written (an element of a vector connection, or a
+    vector of scalar connections) stays, for :func:`load` to drop the inputs it names.
     """
     out = copy.deepcopy(base)
     for k, v in child.items():
         if k == "connections":
-            conns = {c.get("to"): c for c in out.get("connections", [])}
+            conns = {object() if c.get("remove") else c.get("to"): c
+                     for c in out.get("connections", [])}
             for c in v:
                 if c.get("remove"):
-                    conns.pop(c.get("to"), None)
+                    if conns.pop(c.get("to"), None) is None:
+                        conns[object()] = c  # in order: it drops what was written before it
                 else:
                     conns[c.get("to")] = {**conns.get(c.get("to"), {}), **c}
             out["connections"] = list(conns.values())
@@ -193,10 +133,10 @@ def apply_override(data: dict[str, Any], assignment: str) -> None:
         data.setdefault(head, {})[rest] = value
     elif head == "delay":
         for c in data.get("connections", []):
-            if c.get("to") == rest:
+            if c.get("to") == rest and not c.get("remove"):
                 c["delay"] = value
                 return
-        raise MdofError(f"--set {key!r}: no connection feeds {rest!r}")
+        raise _Unfed(f"--set {key!r}: no connection feeds {rest!r}", rest, value)
     elif head in data.get("parameter_sets", {}):
         data["parameter_sets"][head].setdefault("values", {})[rest] = value
     elif head in data.get("components", {}):
@@ -212,6 +152,66 @@ def apply_override(data: dict[str, Any], assignment: str) -> None:
         raise MdofError(f"--set {key!r}: unknown component or parameter set {head!r}; "
                         + (f"did you mean {near!r}? " if near else "")
                         + f"components: {', '.join(data.get('components', {}))}")
+
+
+class _Unfed(MdofError):
+    """``--set delay.C.IN``: no connection is written as feeding ``C.IN``; :func:`load` looks
+    for it among the elements of the vector connections."""
+
+    def __init__(self, message: str, input_: str, value: Any) -> None:
+        super().__init__(message)
+        self.input, self.value = input_, value
+
+
+def _connections(raw: list[dict[str, Any]], comps: dict[str, Component], base: Path, step: float,
+                 where: str, pending: dict[str, tuple[Any, str]]) -> list[Connection]:
+    """The scalar connections of a scenario's ``[[connections]]`` in order, vector connections
+    expanded (:mod:`orchestrator.cosim.vectors`), each ``remove = true`` entry dropping the
+    inputs it names from the connections before it, ``pending`` delays (an element's
+    ``--set delay.C.IN``) applied; each checked."""
+    from orchestrator.cosim.resolve import variables_of
+
+    known: dict[str, Any] = {}
+
+    def variables(comp: str):
+        if comp not in known:
+            known[comp] = variables_of(comps[comp].fmu, base)
+        return known[comp]
+
+    conns: list[Connection] = []
+    for i, c in enumerate(raw):
+        loc = f"{where}: connections[{i}]"
+        try:
+            src, dst = (str(c["to"]),) * 2 if c.get("remove") else (str(c["from"]), str(c["to"]))
+        except KeyError as exc:
+            raise MdofError(f"{loc}: missing {exc.args[0]!r}") from None
+        for ref_ in (src, dst):
+            comp, _, var = ref_.partition(".")
+            if not var:
+                raise MdofError(f"{loc}: {ref_!r} is not COMPONENT.VARIABLE")
+            if comp not in comps:
+                raise MdofError(f"{loc}: unknown component {comp!r} in {ref_!r}")
+        try:
+            if c.get("remove"):  # a child's remove that named no parent's connection as written
+                gone = vectors.inputs(dst, variables)
+                conns = [k for k in conns if f"{k.dst}.{k.dst_var}" not in gone]
+                continue
+            scalars = vectors.pairs(src, dst, variables)
+        except MdofError as exc:
+            raise MdofError(f"{loc}: {exc}") from None
+        for s_c, s_v, d_c, d_v in scalars:
+            label = f"{s_c}.{s_v} -> {d_c}.{d_v}"
+            value, _ = pending.pop(f"{d_c}.{d_v}", (c.get("delay", 0.0), ""))
+            delay = _number({"delay": value}, "delay", loc)
+            if delay < 0:
+                raise MdofError(f"{loc}: negative delay {delay} s ({label})")
+            if multiple_of(delay, step) is None:
+                raise MdofError(f"{loc}: delay {delay} s is not a multiple of the step {step} s "
+                                f"({label})")
+            conns.append(Connection(s_c, s_v, d_c, d_v, delay))
+    for _, why in pending.values():
+        raise MdofError(why)
+    return conns
 
 
 def _number(data: dict[str, Any], key: str, where: str, default: float | None = None) -> float:
@@ -277,8 +277,12 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
     else:
         data, base, name = _read(ref)
     parameter_sets.expand(data, base, name)  # [parameter_sets.X] file = ...: the file's values
+    pending: dict[str, tuple[Any, str]] = {}  # delays of elements of vector connections
     for o in overrides or []:
-        apply_override(data, o)
+        try:
+            apply_override(data, o)
+        except _Unfed as exc:
+            pending[exc.input] = (exc.value, str(exc))
     schema.check(data, f"{name} (with --set)" if overrides else name)
     name = str(data.get("name", name))
     if not _RUN_NAME.match(name) or ".." in name:
@@ -368,27 +372,7 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
                             f"{stop:g} s: the run ({n_steps} steps) must be a multiple of its "
                             "step multiple")
 
-    conns: list[Connection] = []
-    for i, c in enumerate(data.get("connections", [])):
-        loc = f"{where}: connections[{i}]"
-        try:
-            src, dst = str(c["from"]), str(c["to"])
-        except KeyError as exc:
-            raise MdofError(f"{loc}: missing {exc.args[0]!r}") from None
-        for ref_ in (src, dst):
-            comp, _, var = ref_.partition(".")
-            if not var:
-                raise MdofError(f"{loc}: {ref_!r} is not COMPONENT.VARIABLE")
-            if comp not in comps:
-                raise MdofError(f"{loc}: unknown component {comp!r} in {ref_!r}")
-        delay = _number(c, "delay", loc, 0.0)
-        if delay < 0:
-            raise MdofError(f"{loc}: negative delay {delay} s ({src} -> {dst})")
-        if multiple_of(delay, step) is None:
-            raise MdofError(f"{loc}: delay {delay} s is not a multiple of the step {step} s "
-                            f"({src} -> {dst})")
-        (s_c, _, s_v), (d_c, _, d_v) = src.partition("."), dst.partition(".")
-        conns.append(Connection(s_c, s_v, d_c, d_v, delay))
+    conns = _connections(data.get("connections", []), comps, base, step, where, pending)
     seen: dict[str, str] = {}
     for c in conns:
         key = f"{c.dst}.{c.dst_var}"
@@ -407,18 +391,3 @@ def load(ref: str | Path | dict[str, Any], overrides: list[str] | None = None) -
         output_interval=oi, record=list(variables) if variables else None,
         bound=_number(guard, "bound", f"{where}: guard", 1e9), bounds=bounds,
         base_dir=base, source=data)
-
-
-
-def file_parameter(value: Any, base: Path | None) -> Path | None:
-    """The existing file a parameter value names (relative to the scenario folder ``base``),
-    resolved; None when the value is not such a file name."""
-    if not isinstance(value, str) or not value or "\n" in value:
-        return None
-    p = Path(value)
-    if not p.is_absolute() and base is not None:
-        p = base / p
-    try:
-        return p.resolve() if p.is_file() else None
-    except OSError:
-        return None

@@ -74,6 +74,36 @@ _CTYPE = {"float64": ctypes.c_double, "float32": ctypes.c_float, "int8": ctypes.
           "uint64": ctypes.c_uint64, "bool8": ctypes.c_bool}
 
 
+def variable_shapes(md: Any, path: Any) -> dict[str, tuple[int, ...]]:
+    """Each variable's shape (() for a scalar) in an FMI 3 modelDescription ``md``.
+
+    The master names an array's elements ``x[1]``, ``K[1,3]``
+    (:func:`fmu_kit.fmi3_vars.element_names`), so a scalar variable *named* ``x[1]`` next to
+    an array ``x`` would be confused with its element: MdofError, naming both.
+    """
+    sizes = {v.valueReference: v.start for v in md.modelVariables
+             if v.causality == "structuralParameter"}
+    shapes: dict[str, tuple[int, ...]] = {}
+    owner: dict[str, str] = {}  # element or scalar name -> the variable it names
+    for v in md.modelVariables:
+        if v.causality == "independent":
+            continue
+        shape = []
+        for d in v.dimensions:
+            size = d.start if d.start is not None else sizes.get(d.valueReference)
+            if size is None:
+                raise MdofError(f"{path}: variable {v.name}: a dimension with no size")
+            shape.append(int(size))
+        shapes[v.name] = tuple(shape)
+        for n in element_names(v.name, shapes[v.name]):
+            if n in owner and owner[n] != v.name:
+                a, b = sorted((owner[n], v.name), key=lambda x: x != n)
+                raise MdofError(f"{path}: variable {a!r} has the name of an element of array "
+                                f"{b!r} ({n}): the master could not tell them apart; rename one")
+            owner[n] = v.name
+    return shapes
+
+
 class _Io(NamedTuple):
     """One batched get or set of the master, precomputed on its first call."""
 
@@ -104,23 +134,13 @@ class Instance3(Instance):
         self._var_type: dict[int, str] = {}
         deps, init = dependencies(md.outputs), dependencies(md.initialUnknowns)
         bases = unit_bases(md)
-        sizes = {v.valueReference: v.start for v in md.modelVariables
-                 if v.causality == "structuralParameter"}
-        shapes: dict[str, tuple[int, ...]] = {}
+        shapes = variable_shapes(md, path)
         for v in md.modelVariables:
             if v.causality == "independent":
                 continue
             if v.type not in TYPES:
                 raise MdofError(f"{path}: variable {v.name}: FMI 3 type {v.type} is not supported")
-            shape = []
-            for d in v.dimensions:
-                size = d.start if d.start is not None else sizes.get(d.valueReference)
-                if size is None:
-                    raise MdofError(f"{path}: variable {v.name}: a dimension with no size")
-                shape.append(int(size))
-            shape = tuple(shape)
-            shapes[v.name] = shape
-            names = element_names(v.name, shape)
+            names = element_names(v.name, shapes[v.name])
             if v.valueReference in self._var_elems:  # an <Alias>: fmpy gives it the same vr
                 for n, k in zip(names, self._var_elems[v.valueReference], strict=True):
                     orig = next(x for x in self.vars.values() if x.vr == k)

@@ -245,6 +245,10 @@ def _types3_vars() -> list[Var]:
             description="size of dyn_out (1..8), settable in Configuration Mode"),
         Var("dyn_out", 241, "Float64", OUT, DISC, CALC, dims=("n",), description="i + counter"),
     ]
+    # scalars *named* like array elements (the master must not take them for an array)
+    out += [Var(f"el_in[{i}]", 249 + i, "Float64", IN, CONT, start="0") for i in (1, 2, 3)]
+    out += [Var(f"el_out[{i}]", 252 + i, "Float64", OUT, CONT, CALC, deps=(f"el_in[{i}]",),
+                init_deps=(f"el_in[{i}]",), description=f"10*el_in[{i}]") for i in (1, 2, 3)]
     return out
 
 

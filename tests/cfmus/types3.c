@@ -46,7 +46,8 @@ enum {
     VR_T_OUT = 207, VR_TERMINATE_AT = 210, VR_DISCARD_AT = 211, VR_ERROR_AT = 212, VR_FATAL_AT = 213,
     VR_VEC_IN = 220, VR_VEC_OUT = 221,
     VR_COUNTER = 230, VR_BIG_I64 = 231, VR_BIG_U64 = 232, VR_TOGGLE = 233, VR_BIN_OUT = 234, VR_LOGFILE = 235,
-    VR_N = 240, VR_DYN_OUT = 241
+    VR_N = 240, VR_DYN_OUT = 241,
+    VR_EL_IN = 250, VR_EL_OUT = 253  /* scalars el_in[1..3] (250..252), el_out[1..3] (253..255) */
 };
 #define N_MAX 8
 
@@ -96,6 +97,7 @@ typedef struct {
     double k, y0, y, u, init_out, x_cm;
     double terminate_at, discard_at, error_at, fatal_at;
     double vec_in[3];
+    double el_in[3];
     int32_t counter;
     int toggle;
     char *logfile;
@@ -196,6 +198,9 @@ static int describe(const Instance *c, fmi3ValueReference vr, Type *type, Kind *
             *type = T_F64; *kind = K_PARAMETER; return 1;
         case VR_U: case VR_X_CM: *type = T_F64; *kind = K_INPUT; return 1;
         case VR_VEC_IN: *type = T_F64; *kind = K_INPUT; *count = 3; return 1;
+        case VR_EL_IN: case VR_EL_IN + 1: case VR_EL_IN + 2: *type = T_F64; *kind = K_INPUT; return 1;
+        case VR_EL_OUT: case VR_EL_OUT + 1: case VR_EL_OUT + 2:
+            *type = T_F64; *kind = K_OUTPUT_CALCULATED; return 1;
         case VR_Y: case VR_INIT_OUT: case VR_X_MM: case VR_T_OUT:
             *type = T_F64; *kind = K_OUTPUT_CALCULATED; return 1;
         case VR_VEC_OUT: *type = T_F64; *kind = K_OUTPUT_CALCULATED; *count = 3; return 1;
@@ -311,6 +316,9 @@ static int get_special_F64(Instance *c, fmi3ValueReference vr, fmi3Float64 value
         case VR_VEC_IN: for (i = 0; i < 3; i++) PUT(v->vec_in[i]); return 1;
         case VR_VEC_OUT: for (i = 0; i < 3; i++) PUT(v->vec_in[i] + (double)(i + 1) * v->counter); return 1;
         case VR_DYN_OUT: for (i = 0; i < v->n; i++) PUT((double)i + v->counter); return 1;
+        case VR_EL_IN: case VR_EL_IN + 1: case VR_EL_IN + 2: PUT(v->el_in[vr - VR_EL_IN]); return 1;
+        case VR_EL_OUT: case VR_EL_OUT + 1: case VR_EL_OUT + 2:
+            PUT(10.0 * v->el_in[vr - VR_EL_OUT]); return 1;
     }
     return 1;
 }
@@ -329,6 +337,7 @@ static int set_special_F64(Instance *c, fmi3ValueReference vr, const fmi3Float64
         case VR_ERROR_AT: TAKE(v->error_at); return 1;
         case VR_FATAL_AT: TAKE(v->fatal_at); return 1;
         case VR_VEC_IN: for (i = 0; i < 3; i++) TAKE(v->vec_in[i]); return 1;
+        case VR_EL_IN: case VR_EL_IN + 1: case VR_EL_IN + 2: TAKE(v->el_in[vr - VR_EL_IN]); return 1;
     }
     return 1;
 }
