@@ -79,6 +79,7 @@ def test_a_range_is_one_based_and_inclusive():
                                    "sizes differ"]),
     ("frame.x[1]", "sensors.x", ["frame.x[1] (1 element) -> sensors.x (3 elements)"]),
     ("frame.nothing[1:2]", "sensors.x[1:2]", ["frame has no vector 'nothing'"]),
+    ("frame.x[2:]", "sensors.x[1:2]", ["frame.x[2:]: not a range"]),
 ])
 def test_bad_vectors_are_refused_in_one_line(src, dst, fragments):
     with pytest.raises(MdofError) as e:
@@ -135,6 +136,20 @@ def _toml(path: Path, extends: str | None, conns: list[dict]) -> Path:
             for k, v in c.items()).replace("'", '"'))
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def test_the_source_a_sweep_sends_its_workers_holds_the_scalar_connections():
+    # Scenario.source is what sweep workers load: the expansion and an element's --set delay
+    # must be in it (else a worker would run without that delay)
+    s = sc.load("lqr-3modes-35ms", ["delay.sensors.x[2]=0.001"])
+    assert _conns(sc.load(s.source)) == _conns(s)
+    assert [c.delay for c in s.connections if c.label == "frame.x[2] -> sensors.x[2]"] == [0.001]
+    # and, without overrides, the very data the explicit file had
+    want = [{"from": a, "to": b, **({"delay": d} if d else {})} for a, b, d in OLD_LQR_3MODES]
+    assert sc.load("lqr-3modes-35ms").source["connections"] == want
+    # a scenario without vector forms keeps its data as written
+    assert sc.load("uncontrolled").source["connections"] == [{"from": "ground.ag",
+                                                              "to": "frame.ag"}]
 
 
 def test_extends_remove_takes_vector_and_element_forms(tmp_path):

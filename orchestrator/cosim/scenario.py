@@ -168,7 +168,8 @@ def _connections(raw: list[dict[str, Any]], comps: dict[str, Component], base: P
     """The scalar connections of a scenario's ``[[connections]]`` in order, vector connections
     expanded (:mod:`orchestrator.cosim.vectors`), each ``remove = true`` entry dropping the
     inputs it names from the connections before it, ``pending`` delays (an element's
-    ``--set delay.C.IN``) applied; each checked."""
+    ``--set delay.C.IN``) applied; each checked. Where that changes what ``raw`` says, ``raw``
+    becomes the scalar connections (the scenario's ``source``, which a sweep's workers load)."""
     from orchestrator.cosim.resolve import variables_of
 
     known: dict[str, Any] = {}
@@ -178,7 +179,8 @@ def _connections(raw: list[dict[str, Any]], comps: dict[str, Component], base: P
             known[comp] = variables_of(comps[comp].fmu, base)
         return known[comp]
 
-    conns: list[Connection] = []
+    out: list[tuple[Connection, dict[str, Any]]] = []  # each with its scalar raw entry
+    changed, used = False, set()
     for i, c in enumerate(raw):
         loc = f"{where}: connections[{i}]"
         try:
@@ -194,24 +196,34 @@ def _connections(raw: list[dict[str, Any]], comps: dict[str, Component], base: P
         try:
             if c.get("remove"):  # a child's remove that named no parent's connection as written
                 gone = vectors.inputs(dst, variables)
-                conns = [k for k in conns if f"{k.dst}.{k.dst_var}" not in gone]
+                out = [k for k in out if f"{k[0].dst}.{k[0].dst_var}" not in gone]
+                changed = True
                 continue
             scalars = vectors.pairs(src, dst, variables)
         except MdofError as exc:
             raise MdofError(f"{loc}: {exc}") from None
         for s_c, s_v, d_c, d_v in scalars:
-            label = f"{s_c}.{s_v} -> {d_c}.{d_v}"
-            value, _ = pending.pop(f"{d_c}.{d_v}", (c.get("delay", 0.0), ""))
+            label, key = f"{s_c}.{s_v} -> {d_c}.{d_v}", f"{d_c}.{d_v}"
+            value = pending[key][0] if key in pending else c.get("delay", 0.0)
             delay = _number({"delay": value}, "delay", loc)
             if delay < 0:
                 raise MdofError(f"{loc}: negative delay {delay} s ({label})")
             if multiple_of(delay, step) is None:
                 raise MdofError(f"{loc}: delay {delay} s is not a multiple of the step {step} s "
                                 f"({label})")
-            conns.append(Connection(s_c, s_v, d_c, d_v, delay))
-    for _, why in pending.values():
-        raise MdofError(why)
-    return conns
+            entry = c
+            if (f"{s_c}.{s_v}", key) != (src, dst) or key in pending:
+                entry = {"from": f"{s_c}.{s_v}", "to": key,
+                         **({"delay": value} if "delay" in c or key in pending else {})}
+                changed = True
+            used.add(key)
+            out.append((Connection(s_c, s_v, d_c, d_v, delay), entry))
+    for key, (_, why) in pending.items():
+        if key not in used:
+            raise MdofError(why)
+    if changed:
+        raw[:] = [entry for _, entry in out]
+    return [conn for conn, _ in out]
 
 
 def _number(data: dict[str, Any], key: str, where: str, default: float | None = None) -> float:

@@ -62,6 +62,9 @@ def elements(comp: str, var: str, vs: Variables | None) -> list[str]:
     """The scalar variable names endpoint ``comp.var`` stands for, in order (see the module
     docstring); ``vs`` None (the FMU cannot be read here): ``[var]``, for the run to refuse."""
     m = _RANGE.match(var)
+    if m is None and ":" in var:
+        raise MdofError(f"{comp}.{var}: not a range: write NAME[first:last], 1-based, both "
+                        "included (e.g. x[2:3])")
     if vs is None or (m is None and var in vs.names):
         return [var]
     name = m["base"] if m else var
