@@ -43,17 +43,34 @@ def _builder(p: argparse.ArgumentParser, dest: str, build: Callable, what: str,
     return run
 
 
+def _importable(name: str) -> bool:
+    """Whether this Python finds module ``name`` (as a core checks its ``REQUIRES``)."""
+    from importlib.util import find_spec
+
+    try:
+        return find_spec(name) is not None
+    except (ImportError, ValueError):
+        return False
+
+
 def _requires_note(out: list[Path]) -> None:
-    """One line per built model that needs a distribution besides numpy and scipy."""
+    """One line per built model that needs a distribution besides numpy and scipy: found in
+    this Python (its version), or missing here (how to install it)."""
     from orchestrator.export.models import all_cores
     from orchestrator.export.shim import installed_version
 
     built = {f.stem for f in out}
     for core in all_cores():
         if core.MODEL in built and core.REQUIRES:
-            have = ", ".join(f"{n} {installed_version(n)}" for n in core.REQUIRES)
-            print(f"{core.MODEL} needs {', '.join(core.REQUIRES)} in the host's Python "
-                  f"(here: {have}); pip install 'mdof-active-control[opensees]'")
+            have = {n: installed_version(n) for n in core.REQUIRES}
+            missing = [n for n in have if not _importable(n)]
+            if missing:
+                print(f"{core.MODEL} needs {', '.join(missing)} in the host's Python, not "
+                      "installed here: pip install 'mdof-active-control[opensees]'")
+            else:
+                print(f"{core.MODEL} runs with "
+                      f"{', '.join(f'{n} {v}' for n, v in have.items())} of this Python; "
+                      "a host's Python without it cannot run it")
 
 
 def _build_fmi2(dest, models):
@@ -195,11 +212,14 @@ def _info(p: argparse.ArgumentParser):
         if de:
             print(f"Experiment start {de.startTime}, stop {de.stopTime}, step {de.stepSize}")
         print(f"\n{'name':<22} {'causality':<20} {'type':<8} {'unit':<7} {'start':>14}  "
-              "description")
+              f"{'range':<22} description")
         for v in md.modelVariables:
             start = "" if v.start is None else str(v.start)
+            lo, hi = ("-inf" if v.min is None else f"{float(v.min):g}",
+                      "inf" if v.max is None else f"{float(v.max):g}")
+            shown = "" if v.min is None and v.max is None else f"[{lo}, {hi}]"  # FMI min / max
             print(f"{v.name:<22} {v.causality:<20} {v.type:<8} {v.unit or '':<7} "
-                  f"{start:>14}  {v.description or ''}")
+                  f"{start:>14}  {shown:<22} {v.description or ''}")
         return 0
 
     return run

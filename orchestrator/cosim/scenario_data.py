@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from orchestrator.errors import MdofError
+
 #: a component's keys that choose and tune the Model Exchange integration
 SOLVER_KEYS = ("interface", "rtol", "atol", "max_step")
 
@@ -84,14 +86,22 @@ class Scenario:
 
 
 def file_parameter(value: Any, base: Path | None) -> Path | None:
-    """The existing file a parameter value names (relative to the scenario folder ``base``),
-    resolved; None when the value is not such a file name."""
+    """The existing file a parameter value names (relative to the scenario folder ``base``,
+    else to the working folder, where the FMU would open it), resolved; None when the value is
+    not such a file name. Every consumer (the master, the sweep's files and keys, the native
+    design points, the SSP export) so sees the same absolute file, whose content is what a
+    cache key holds. A value naming a pipe or a device (``/dev/zero``) is a one-line
+    MdofError: no file parameter reads one."""
     if not isinstance(value, str) or not value or "\n" in value:
         return None
-    p = Path(value)
-    if not p.is_absolute() and base is not None:
-        p = base / p
+    own = Path(value)
     try:
-        return p.resolve() if p.is_file() else None
+        for p in dict.fromkeys((base / own if base is not None else own, own)):
+            if p.is_file():  # beside the scenario, else from the working folder (as the FMU)
+                return p.resolve()
+            if p.exists() and not p.is_dir():
+                raise MdofError(f"{value}: not a regular file (a pipe or a device is not "
+                                "read)")
     except OSError:
         return None
+    return None

@@ -130,6 +130,11 @@ def riccati_modal(mm: modal.ModalModel, modes: np.ndarray, q: np.ndarray,
     g = (b.T @ p / r)[0]
     lam = np.linalg.eigvals(a - b @ g[None, :])
     lam = lam[lam.imag > 0]
+    if len(lam) != nc:  # was: a numpy broadcasting error in the compensation
+        raise ValueError(f"the weights make {nc - len(lam)} of the {nc} controlled modes "
+                         "overdamped (a real closed-loop pole pair): the modal law and its phase "
+                         "shift need oscillatory modes; lower q_mass or q_stiffness, or raise "
+                         "r_over_kc")
     return g[:nc], g[nc:], lam[np.argsort(np.abs(lam))]
 
 
@@ -210,13 +215,15 @@ class LqrControllerCore(Core):
                            "Story {i} drift and drift velocity are used to reconstruct the modes "
                            "(all: eq. 3-6; fewer: eq. 3-9)", True, type="Boolean")
             + [Port("q_stiffness", "parameter", "1", "Q = q_stiffness [[K,0],[0,0]] + "
-                    "q_mass [[0,0],[0,M]] on [x, v] (Table 5-II: 1)", 1.0),
+                    "q_mass [[0,0],[0,M]] on [x, v] (Table 5-II: 1)", 1.0, min=0.0, max=1e6),
                Port("q_mass", "parameter", "1", "Weight of the kinetic-energy term of Q "
-                    "(Table 5-II: 0)", 0.0),
-               Port("r_over_kc", "parameter", "1", "R = r_over_kc * kc (Table 5-II: 20)", 20.0)]
+                    "(Table 5-II: 0)", 0.0, min=0.0, max=1e6),
+               Port("r_over_kc", "parameter", "1", "R = r_over_kc * kc (Table 5-II: 20)", 20.0,
+                    min=1e-6, max=1e6)]
             + compensation_ports(n, "every controlled mode")
             + [Port("sample_period", "parameter", "s", "The controller samples its inputs every "
-                    "sample_period and holds u in between (0: at every communication point)", 0.0)]
+                    "sample_period and holds u in between (0: at every communication point)", 0.0,
+                    min=0.0, max=1.0)]
             + vector_ports("drift", n, "input", "m", "Measured drift of story {i}")
             + vector_ports("drift_velocity", n, "input", "m/s",
                            "Measured drift velocity of story {i}")
