@@ -1,8 +1,9 @@
 """Scenarios: TOML files naming components, parameter sets, connections and the experiment.
 
 The format is documented in ``docs/scenarios.md``. Loading resolves ``extends``, applies
-parameter sets and ``--set`` overrides, and checks everything that can be checked without the
-FMUs; :mod:`orchestrator.cosim.master` checks the rest against the modelDescriptions.
+parameter sets and ``--set`` overrides, expands vector connections against the FMUs' variable
+lists (:mod:`orchestrator.cosim.vectors`), and checks everything that can be checked without
+loading the FMUs; :mod:`orchestrator.cosim.master` checks the rest against the instances.
 """
 
 from __future__ import annotations
