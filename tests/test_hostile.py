@@ -93,6 +93,9 @@ def bad_values(kind: object) -> list[str]:
         return [_f(n) for n in ("empty.toml", "latin1.toml", "bom-only.toml", "not-toml.toml",
                                 "nan-stop.toml", "inf-stop.toml", "negative-stop.toml",
                                 "a-folder.toml", *own)] + [missing, "no-such-name"]
+    if isinstance(kind, k.BuildingFile):
+        return [_f(n) for n in ("empty.toml", "latin1.toml", "bom-only.toml", "not-toml.toml",
+                                "nan-stop.toml", "a-folder.toml")] + [missing, "no-such-name"]
     if isinstance(kind, k.Targets):
         return [_f(n) for n in ("empty.csv", "latin1.csv", "bom-header-only.csv", "long-row.csv",
                                 "short-row.csv", "nan.csv", "inf.csv", "negative.csv",

@@ -117,6 +117,13 @@ class SweepFile(Kind):
     example = "smoke"
 
 
+class BuildingFile(Kind):
+    """A shipped building name or a ``.toml`` path (``docs/buildings.md``)."""
+
+    label = "building"
+    example = "table-5-i"
+
+
 class Targets(Kind):
     """A targets CSV or the name of a shipped one."""
 

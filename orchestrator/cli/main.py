@@ -14,12 +14,24 @@ from collections.abc import Callable
 from pathlib import Path
 
 from orchestrator import errors
-from orchestrator.cli import analyze, build, calibrate, design, robust, run, ssp, study, sweep
+from orchestrator.cli import (
+    analyze,
+    build,
+    building,
+    calibrate,
+    design,
+    robust,
+    run,
+    ssp,
+    study,
+    sweep,
+)
 from orchestrator.cli.registry import COMMANDS
 from orchestrator.cosim import interrupt
 from orchestrator.errors import Interrupted, MdofError
 
-_MODULES = (analyze, build, calibrate, design, robust, run, ssp, study, sweep)  # for their registrations
+_MODULES = (analyze, build, building, calibrate, design, robust, run, ssp, study,  # for their
+            sweep)  # registrations
 DESCRIPTION = ("FMI co-simulation of the NCEER-88-0025 active tendon laboratory: build the FMUs, "
                "run scenarios and the report's experiment set, sweeps and studies.")
 
