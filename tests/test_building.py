@@ -50,7 +50,7 @@ def test_one_story_free_decay_is_the_exact_damped_oscillator():
         exact = math.exp(-zeta * w * t) * (x0 * math.cos(wd * t)
                                            + (v0 + zeta * w * x0) / wd * math.sin(wd * t))
         worst = max(worst, abs(z[0] - exact))
-    assert worst < 1e-12 * abs(x0) * 1e2, worst  # 3000 steps of a 2x2 product: ~1e-15 each
+    assert worst < 1e-12 * abs(x0), worst  # measured 6e-17 m
 
 
 def test_uniform_shear_building_of_ten_stories_has_the_closed_form_modes():
@@ -211,3 +211,17 @@ def test_building_check_prints_n_frequencies_and_ratios(capsys):
     rows = [line.split() for line in out.splitlines() if line.split()[:1] in (["1"], ["2"], ["3"])]
     np.testing.assert_allclose([float(r[1]) for r in rows], modal.frequency_hz, rtol=1e-5)
     np.testing.assert_allclose([float(r[2]) / 100 for r in rows], modal.damping, rtol=1e-3)
+
+
+def test_the_documented_example_is_a_valid_building():
+    import re
+    import tomllib
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "buildings.md").read_text()
+    example = re.search(r"## The format\n\n```toml\n(.*?)```", doc, re.S).group(1)
+    b = building_from_dict(tomllib.loads(example))
+    assert b.n == 10 and b.damping == "modal" and b.x0[-1] == 0.01
+    assert [(a.kind, a.story, a.floor) for a in b.actuators] == [("tendon", 1, None),
+                                                                  ("amd", None, 10)]
+    np.testing.assert_allclose(b.structure.modal.damping, 0.02, rtol=1e-10)
