@@ -285,7 +285,7 @@ def building_from_dict(d: dict[str, Any]) -> Building:
                          if "stroke" in sens else tuple(range(1, len(actuators) + 1)))
 
     b = Building(n, m, k, c, x0, v0, sensors, actuators, damping, description, units)
-    _ = b.structure  # C
+    _ = b.structure  # refuses a C not positive semi-definite, in one line
     return b
 
 
