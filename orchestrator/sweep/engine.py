@@ -462,14 +462,16 @@ def run(sweep: Sweep | str | Path, out: str | Path | None = None, workers: int |
         _write_tables(out, table, rows, refs)
         counts = {k: int(v) for k, v in table["status"].value_counts().items()}
         if interrupt.requested():
-            raise SweepInterrupted(interrupt.requested(), counts.get("ok", 0),
-                                   len(sweep.points), out / "results.csv")
+            done = sum(v for k, v in counts.items() if k != "missing")  # diverged ones too
+            raise SweepInterrupted(interrupt.requested(), done, len(sweep.points),
+                                   out / "results.csv")
         return SweepRun(table, out, len(todo), counts, time.perf_counter() - t0)
 
 
 class SweepInterrupted(Interrupted):
-    """A signal stopped a sweep after its table was written: ``done`` of ``total`` points ok,
-    the table in ``table``. Jobs built on sweeps (the report, the study) say what it means
+    """A signal stopped a sweep after its table was written: ``done`` of ``total`` points
+    finished (ok, diverged or failed: a row each; the others are missing), the table in
+    ``table``. Jobs built on sweeps (the report, the study) say what it means
     for them; the message is ``mdof sweep``'s."""
 
     def __init__(self, signum: int, done: int, total: int, table: Path) -> None:
