@@ -158,15 +158,17 @@ _DASK_JOBS = {
                   "sweep"),
 }
 #: runs of the whole set: the teardown race behind the Dask traceback showed in about one run
-#: of six; MDOF_TEST_REPEAT=N repeats it (one set of 30: about 140 s on 2 cores at load 4,
-#: 3-9 s a case)
+#: of six, so the signal after the first result, mid-run, is sent twice in every run of the
+#: suite; MDOF_TEST_REPEAT=N repeats the set N times (one set of 40: about 3 min on 2 cores at
+#: load 4, 3-9 s a case)
 REPEAT = int(os.environ.get("MDOF_TEST_REPEAT", "1"))
+_QUIET = [pytest.param(job, when, sig, n, id=f"{job}-{when}-{sig.name}-{n}")
+          for job in _DASK_JOBS for when in ("pool", "result", "close")
+          for sig in (signal.SIGINT, signal.SIGTERM)
+          for n in range(REPEAT * (2 if when == "result" else 1))]
 
 
-@pytest.mark.parametrize("rep", range(REPEAT))
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["INT", "TERM"])
-@pytest.mark.parametrize("when", ["pool", "result", "close"])
-@pytest.mark.parametrize("job", list(_DASK_JOBS))
+@pytest.mark.parametrize("job, when, sig, rep", _QUIET)
 def test_interrupted_dask_jobs_are_quiet(tmp_path, job, when, sig, rep):
     """(was: a Ctrl-C of the report printed the worker processes' KeyboardInterrupt tracebacks
     and the scheduler's lost-worker lines: the terminal signals the whole process group) The
