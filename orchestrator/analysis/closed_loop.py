@@ -135,12 +135,10 @@ def _typed(port_type: str, value: Any, base: Path | None) -> Any:
 def missing_requirements(s: sc.Scenario) -> list[str]:
     """The Python packages the cores of ``s`` need (their ``REQUIRES``) that this Python
     cannot import, e.g. openseespy for a NonlinearFrame."""
-    from importlib.util import find_spec
-
     need = []
     for comp in s.components.values():
         cls = core_of(comp.fmu, s.base_dir)
-        need += [r for r in getattr(cls, "REQUIRES", ()) if find_spec(r.replace("-", "_")) is None]
+        need += cls.missing_requirements() if cls is not None else []
     return list(dict.fromkeys(need))
 
 

@@ -43,16 +43,6 @@ def _builder(p: argparse.ArgumentParser, dest: str, build: Callable, what: str,
     return run
 
 
-def _importable(name: str) -> bool:
-    """Whether this Python finds module ``name`` (as a core checks its ``REQUIRES``)."""
-    from importlib.util import find_spec
-
-    try:
-        return find_spec(name) is not None
-    except (ImportError, ValueError):
-        return False
-
-
 def _requires_note(out: list[Path]) -> None:
     """One line per built model that needs a distribution besides numpy and scipy: found in
     this Python (its version), or missing here (how to install it)."""
@@ -63,7 +53,7 @@ def _requires_note(out: list[Path]) -> None:
     for core in all_cores():
         if core.MODEL in built and core.REQUIRES:
             have = {n: installed_version(n) for n in core.REQUIRES}
-            missing = [n for n in have if not _importable(n)]
+            missing = core.missing_requirements()
             if missing:
                 print(f"{core.MODEL} needs {', '.join(missing)} in the host's Python, not "
                       "installed here: pip install 'mdof-active-control[opensees]'")

@@ -293,13 +293,20 @@ def origin_of(ref: str, base: Path | None = None, parameters: dict | None = None
     return Origin(core, dict(own.values), own.fixed, own.h, own.reexport)
 
 
-def core_of(ref: str, base: Path | None = None):
-    """The core class a scenario's ``fmu`` entry is built from, or None for an FMU that is not
-    ours and described (:func:`origin_of`: a foreign FMU, a stale or damaged native one)."""
+def _origin(ref: str, base: Path | None = None) -> Origin | None:
+    """:func:`origin_of`, or None for an FMU that is not ours and described (a foreign FMU, a
+    stale or damaged native one)."""
     try:
-        return origin_of(ref, base).core
+        return origin_of(ref, base)
     except MdofError:
         return None
+
+
+def core_of(ref: str, base: Path | None = None):
+    """The core class a scenario's ``fmu`` entry is built from, or None for an FMU that is not
+    ours and described (:func:`_origin`)."""
+    origin = _origin(ref, base)
+    return None if origin is None else origin.core
 
 
 def parameters_of(ref: str, base: Path | None = None) -> list | None:
@@ -307,22 +314,12 @@ def parameters_of(ref: str, base: Path | None = None) -> list | None:
     this tree's cores (None: a foreign FMU). A Model Exchange build (``me:Frame``, or its
     file) has none: the core's defaults are fixed in it at export (``native_me``), so a
     parameter set on it is refused by every command alike, as the FMU itself refuses it."""
-    core, me = _identify(ref, base)
-    return None if core is None else _parameters(core, me)
+    origin = _origin(ref, base)
+    return None if origin is None else _parameters(origin.core, origin.me)
 
 
 def _parameters(core: Any, me: bool) -> list:
     return [] if me else [p for p in core.ports() if p.causality == "parameter"]
-
-
-def _identify(ref: str, base: Path | None = None) -> tuple[Any, bool]:
-    """(the core of ``ref`` or None when it is not ours and described, whether it is the
-    core's Model Exchange build): :func:`origin_of`."""
-    try:
-        origin = origin_of(ref, base)
-    except MdofError:
-        return None, False
-    return origin.core, origin.me
 
 
 def _me_tag(core, attr: str) -> str | None:
@@ -447,9 +444,8 @@ def unknown_parameters(s: Scenario) -> list[tuple[str, str, str, list[str]]]:
     the model is named ``Frame (Model Exchange ...)`` for an ME build)."""
     out = []
     for name, comp in s.components.items():
-        try:
-            origin = origin_of(comp.fmu, s.base_dir)
-        except MdofError:
+        origin = _origin(comp.fmu, s.base_dir)
+        if origin is None:
             continue
         core = origin.core
         model = core.MODEL + (", a Model Exchange build: its parameters are fixed at export"
@@ -474,11 +470,11 @@ def check_parameter_names(s: Scenario) -> None:
         raise MdofError(f"{s.name}: {comp}.{param}: {comp} ({model}) has no parameter "
                         f"{param!r}" + (f"; did you mean {comp}.{near}?" if near else ""))
     for name, comp in s.components.items():  # the interface, as the master checks it
-        core, me = _identify(comp.fmu, s.base_dir)
-        if core is not None and comp.interface not in (None, "me" if me else "cs"):
-            offers = "model exchange" if me else "co-simulation"
+        o = _origin(comp.fmu, s.base_dir)
+        if o is not None and comp.interface not in (None, "me" if o.me else "cs"):
+            offers = "model exchange" if o.me else "co-simulation"
             raise MdofError(f"{s.name}: components.{name}.interface = {comp.interface!r}: "
-                            f"{comp.fmu} ({core.MODEL}) offers only the {offers} interface")
+                            f"{comp.fmu} ({o.core.MODEL}) offers only the {offers} interface")
     for comp, model, msg in out_of_range(s)[:1]:
         raise MdofError(f"{s.name}: {comp}.{msg} ({model}; docs/models.md, \"Ranges\")")
 

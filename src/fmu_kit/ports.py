@@ -178,6 +178,19 @@ class Core:
     #: Why ``mdof build --native`` must refuse the core ("" if it can be exported).
     NOT_NATIVE: ClassVar[str] = ""
 
+    @classmethod
+    def missing_requirements(cls) -> list[str]:
+        """The distributions of :attr:`REQUIRES` this Python cannot import."""
+        from importlib.util import find_spec
+
+        def found(name: str) -> bool:
+            try:
+                return find_spec(name.replace("-", "_")) is not None
+            except (ImportError, ValueError):
+                return False
+
+        return [r for r in cls.REQUIRES if not found(r)]
+
     def __init_subclass__(cls, **kw: Any) -> None:
         """A subclass's :meth:`ports` is computed once per class (it is constant: a classmethod
         of no argument, frozen Ports), and each call returns a fresh list of them."""
