@@ -142,7 +142,10 @@ def test_without_a_compiler_the_python_loop_runs_and_says_so(tmp_path):
     bindir = tmp_path / "bin"  # an empty PATH: no gcc, no cc
     bindir.mkdir()
     env = {k: v for k, v in os.environ.items() if k != "CC"}
-    env |= {"PATH": str(bindir), "MDOF_CACHE_DIR": str(tmp_path / "cache")}
+    # its own FMU folder: FMUs built without a compiler carry no C shim (another GUID), and
+    # would replace the shared fmus/ that later tests take as this tree's current build
+    env |= {"PATH": str(bindir), "MDOF_CACHE_DIR": str(tmp_path / "cache"),
+            "MDOF_FMU_DIR": str(tmp_path / "fmus")}
     assert shutil.which("gcc", path=env["PATH"]) is None
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "orchestrator", "run", "uncontrolled",

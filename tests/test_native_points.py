@@ -208,6 +208,7 @@ def test_no_compiler_falls_back_to_pythonfmu(tmp_path, monkeypatch):
                     'scenario = ["uncontrolled"]\n')
     env = {k: v for k, v in os.environ.items() if k != "CC"}
     env["PATH"] = str(empty)
+    env["MDOF_FMU_DIR"] = str(tmp_path / "fmus")  # no-shim builds stay out of the shared fmus/
     p = subprocess.run([sys.executable, "-m", "orchestrator", "sweep", str(toml), "--workers",
                         "0", "--no-progress", "--out", str(tmp_path / "out")],
                        capture_output=True, text=True, env=env)
